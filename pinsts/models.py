@@ -1,0 +1,118 @@
+"""The two agents as Pinocchio models, placed in the world, and the plants the OCPs drive.
+
+- The human's root link (its foot) sits at the world origin, facing +x.
+- The robot (80 kg, 1.8 m, SPEC section 1) stands on its own fixed base at ``x = base_distance``, facing
+  the human: its root placement is a translation along x composed with a half turn about z, so its own
+  +x (its front) points to world -x.
+- The coupled plant joins both chains in one Pinocchio model (``pin.appendModel``): q = [q_H, q_R],
+  and the interaction force acts at the human's hand (+F) and at the robot's end-effector (-F).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .anthropometry import REFERENCE_HEIGHT, REFERENCE_MASS, Anthropometry, anthropometry
+from .dynamics import Plant
+from .urdf import TIP_FRAME, urdf_string
+
+ROBOT_MASS = REFERENCE_MASS  # kg
+ROBOT_HEIGHT = REFERENCE_HEIGHT  # m
+DEFAULT_BASE_DISTANCE = 0.55  # m, robot ankle in front of the human's ankle
+HUMAN_DAMPING = 3.0  # N m s / rad, passive joint viscosity (see tasks.human)
+ROBOT_DAMPING = 3.0  # N m s / rad
+
+
+@dataclass(frozen=True, eq=False)
+class Agent:
+    """One agent: its anthropometry, its Pinocchio model (in its own base frame) and base placement.
+
+    Attributes
+    ----------
+    kind : 'human' or 'robot'
+    anthro : segment parameters (Table I)
+    model : pin.Model, 5 revolute joints about y, root link fixed at the model's origin
+    urdf : str, the URDF XML the model was built from
+    tip : int, frame id of ``hand`` (human) or ``end_effector`` (robot)
+    base : pin.SE3, placement of the root link in the world
+    """
+
+    kind: str
+    anthro: Anthropometry
+    model: pin.Model
+    urdf: str
+    tip: int
+    base: pin.SE3
+
+    @property
+    def support(self) -> tuple[float, float]:
+        """World x-interval [m] of the foot support on the ground (heel, toe), sorted."""
+        ends = [self.base.act(np.array([x, 0.0, 0.0]))[0] for x in (self.anthro.heel_x, self.anthro.toe_x)]
+        return (min(ends), max(ends))
+
+
+def make_agent(kind: str, mass: float, height: float, base: pin.SE3 | None = None, **kwargs) -> Agent:
+    """Build an agent from its URDF, generated from (kind, mass [kg], height [m])."""
+    xml = urdf_string(kind, mass, height, **kwargs)
+    model = pin.buildModelFromXML(xml)
+    return Agent(
+        kind=kind,
+        anthro=anthropometry(mass, height, kind, **kwargs),
+        model=model,
+        urdf=xml,
+        tip=model.getFrameId(TIP_FRAME[kind]),
+        base=pin.SE3.Identity() if base is None else base,
+    )
+
+
+def human(mass: float, height: float, **kwargs) -> Agent:
+    """The human of ``mass`` [kg] and ``height`` [m], root at the world origin."""
+    return make_agent("human", mass, height, **kwargs)
+
+
+def robot_base(base_distance: float = DEFAULT_BASE_DISTANCE) -> pin.SE3:
+    """Placement (SE3) of the robot's root link: ``base_distance`` [m] along x, facing -x."""
+    return pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, np.pi), np.array([base_distance, 0.0, 0.0]))
+
+
+def robot(base_distance: float = DEFAULT_BASE_DISTANCE) -> Agent:
+    """The 80 kg, 1.8 m robot, ``base_distance`` [m] in front of the human and facing it."""
+    return make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT, base=robot_base(base_distance))
+
+
+def human_plant(h: Agent, dt: float, damping: float = HUMAN_DAMPING) -> Plant:
+    """The human alone, driven by its torques and the hand force F (world frame)."""
+    return Plant(h.model, ((h.tip, 1.0),), np.full(h.model.nv, damping), dt)
+
+
+def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
+    """A copy of ``model`` whose joint and frame names carry ``prefix`` (appendModel needs unique names)."""
+    model = pin.Model(model)
+    for i in range(len(model.frames)):
+        frame = model.frames[i]
+        frame.name = prefix + frame.name
+        model.frames[i] = frame
+    for j in range(len(model.names)):
+        model.names[j] = prefix + model.names[j]
+    return model
+
+
+def coupled_plant(
+    h: Agent, r: Agent, dt: float, human_damping: float = HUMAN_DAMPING, robot_damping: float = ROBOT_DAMPING
+) -> Plant:
+    """Both agents in one model: q = [q_H (5), q_R (5)], u = [tau_H, tau_R, F'].
+
+    F' acts on the human's hand, -F' on the robot's end-effector (world frame).
+    """
+    model = pin.appendModel(h.model, _prefixed(r.model, "robot/"), 0, r.base)
+    nh = h.model.nv
+    names = [model.names[j] for j in range(1, model.njoints)]
+    if names[:nh] != [h.model.names[j] for j in range(1, h.model.njoints)]:
+        raise RuntimeError("pin.appendModel did not keep the human's joints first")
+    hand = model.getFrameId(h.model.frames[h.tip].name)
+    ee = model.getFrameId("robot/" + r.model.frames[r.tip].name)
+    damping = np.concatenate([np.full(nh, human_damping), np.full(r.model.nv, robot_damping)])
+    return Plant(model, ((hand, 1.0), (ee, -1.0)), damping, dt)
