@@ -53,6 +53,11 @@ class Plant:
     dt: float
 
     @property
+    def signs(self) -> np.ndarray:
+        """(n_points,) sign of the force at each point."""
+        return np.array([sign for _, sign in self.force_points])
+
+    @property
     def nv(self) -> int:
         return self.model.nv
 
@@ -87,12 +92,30 @@ def external_forces(plant: Plant, data: pin.Data, F: np.ndarray) -> pin.StdVec_F
     return fext
 
 
-def acceleration(plant: Plant, data: pin.Data, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Joint accelerations a (nv,) [rad/s^2] under torques ``u[:nv]`` and the force ``u[nv:]``."""
+def force_jacobians(plant: Plant, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """World-aligned 6D Jacobians of the force points (n_points, 6, nv), without their signs.
+
+    Row blocks: linear (x, y, z) then angular. Runs Pinocchio's kinematics at ``q``.
+    """
+    model = plant.model
+    pin.computeJointJacobians(model, data, q)
+    return np.array([pin.getFrameJacobian(model, data, f, WORLD_ALIGNED) for f, _ in plant.force_points])
+
+
+def effective_torque(plant: Plant, q, v, u, J: np.ndarray) -> np.ndarray:
+    """tau - b v + sum_i sign_i J_i^T F (nv,) [N m]: torques, damping and the force's generalised torque."""
     nv = plant.nv
-    pin.forwardKinematics(plant.model, data, q)
-    fext = external_forces(plant, data, u[nv:])
-    return pin.aba(plant.model, data, q, v, u[:nv] - plant.damping * v, fext)
+    return u[:nv] - plant.damping * v + np.einsum("p,pcj,c->j", plant.signs, J[:, PLANAR_ROWS], u[nv:])
+
+
+def acceleration(plant: Plant, data: pin.Data, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Joint accelerations a (nv,) [rad/s^2] under torques ``u[:nv]`` and the world force ``u[nv:]``.
+
+    The force enters as its generalised torque J^T F, which is what ``pin.aba`` does with the same
+    force given as an external wrench in the joint's local frame (``external_forces``; see the tests).
+    """
+    J = force_jacobians(plant, data, q)
+    return pin.aba(plant.model, data, q, v, effective_torque(plant, q, v, u, J))
 
 
 def step(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -112,59 +135,46 @@ def rollout(plant: Plant, data: pin.Data, x0: np.ndarray, U: np.ndarray) -> np.n
     return X
 
 
-def acceleration_derivatives(plant: Plant, data: pin.Data, q, v, u):
-    """a (nv,), da/dq (nv, nv), da/dv (nv, nv), da/du (nv, nu) at (q, v, u), force term exact."""
-    model, nv = plant.model, plant.nv
-    F = u[nv:]
-    pin.forwardKinematics(model, data, q)
-    fext = external_forces(plant, data, F)
-    pin.computeABADerivatives(model, data, q, v, u[:nv] - plant.damping * v, fext)
-    a = data.ddq.copy()
-    Minv = data.Minv.copy()
-    da_dq = data.ddq_dq.copy()
-    da_dv = data.ddq_dv - Minv * plant.damping[None, :]  # tau_eff = tau - b v
-    da_du = np.empty((nv, plant.nu))
-    da_du[:, :nv] = Minv
-    JF = np.zeros((2, nv))
-    pin.computeJointJacobians(model, data, q)
-    pin.updateFramePlacements(model, data)
-    for frame_id, sign in plant.force_points:
-        joint = model.frames[frame_id].parentJoint
-        # the missing world-frame term: d f_local/dq_k = R^T (F x w_k) for every joint k supporting it
-        R = data.oMi[joint].rotation
-        r = model.frames[frame_id].placement.translation
-        omega = pin.getJointJacobian(model, data, joint, pin.ReferenceFrame.WORLD)[3:]  # (3, nv)
-        dlin = R.T @ np.cross(sign * _world_force(F), omega.T).T  # (3, nv)
-        dwrench = np.vstack([dlin, np.cross(r, dlin.T).T])  # (6, nv)
-        J_local = pin.getJointJacobian(model, data, joint, pin.ReferenceFrame.LOCAL)
-        da_dq += Minv @ (J_local.T @ dwrench)
-        J = pin.getFrameJacobian(model, data, frame_id, WORLD_ALIGNED)
-        JF += sign * J[PLANAR_ROWS]
-    da_du[:, nv:] = Minv @ JF.T
-    return a, da_dq, da_dv, da_du
+def force_torque_derivative(J: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """d(sum_p J_p^T F_p)/dq (..., nv, nv) for world-constant forces F (..., P, 2) at points of world-aligned
+    Jacobians J (..., P, 6, nv).
 
-
-def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray):
-    """``x+ = f(x, u)`` and its exact Jacobians A (nx, nx), B (nx, nu) (eq. 1)."""
-    nv, dt = plant.nv, plant.dt
-    q, v = x[:nv], x[nv:]
-    a, a_q, a_v, a_u = acceleration_derivatives(plant, data, q, v, u)
-    v_next = v + dt * a
-    x_next = np.concatenate([q + dt * v_next, v_next])
-    I = np.eye(nv)
-    A = np.block([[I + dt * dt * a_q, dt * I + dt * dt * a_v], [dt * a_q, I + dt * a_v]])
-    B = np.vstack([dt * dt * a_u, dt * a_u])
-    return x_next, A, B
+    For revolute joints j <= k on the point's support chain (j an ancestor of k, as Pinocchio orders
+    them), dJ_k/dq_j = w_j x J_k and dJ_j/dq_k = w_j x J_k: the kinematic Hessian, with J_k the linear
+    and w_k the angular column k of the world-aligned frame Jacobian. So with C[j, k] = (F x w_j) . J_k,
+    d tau_k / dq_j = C[min(j,k), max(j,k)]. This is the term Pinocchio's ``ddq_dq`` cannot know of.
+    """
+    f = np.zeros(F.shape[:-1] + (3,))
+    f[..., 0], f[..., 2] = F[..., 0], F[..., 1]
+    lin, omega = J[..., :3, :], J[..., 3:, :]
+    fxw = np.cross(f[..., None, :], np.swapaxes(omega, -1, -2))  # (..., P, nv, 3)
+    C = np.einsum("...pjc,...pck->...jk", fxw, lin)
+    return np.swapaxes(np.triu(C), -1, -2) + np.triu(C, 1)
 
 
 def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray):
-    """Jacobians along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t])."""
-    T, nv, dt = U.shape[0], plant.nv, plant.dt
+    """Exact Jacobians of ``f`` along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t]) (eq. 1).
+
+    Per step, Pinocchio's kinematics and analytical ABA derivatives at the effective torque; then, for
+    all steps at once, the world-force term, the damping and the integrator's chain rule.
+    """
+    T, nv, dt, model = U.shape[0], plant.nv, plant.dt, plant.model
+    P = len(plant.force_points)
     a_q = np.empty((T, nv, nv))
     a_v = np.empty((T, nv, nv))
-    a_u = np.empty((T, nv, plant.nu))
+    Minv = np.empty((T, nv, nv))
+    J = np.empty((T, P, 6, nv))
     for t in range(T):
-        _, a_q[t], a_v[t], a_u[t] = acceleration_derivatives(plant, data, X[t, :nv], X[t, nv:], U[t])
+        q, v = X[t, :nv], X[t, nv:]
+        J[t] = force_jacobians(plant, data, q)
+        pin.computeABADerivatives(model, data, q, v, effective_torque(plant, q, v, U[t], J[t]))
+        a_q[t] = data.ddq_dq
+        a_v[t] = data.ddq_dv
+        Minv[t] = data.Minv
+    signs = plant.signs
+    a_q += Minv @ force_torque_derivative(J, signs[:, None] * U[:, None, nv:])
+    a_v -= Minv * plant.damping  # tau_eff = tau - b v
+    a_u = np.concatenate([Minv, Minv @ np.einsum("p,tpcj->tjc", signs, J[:, :, PLANAR_ROWS])], axis=2)
     I = np.eye(nv)
     A = np.empty((T, 2 * nv, 2 * nv))
     A[:, :nv, :nv] = I + dt * dt * a_q
@@ -173,6 +183,12 @@ def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.nd
     A[:, nv:, nv:] = I + dt * a_v
     B = np.concatenate([dt * dt * a_u, dt * a_u], axis=1)
     return A, B
+
+
+def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray):
+    """``x+ = f(x, u)`` and its exact Jacobians A (nx, nx), B (nx, nu) (eq. 1)."""
+    A, B = trajectory_derivatives(plant, data, x[None], u[None])
+    return step(plant, data, x, u), A[0], B[0]
 
 
 # --- kinematics: Pinocchio's own functions -------------------------------------------------------
