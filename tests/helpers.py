@@ -1,0 +1,48 @@
+"""Test helpers: central finite differences and an ``assert_numdiff`` that prints the residual."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+
+def numdiff(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Central-difference Jacobian (m, n) of ``fun`` (n,) -> (m,) at ``x``, step ``eps * max(1, |x_i|)``."""
+    x = np.asarray(x, dtype=float)
+    f0 = np.atleast_1d(fun(x))
+    jac = np.empty((f0.size, x.size))
+    for i in range(x.size):
+        h = eps * max(1.0, abs(x[i]))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        jac[:, i] = (np.atleast_1d(fun(xp)) - np.atleast_1d(fun(xm))) / (2.0 * h)
+    return jac
+
+
+def relative_error(analytic: np.ndarray, reference: np.ndarray) -> float:
+    """``|analytic - reference| / max(|reference|, tiny)`` in the Frobenius norm."""
+    return float(np.linalg.norm(analytic - reference) / max(np.linalg.norm(reference), 1e-300))
+
+
+def assert_numdiff(
+    analytic: np.ndarray,
+    fun: Callable[[np.ndarray], np.ndarray],
+    x: np.ndarray,
+    *,
+    rtol: float,
+    atol: float = 0.0,
+    eps: float = 1e-6,
+    label: str = "",
+) -> None:
+    """Assert ``|analytic - FD| <= rtol |FD| + atol`` (Frobenius), FD by central differences of ``fun`` at x."""
+    fd = numdiff(fun, x, eps=eps)
+    assert analytic.shape == fd.shape, f"{label}: shape {analytic.shape} != finite differences {fd.shape}"
+    residual = float(np.linalg.norm(analytic - fd))
+    bound = rtol * float(np.linalg.norm(fd)) + atol
+    assert residual <= bound, (
+        f"{label}: |analytic - FD| = {residual:.3e} > {bound:.3e} "
+        f"(|FD| = {np.linalg.norm(fd):.3e}, relative {relative_error(analytic, fd):.3e}, "
+        f"worst entry {np.unravel_index(np.argmax(np.abs(analytic - fd)), fd.shape)})"
+    )
