@@ -23,6 +23,7 @@ The foot is not in the dynamics (fixed base) but counts for the whole-body mass 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 from .errors import PinstsError
@@ -130,7 +131,7 @@ class Anthropometry:
 def check_subject(mass: float, height: float) -> None:
     """Raise ``SubjectError`` unless 20 <= mass <= 300 kg and 1.0 <= height <= 2.5 m."""
     for name, value, lo, hi, unit in (("mass", mass, 20.0, 300.0, "kg"), ("height", height, 1.0, 2.5, "m")):
-        if not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
             raise SubjectError(f"{name} must be a finite number, got {value!r}")
         if not lo <= value <= hi:
             raise SubjectError(f"{name} must be within [{lo:g}, {hi:g}] {unit}, got {value:g}")
