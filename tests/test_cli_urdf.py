@@ -1,0 +1,97 @@
+"""``pinsts urdf`` end to end (SPEC section 6): a URDF that Pinocchio loads, or on bad input a one-line
+error on stderr, a non-zero exit, no traceback and nothing written (not even a temporary file).
+
+Every case runs in its own process; the processes are started together to keep the suite fast."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pinocchio as pin
+import pytest
+
+GOOD = {
+    "human": ["--agent", "human", "--mass", "70", "--height", "1.7"],
+    "robot-json": ["--agent", "robot", "--mass", "80", "--height", "1.8", "--json"],
+}
+BAD_SUBJECTS = {
+    "mass -1": ("-1", "1.8"),
+    "mass 0": ("0", "1.8"),
+    "mass nan": ("nan", "1.8"),
+    "mass inf": ("inf", "1.8"),
+    "height 0": ("80", "0"),
+    "height 4": ("80", "4"),
+}
+BAD_PATHS = {  # output path relative to the case's folder (None: an absolute path given below)
+    "missing folder": "missing/x.urdf",
+    "folder is a regular file": "afile/x.urdf",  # root ignores chmod, a file as a folder blocks anyone
+    "output is a folder": "existing_folder",
+    "under /proc": None,
+}
+PROC_PATH = "/proc/pinsts-test-should-not-exist.urdf"
+
+
+def _prepare(folder: Path) -> None:
+    folder.mkdir()
+    (folder / "afile").write_text("a regular file\n")
+    (folder / "existing_folder").mkdir()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """{case: (folder, output, CompletedProcess-like (returncode, stdout, stderr))}, run in parallel."""
+    root = tmp_path_factory.mktemp("cli")
+    cases = {}
+    for name, args in GOOD.items():
+        cases[name] = (args, "out.urdf")
+    for name, (mass, height) in BAD_SUBJECTS.items():
+        cases[name] = (["--agent", "human", "--mass", mass, "--height", height], "out.urdf")
+    for name, rel in BAD_PATHS.items():
+        cases[name] = (["--agent", "human", "--mass", "80", "--height", "1.8"], rel)
+    procs = {}
+    for i, (name, (args, rel)) in enumerate(cases.items()):
+        folder = root / f"case{i}"
+        _prepare(folder)
+        output = PROC_PATH if rel is None else str(folder / rel)
+        cmd = [sys.executable, "-m", "pinsts.cli", "urdf", *args, "--output", output]
+        procs[name] = (folder, output, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    results = {}
+    for name, (folder, output, proc) in procs.items():
+        stdout, stderr = proc.communicate(timeout=120)
+        results[name] = (folder, output, proc.returncode, stdout, stderr)
+    return results
+
+
+@pytest.mark.parametrize("case", sorted(GOOD))
+def test_urdf_writes_a_model_pinocchio_loads(runs, case):
+    folder, output, code, stdout, stderr = runs[case]
+    assert code == 0, stderr
+    model = pin.buildModelFromUrdf(output)
+    assert model.nq == 5
+    tip = "end_effector" if case.startswith("robot") else "hand"
+    assert model.existFrame(tip)
+    assert sorted(p.name for p in folder.iterdir()) == ["afile", "existing_folder", "out.urdf"]  # no temp file
+    if case.endswith("json"):
+        summary = json.loads(stdout)
+        assert summary == {"agent": "robot", "mass": 80.0, "height": 1.8, "output": output}
+    else:
+        assert "wrote" in stdout
+
+
+@pytest.mark.parametrize("case", [*BAD_SUBJECTS, *BAD_PATHS])
+def test_bad_input_fails_with_one_line_and_writes_nothing(runs, case):
+    folder, output, code, stdout, stderr = runs[case]
+    assert code != 0
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["afile", "existing_folder"], "something was written"
+    assert list((folder / "existing_folder").iterdir()) == []
+    assert not Path(PROC_PATH).exists()
+    if case in BAD_SUBJECTS:
+        assert ("mass" if case.startswith("mass") else "height") in lines[0]
+    else:
+        assert "cannot write" in lines[0]
