@@ -40,7 +40,10 @@ into ``data.dtau_dx`` (nv, nx) and ``data.dtau_du`` (nv, nu) in place) and ``com
 (the abstract one is pure virtual). ``createData`` can be overridden with a subclass of
 ``crocoddyl.ActuationDataAbstract`` that carries our own ``pin.Data``: Crocoddyl's C++ calls the
 Python override, so each node gets its own kinematics buffer. The terminal node calls ``calc(data, x)``
-without ``u``, hence the ``u=None`` default. Python callbacks cost a Python round trip per node.
+without ``u``, hence the ``u=None`` default. ``calc`` keeps the force-point Jacobians in the data
+for the ``calcDiff`` that follows at the same x. The Python callbacks dominate Crocoddyl's time on
+this plant (``bench_crocoddyl_dynamics.py``: about 4x the same problem with the C++
+``ActuationModelFull``).
 
 How FDDP will be set up for the human problem (phase 2 of issue 7)
 ------------------------------------------------------------------
@@ -93,6 +96,8 @@ class ActuationDataForce(crocoddyl.ActuationDataAbstract):
     def __init__(self, model: ActuationModelForce):
         crocoddyl.ActuationDataAbstract.__init__(self, model)
         self.pinocchio = model.plant.create_data()
+        self.x = None  # the state of the last calc, and its force-point Jacobians (P, 6, nv)
+        self.J = None
 
 
 class ActuationModelForce(crocoddyl.ActuationModelAbstract):
@@ -117,14 +122,16 @@ class ActuationModelForce(crocoddyl.ActuationModelAbstract):
         if u is None:  # terminal node: no actuation
             return
         nv = self.nv
-        J = force_jacobians(self.plant, data.pinocchio, x[:nv])
-        data.tau[:] = effective_torque(self.plant, x[:nv], x[nv:], u, J)
+        data.x, data.J = x.copy(), force_jacobians(self.plant, data.pinocchio, x[:nv])
+        data.tau[:] = effective_torque(self.plant, x[:nv], x[nv:], u, data.J)
 
     def calcDiff(self, data: ActuationDataForce, x: np.ndarray, u: np.ndarray | None = None) -> None:
         if u is None:
             return
         nv = self.nv
-        J = force_jacobians(self.plant, data.pinocchio, x[:nv])  # (P, 6, nv), at this x
+        if data.x is None or not np.array_equal(data.x, x):  # calcDiff without calc at this x
+            data.x, data.J = x.copy(), force_jacobians(self.plant, data.pinocchio, x[:nv])
+        J = data.J
         data.dtau_dx[:, :nv] = force_torque_derivative(J, self.signs[:, None] * u[None, nv:])
         data.dtau_dx[:, nv:] = -np.diag(self.plant.damping)
         data.dtau_du[:, :nv] = np.eye(nv)
