@@ -27,12 +27,14 @@ frame rotates in the local frame as q moves, which adds ``M^-1 J_i^T d(f_local)/
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import pinocchio as pin
 
 WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 PLANAR_ROWS = [0, 2]  # x and z of a 3-vector or of a Jacobian's linear rows
+PLANAR = slice(0, 3, 2)  # the same rows as a slice: a view, no copy (for the per-step code)
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,20 +94,32 @@ def external_forces(plant: Plant, data: pin.Data, F: np.ndarray) -> pin.StdVec_F
     return fext
 
 
+def _frame_jacobians_into(plant: Plant, data: pin.Data, q: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Fill ``out`` (n_points, 6, nv) with the world-aligned Jacobians of the force points at ``q``."""
+    model = plant.model
+    pin.computeJointJacobians(model, data, q)
+    for i, (frame_id, _) in enumerate(plant.force_points):
+        out[i] = pin.getFrameJacobian(model, data, frame_id, WORLD_ALIGNED)
+    return out
+
+
 def force_jacobians(plant: Plant, data: pin.Data, q: np.ndarray) -> np.ndarray:
     """World-aligned 6D Jacobians of the force points (n_points, 6, nv), without their signs.
 
     Row blocks: linear (x, y, z) then angular. Runs Pinocchio's kinematics at ``q``.
     """
-    model = plant.model
-    pin.computeJointJacobians(model, data, q)
-    return np.array([pin.getFrameJacobian(model, data, f, WORLD_ALIGNED) for f, _ in plant.force_points])
+    J = np.empty((len(plant.force_points), 6, plant.nv))
+    return _frame_jacobians_into(plant, data, q, J)
 
 
 def effective_torque(plant: Plant, q, v, u, J: np.ndarray) -> np.ndarray:
     """tau - b v + sum_i sign_i J_i^T F (nv,) [N m]: torques, damping and the force's generalised torque."""
     nv = plant.nv
-    return u[:nv] - plant.damping * v + np.einsum("p,pcj,c->j", plant.signs, J[:, PLANAR_ROWS], u[nv:])
+    F = u[nv:]
+    tau = u[:nv] - plant.damping * v
+    for i, (_, sign) in enumerate(plant.force_points):
+        tau += (sign * F) @ J[i, PLANAR]  # J_i^T F, the (x, z) rows of the linear Jacobian
+    return tau
 
 
 def acceleration(plant: Plant, data: pin.Data, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -118,12 +132,18 @@ def acceleration(plant: Plant, data: pin.Data, q: np.ndarray, v: np.ndarray, u: 
     return pin.aba(plant.model, data, q, v, effective_torque(plant, q, v, u, J))
 
 
+def _step_into(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Semi-implicit Euler step written into ``out`` (nx,): v+ = v + dt a, then q+ = q + dt v+."""
+    nv, dt = plant.nv, plant.dt
+    q, v = x[:nv], x[nv:]
+    out[nv:] = v + dt * acceleration(plant, data, q, v, u)
+    out[:nv] = q + dt * out[nv:]
+    return out
+
+
 def step(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """One semi-implicit Euler step ``x+ = f(x, u)``; x (nx,), u (nu,) -> (nx,)."""
-    nv = plant.nv
-    q, v = x[:nv], x[nv:]
-    v_next = v + plant.dt * acceleration(plant, data, q, v, u)
-    return np.concatenate([q + plant.dt * v_next, v_next])
+    return _step_into(plant, data, x, u, np.empty(plant.nx))
 
 
 def rollout(plant: Plant, data: pin.Data, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -131,8 +151,15 @@ def rollout(plant: Plant, data: pin.Data, x0: np.ndarray, U: np.ndarray) -> np.n
     X = np.empty((U.shape[0] + 1, plant.nx))
     X[0] = x0
     for t, u in enumerate(U):
-        X[t + 1] = step(plant, data, X[t], u)
+        _step_into(plant, data, X[t], u, X[t + 1])
     return X
+
+
+@lru_cache(maxsize=None)
+def _upper_index(nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """Index grids (min(j, k), max(j, k)) (nv, nv): ``C[..., lo, hi]`` mirrors C's upper triangle."""
+    j, k = np.indices((nv, nv))
+    return np.minimum(j, k), np.maximum(j, k)
 
 
 def force_torque_derivative(J: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -144,51 +171,76 @@ def force_torque_derivative(J: np.ndarray, F: np.ndarray) -> np.ndarray:
     and w_k the angular column k of the world-aligned frame Jacobian. So with C[j, k] = (F x w_j) . J_k,
     d tau_k / dq_j = C[min(j,k), max(j,k)]. This is the term Pinocchio's ``ddq_dq`` cannot know of.
     """
-    f = np.zeros(F.shape[:-1] + (3,))
-    f[..., 0], f[..., 2] = F[..., 0], F[..., 1]
+    skew = np.zeros(F.shape[:-1] + (3, 3))  # [f]x, so that [f]x w = f x w, with f = (Fx, 0, Fz)
+    skew[..., 1, 0] = F[..., 1]
+    skew[..., 0, 1] = -F[..., 1]
+    skew[..., 2, 1] = F[..., 0]
+    skew[..., 1, 2] = -F[..., 0]
     lin, omega = J[..., :3, :], J[..., 3:, :]
-    fxw = np.cross(f[..., None, :], np.swapaxes(omega, -1, -2))  # (..., P, nv, 3)
-    C = np.einsum("...pjc,...pck->...jk", fxw, lin)
-    return np.swapaxes(np.triu(C), -1, -2) + np.triu(C, 1)
+    fxw = skew @ omega  # (..., P, 3, nv), column j: F x w_j
+    C = (np.swapaxes(fxw, -1, -2) @ lin).sum(axis=-3)  # C[j, k] = (F x w_j) . J_k, summed over the points
+    lo, hi = _upper_index(J.shape[-1])
+    return C[..., lo, hi]
 
 
 def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray):
     """Exact Jacobians of ``f`` along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t]) (eq. 1).
 
-    Per step, Pinocchio's kinematics and analytical ABA derivatives at the effective torque; then, for
-    all steps at once, the world-force term, the damping and the integrator's chain rule.
+    Per step, Pinocchio's kinematics (the force points' Jacobians), then its analytical ABA derivatives
+    at the effective torque; for all steps at once, the force's generalised torque, the world-force
+    term, the damping and the integrator's chain rule::
+
+        dv+/dx = dt [a_q, a_v] + [0, I]        dv+/du = dt [M^-1, M^-1 J^T]
+        dq+/dx = dt dv+/dx + [I, 0]            dq+/du = dt dv+/du
     """
     T, nv, dt, model = U.shape[0], plant.nv, plant.dt, plant.model
-    P = len(plant.force_points)
-    a_q = np.empty((T, nv, nv))
-    a_v = np.empty((T, nv, nv))
-    Minv = np.empty((T, nv, nv))
-    J = np.empty((T, P, 6, nv))
+    frames = [frame_id for frame_id, _ in plant.force_points]
+    Q, V, tau, F = X[:T, :nv], X[:T, nv:], U[:, :nv], U[:, nv:]
+    J = np.empty((T, len(frames), 6, nv))
     for t in range(T):
-        q, v = X[t, :nv], X[t, nv:]
-        J[t] = force_jacobians(plant, data, q)
-        pin.computeABADerivatives(model, data, q, v, effective_torque(plant, q, v, U[t], J[t]))
-        a_q[t] = data.ddq_dq
-        a_v[t] = data.ddq_dv
-        Minv[t] = data.Minv
+        pin.computeJointJacobians(model, data, Q[t])
+        for i, frame_id in enumerate(frames):
+            J[t, i] = pin.getFrameJacobian(model, data, frame_id, WORLD_ALIGNED)
     signs = plant.signs
-    a_q += Minv @ force_torque_derivative(J, signs[:, None] * U[:, None, nv:])
-    a_v -= Minv * plant.damping  # tau_eff = tau - b v
-    a_u = np.concatenate([Minv, Minv @ np.einsum("p,tpcj->tjc", signs, J[:, :, PLANAR_ROWS])], axis=2)
-    I = np.eye(nv)
+    JF = signs[0] * J[:, 0, PLANAR]  # (T, 2, nv): sum_p sign_p J_p, the (x, z) rows
+    for i in range(1, len(frames)):
+        JF += signs[i] * J[:, i, PLANAR]
+    tau_eff = tau - plant.damping * V + (F[:, None, :] @ JF)[:, 0]  # tau - b v + J^T F
+
     A = np.empty((T, 2 * nv, 2 * nv))
-    A[:, :nv, :nv] = I + dt * dt * a_q
-    A[:, :nv, nv:] = dt * I + dt * dt * a_v
-    A[:, nv:, :nv] = dt * a_q
-    A[:, nv:, nv:] = I + dt * a_v
-    B = np.concatenate([dt * dt * a_u, dt * a_u], axis=1)
+    B = np.empty((T, 2 * nv, nv + 2))
+    a_q, a_v = A[:, nv:, :nv], A[:, nv:, nv:]  # views: the blocks are filled in place, then scaled
+    Minv, a_F = B[:, nv:, :nv], B[:, nv:, nv:]
+    # Pinocchio's results, read through views of data's own storage (attribute access copies nothing
+    # but costs; these arrays alias data.ddq_dq, data.ddq_dv, data.Minv, refreshed by every call)
+    ddq_dq, ddq_dv, data_Minv = data.ddq_dq, data.ddq_dv, data.Minv
+    for t in range(T):
+        pin.computeABADerivatives(model, data, Q[t], V[t], tau_eff[t])
+        a_q[t] = ddq_dq
+        a_v[t] = ddq_dv
+        Minv[t] = data_Minv
+    a_q += Minv @ force_torque_derivative(J, signs[:, None] * F[:, None, :])  # world-force term
+    a_v -= Minv * plant.damping  # tau_eff = tau - b v
+    np.matmul(Minv, np.swapaxes(JF, 1, 2), out=a_F)  # da/dF = M^-1 J^T
+
+    I = np.eye(nv)
+    A[:, nv:] *= dt
+    a_v += I
+    A[:, :nv] = dt * A[:, nv:]
+    A[:, :nv, :nv] += I
+    B[:, nv:] *= dt
+    B[:, :nv] = dt * B[:, nv:]
     return A, B
 
 
 def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray):
     """``x+ = f(x, u)`` and its exact Jacobians A (nx, nx), B (nx, nu) (eq. 1)."""
     A, B = trajectory_derivatives(plant, data, x[None], u[None])
-    return step(plant, data, x, u), A[0], B[0]
+    nv, dt = plant.nv, plant.dt
+    x_next = np.empty(plant.nx)
+    x_next[nv:] = x[nv:] + dt * data.ddq  # the acceleration computeABADerivatives has just computed
+    x_next[:nv] = x[:nv] + dt * x_next[nv:]
+    return x_next, A[0], B[0]
 
 
 # --- kinematics: Pinocchio's own functions -------------------------------------------------------
