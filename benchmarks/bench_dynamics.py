@@ -1,7 +1,8 @@
 """Cost of the dynamics layer relative to Pinocchio's own ABA derivatives (issue 2, target ratio <= 2).
 
 For the human plant (5 joints) and the coupled human-robot plant (10 joints), measured side by side in
-one run (the cases interleaved, each repetition timing a block of calls, the median kept):
+one run (the cases interleaved, each repetition timing a block of calls of about a millisecond; the
+ratio is taken within each repetition and its median kept, which resists a loaded machine):
 
 - ``pin.computeABADerivatives``: one bare call on the same model, the reference;
 - ``trajectory_derivatives``: A_t, B_t of the step with the world force, per step of a T-step trajectory;
@@ -11,7 +12,7 @@ one run (the cases interleaved, each repetition timing a block of calls, the med
 
 Run single-threaded::
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_dynamics.py [--reps 15] [--T 100]
+    OMP_NUM_THREADS=1 python benchmarks/bench_dynamics.py [--reps 31] [--T 100]
 """
 
 from __future__ import annotations
@@ -35,31 +36,47 @@ def _block_time(fn, calls: int) -> float:
     return (time.perf_counter() - start) / calls
 
 
-def bench_plant(name: str, plant, T: int, reps: int, rng: np.random.Generator) -> dict[str, float]:
-    """Median seconds per step of each case, the cases interleaved within every repetition."""
+def bench_plant(plant, T: int, reps: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Seconds per step of each case in every repetition (reps,), the cases interleaved within each."""
     model, data, nv = plant.model, plant.create_data(), plant.nv
     X = np.concatenate([rng.uniform(-1.0, 1.0, (T + 1, nv)), rng.uniform(-2.0, 2.0, (T + 1, nv))], axis=1)
     U = np.concatenate([rng.uniform(-50.0, 50.0, (T, nv)), rng.uniform(-100.0, 100.0, (T, 2))], axis=1)
     q, v, tau = X[0, :nv], X[0, nv:], U[0, :nv]
-    cases = {
+    cases = {  # name: (call, steps per call, calls per block)
         "pin.computeABADerivatives": (lambda: pin.computeABADerivatives(model, data, q, v, tau), 1, 200),
-        "trajectory_derivatives": (lambda: trajectory_derivatives(plant, data, X, U), T, 2),
-        "step_derivatives": (lambda: step_derivatives(plant, data, X[0], U[0]), 1, 100),
+        "trajectory_derivatives": (lambda: trajectory_derivatives(plant, data, X, U), T, 1),
+        "step_derivatives": (lambda: step_derivatives(plant, data, X[0], U[0]), 1, 20),
         "pin.aba": (lambda: pin.aba(model, data, q, v, tau), 1, 400),
-        "rollout": (lambda: rollout(plant, data, X[0], U), T, 2),
+        "rollout": (lambda: rollout(plant, data, X[0], U), T, 1),
     }
     for fn, _, _ in cases.values():  # warm up
         fn()
-    samples = {key: [] for key in cases}
-    for _ in range(reps):
+    samples = {key: np.empty(reps) for key in cases}
+    for r in range(reps):
         for key, (fn, steps, calls) in cases.items():
-            samples[key].append(_block_time(fn, calls) / steps)
-    return {key: float(np.median(s)) for key, s in samples.items()}
+            samples[key][r] = _block_time(fn, calls) / steps
+    return samples
+
+
+def report(name: str, s: dict[str, np.ndarray]) -> None:
+    """Median times, and the median over repetitions of each ratio taken within a repetition."""
+    med = {key: 1e6 * float(np.median(v)) for key, v in s.items()}
+    print(f"\n{name:<36} median [us]   ratio (median of per-rep ratios)")
+    rows = [
+        ("pin.computeABADerivatives", "pin.computeABADerivatives", None),
+        ("trajectory_derivatives per step", "trajectory_derivatives", "pin.computeABADerivatives"),
+        ("step_derivatives, 1 call", "step_derivatives", "pin.computeABADerivatives"),
+        ("pin.aba", "pin.aba", None),
+        ("rollout per step", "rollout", "pin.aba"),
+    ]
+    for label, key, ref in rows:
+        ratio = "1.00x (reference)" if ref is None else f"{np.median(s[key] / s[ref]):.2f}x {ref}"
+        print(f"  {label:<34} {med[key]:8.2f}      {ratio}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reps", type=int, default=15, help="interleaved repetitions (median kept)")
+    parser.add_argument("--reps", type=int, default=31, help="interleaved repetitions (median kept)")
     parser.add_argument("--T", type=int, default=100, help="trajectory length [steps]")
     args = parser.parse_args()
     if os.environ.get("OMP_NUM_THREADS") != "1":
@@ -69,16 +86,7 @@ def main() -> None:
     plants = {"human (nv=5)": human_plant(h, 0.02), "coupled (nv=10)": coupled_plant(h, robot(), 0.02)}
     print(f"pin {pin.__version__}, numpy {np.__version__}, T={args.T}, {args.reps} interleaved reps, median")
     for name, plant in plants.items():
-        t = bench_plant(name, plant, args.T, args.reps, rng)
-        ref, ref_aba = t["pin.computeABADerivatives"], t["pin.aba"]
-        print(f"\n{name}")
-        print(f"  {'pin.computeABADerivatives':<34} {1e6 * ref:8.2f} us   1.00x  (reference)")
-        for key in ("trajectory_derivatives", "step_derivatives"):
-            label = f"{key} {'per step' if key.startswith('traj') else '1 call'}"
-            print(f"  {label:<34} {1e6 * t[key]:8.2f} us   {t[key] / ref:4.2f}x")
-        print(f"  {'pin.aba':<34} {1e6 * ref_aba:8.2f} us   1.00x  (reference)")
-        print(f"  {'rollout per step':<34} {1e6 * t['rollout']:8.2f} us   {t['rollout'] / ref_aba:4.2f}x pin.aba")
-
+        report(name, bench_plant(plant, args.T, args.reps, rng))
 
 if __name__ == "__main__":
     main()
