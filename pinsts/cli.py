@@ -11,6 +11,7 @@ import os
 import sys
 
 from .errors import PinstsError
+from .viz import add_replay_parser
 
 
 def _positive_float(text: str) -> float:
@@ -68,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", required=True, help="URDF file to write (written atomically)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_urdf)
+    add_replay_parser(sub)  # pinsts.viz defers meshcat's imports to the replay itself
     return parser
 
 

@@ -1,0 +1,248 @@
+"""The meshcat replay: the HTML page in a real browser, the live server on loopback, bad files.
+
+The solution here is synthetic (a kinematic sit-to-stand, the robot in a fixed pose), so these tests do
+not depend on the solver.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pinsts import viz
+from pinsts.errors import PinstsError
+from pinsts.solution import Solution, save
+
+T, DT = 50, 0.02
+
+
+@pytest.fixture(scope="module")
+def solution_file(tmp_path_factory):
+    """Human from sitting to standing over T steps of DT, robot in a fixed reaching pose, 150-400 N."""
+    from pinsts.models import robot
+
+    s = np.linspace(0.0, 1.0, T + 1)
+    s = 3 * s**2 - 2 * s**3
+    sit, stand = np.radians([0, -90, 90, 100, -20]), np.radians([0, 0, 0, 90, 0])
+    human_q = (1 - s)[:, None] * sit + s[:, None] * stand
+    robot_q = np.tile(np.radians([0.0, 0.0, 0.0, 140.0, -30.0]), (T + 1, 1))
+    bump = np.sin(np.pi * s[:-1])
+    force = np.stack([50.0 + 50.0 * bump, 150.0 + 250.0 * bump], axis=1)
+    sol = Solution(
+        time=DT * np.arange(T + 1),
+        human_q=human_q,
+        human_v=np.gradient(human_q, DT, axis=0),
+        human_tau=np.zeros((T, 5)),
+        force=force,
+        mass=80.0,
+        height=1.8,
+        weights=np.array([1.0, 10.0, 100.0]),
+        meta={"method": "synthetic", "dt": DT},
+        robot_q=robot_q,
+        robot_v=np.zeros((T + 1, 5)),
+        robot_tau=np.zeros((T, 5)),
+        robot_force=force,
+        robot_base=robot().base.homogeneous,
+    )
+    return Path(save(tmp_path_factory.mktemp("replay") / "solution.npz", sol))
+
+
+def _cli(*args, **kwargs):
+    return subprocess.run(
+        [sys.executable, "-m", "pinsts.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+        **kwargs,
+    )
+
+
+def _commands(html: str) -> list[dict]:
+    """The meshcat commands a static page replays (base64 msgpack in fetch("data:...") calls)."""
+    import umsgpack
+
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def _colour_masks(png: str) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of the human's blue and of the robot's orange, shaded (the red arrow is neither)."""
+    import matplotlib.image
+
+    rgb = matplotlib.image.imread(png)[..., :3].astype(float)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    blue = (b > 0.45) & (b - r > 0.25) & (b - g > 0.15)
+    ratio = g / np.maximum(r, 1e-6)
+    orange = (r > 0.6) & (r - b > 0.35) & (ratio > 0.3) & (ratio < 0.8)
+    return blue, orange
+
+
+@pytest.fixture(scope="module")
+def html_file(solution_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("html") / "replay.html"
+    run = _cli("replay", str(solution_file), "--html", str(out), "--json")
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["html"] == str(out)
+    return out
+
+
+def test_html_is_self_contained_and_animated(html_file):
+    assert sorted(os.listdir(html_file.parent)) == ["replay.html"]  # atomic: no temporary left
+    html = html_file.read_text(encoding="utf-8")
+    # offline: no script, link, image or fetch from the network (the only URLs left are XML namespaces)
+    assert not re.search(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", html, re.IGNORECASE)
+    urls = set(re.findall(r"https?://[^\s\"'<>)]+", html))
+    assert urls <= {"http://www.w3.org/1999/xhtml", "http://www.w3.org/2000/svg"}, urls
+    fetched = re.findall(r'fetch\("([a-z]+):', html)
+    assert fetched and set(fetched) == {"data"}
+    commands = _commands(html)
+    (anim,) = [c for c in commands if c["type"] == "set_animation"]
+    assert anim["options"]["play"] and anim["options"]["repetitions"] == float("inf")
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    shank = clips["/meshcat/pinsts/human/visuals/shank_0"]
+    assert shank["fps"] == pytest.approx(1 / DT)
+    tracks = {t["name"]: t["keys"] for t in shank["tracks"]}
+    assert len(tracks[".quaternion"]) == T + 1 + 2  # every knot, plus the two holds
+    assert any(p.startswith("/meshcat/pinsts/robot/visuals/") for p in clips)
+    scale = {t["name"]: t["keys"] for t in clips["/meshcat/pinsts/force/shaft"]["tracks"]}[".scale"]
+    lengths = np.array([k["value"][1] for k in scale])
+    peak = np.hypot(100.0, 400.0)  # N, the fixture's largest force
+    assert lengths.max() == pytest.approx(peak * viz.FORCE_SCALE - viz.HEAD_LENGTH, rel=0.02)  # 1 m / 500 N
+
+
+@pytest.fixture(scope="module")
+def browser():
+    exe = viz.find_chromium()
+    if exe is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is missing in CI (the Makefile's test target installs it)")
+        pytest.skip("chromium not installed (apt-get install chromium)")
+    return exe
+
+
+def test_html_renders_both_agents_and_plays(browser, html_file, tmp_path):
+    start, later = tmp_path / "start.png", tmp_path / "later.png"
+    viz.screenshot(html_file, start, 640, 360, wait_ms=1)  # first pose, sitting
+    viz.screenshot(html_file, later, 640, 360, wait_ms=1700)  # end hold, standing
+    blue, orange = _colour_masks(start)
+    # each agent covers thousands of pixels at this size; a blank or failed WebGL page has none
+    assert blue.sum() > 800, f"human's blue: {blue.sum()} pixels"
+    assert orange.sum() > 800, f"robot's orange: {orange.sum()} pixels"
+    blue_later, _ = _colour_masks(later)
+    top_start, top_later = np.nonzero(blue.any(axis=1))[0][0], np.nonzero(blue_later.any(axis=1))[0][0]
+    assert top_later < top_start - 20, f"the human did not rise: top row {top_start} -> {top_later}"
+
+
+def _listening_sockets(pids: set[int]) -> list[tuple[str, int]]:
+    """(local address, port) of the LISTEN TCP sockets (IPv4 and IPv6) that the processes hold."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in os.listdir(f"/proc/{pid}/fd"):
+                link = os.readlink(f"/proc/{pid}/fd/{fd}")
+                if link.startswith("socket:["):
+                    inodes.add(link[8:-1])
+        except OSError:
+            pass
+    found = []
+    for table, v6 in (("/proc/net/tcp", False), ("/proc/net/tcp6", True)):
+        if not os.path.exists(table):
+            continue
+        with open(table) as f:
+            next(f)
+            for line in f:
+                fields = line.split()
+                local, state, inode = fields[1], fields[3], fields[9]
+                if state != "0A" or inode not in inodes:  # 0A: TCP_LISTEN
+                    continue
+                hex_addr, hex_port = local.split(":")
+                raw = bytes.fromhex(hex_addr)
+                if v6:
+                    words = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
+                    import ipaddress
+
+                    addr = str(ipaddress.IPv6Address(words))
+                else:
+                    addr = ".".join(str(b) for b in raw[::-1])
+                found.append((addr, int(hex_port, 16)))
+    return found
+
+
+def _descendants(pid: int) -> set[int]:
+    pids, children = {pid}, {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                continue
+            children.setdefault(ppid, []).append(int(entry))
+    todo = [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            pids.add(child)
+            todo.append(child)
+    return pids
+
+
+def test_live_viewer_listens_on_loopback_only(solution_file):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pinsts.cli", "replay", str(solution_file), "--port", "0", "--duration", "60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()  # printed once the server listens
+        match = re.search(r"http://127\.0\.0\.1:(\d+)/static/", line)
+        assert match, f"no URL in {line!r} (stderr: {proc.stderr.read() if proc.poll() is not None else ''})"
+        port = int(match.group(1))
+        sockets = _listening_sockets(_descendants(proc.pid))
+        assert len(sockets) >= 2, sockets  # the web server and meshcat's ZeroMQ socket
+        assert ("127.0.0.1", port) in sockets
+        assert all(addr == "127.0.0.1" for addr, _ in sockets), sockets
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/static/", timeout=10) as page:
+            assert b"MeshCat" in page.read()
+        proc.send_signal(signal.SIGINT)  # Ctrl-C is the way out
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize("kind", ["garbage", "foreign", "truncated"])
+def test_bad_solution_file_is_one_line_error(kind, solution_file, tmp_path):
+    bad = tmp_path / "bad.npz"
+    if kind == "garbage":
+        bad.write_bytes(b"not a zip file at all\n")
+    elif kind == "foreign":
+        np.savez(bad, weights=np.ones(3), q=np.zeros((10, 5)))
+    else:
+        bad.write_bytes(solution_file.read_bytes()[:300])
+    out = tmp_path / "replay.html"
+    run = _cli("replay", str(bad), "--html", str(out))
+    assert run.returncode != 0
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pinsts replay: error:"), run.stderr
+    assert "Traceback" not in run.stderr and not out.exists()
+    assert os.listdir(tmp_path) == ["bad.npz"]
+
+
+def test_missing_folder_and_busy_port(solution_file, tmp_path):
+    with pytest.raises(PinstsError, match="does not exist"):
+        viz.write_html(solution_file, tmp_path / "nowhere" / "replay.html")
+    with viz.LoopbackServer(0) as server, pytest.raises(PinstsError, match="cannot serve meshcat"):
+        viz.LoopbackServer(server.port)
