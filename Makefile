@@ -16,6 +16,7 @@ demo: $(STAMP)
 	$(BIN)/python -m pinsts.reference_models out
 
 test: $(STAMP)
+	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)
 	$(BIN)/python -m pytest -q
 
 test-all: $(STAMP)
