@@ -88,5 +88,6 @@ def main() -> None:
     for name, plant in plants.items():
         report(name, bench_plant(plant, args.T, args.reps, rng))
 
+
 if __name__ == "__main__":
     main()

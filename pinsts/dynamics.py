@@ -27,7 +27,7 @@ frame rotates in the local frame as q moves, which adds ``M^-1 J_i^T d(f_local)/
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pinocchio as pin
@@ -155,7 +155,7 @@ def rollout(plant: Plant, data: pin.Data, x0: np.ndarray, U: np.ndarray) -> np.n
     return X
 
 
-@lru_cache(maxsize=None)
+@cache
 def _upper_index(nv: int) -> tuple[np.ndarray, np.ndarray]:
     """Index grids (min(j, k), max(j, k)) (nv, nv): ``C[..., lo, hi]`` mirrors C's upper triangle."""
     j, k = np.indices((nv, nv))

@@ -38,7 +38,9 @@ def test_segments_follow_table_i(mass, height):
         if com_ratio is not None:
             assert seg.com == pytest.approx(com_ratio * l_ratio * height, rel=1e-12), seg.name
     foot = anthro.segment("foot")
-    assert foot.com == pytest.approx((0.5 - ANKLE_FROM_HEEL) * FOOT_LENGTH * height)  # mid-foot, from the ankle
+    assert foot.com == pytest.approx(
+        (0.5 - ANKLE_FROM_HEEL) * FOOT_LENGTH * height
+    )  # mid-foot, from the ankle
     assert anthro.foot_length == pytest.approx(FOOT_LENGTH * height)
     assert anthro.heel_x == pytest.approx(-ANKLE_FROM_HEEL * FOOT_LENGTH * height)
     assert anthro.toe_x - anthro.heel_x == pytest.approx(anthro.foot_length)

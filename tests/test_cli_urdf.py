@@ -57,7 +57,11 @@ def runs(tmp_path_factory):
         _prepare(folder)
         output = PROC_PATH if rel is None else str(folder / rel)
         cmd = [sys.executable, "-m", "pinsts.cli", "urdf", *args, "--output", output]
-        procs[name] = (folder, output, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        procs[name] = (
+            folder,
+            output,
+            subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+        )
     results = {}
     for name, (folder, output, proc) in procs.items():
         stdout, stderr = proc.communicate(timeout=120)
@@ -73,7 +77,11 @@ def test_urdf_writes_a_model_pinocchio_loads(runs, case):
     assert model.nq == 5
     tip = "end_effector" if case.startswith("robot") else "hand"
     assert model.existFrame(tip)
-    assert sorted(p.name for p in folder.iterdir()) == ["afile", "existing_folder", "out.urdf"]  # no temp file
+    assert sorted(p.name for p in folder.iterdir()) == [
+        "afile",
+        "existing_folder",
+        "out.urdf",
+    ]  # no temp file
     if case.endswith("json"):
         summary = json.loads(stdout)
         assert summary == {"agent": "robot", "mass": 80.0, "height": 1.8, "output": output}
@@ -83,7 +91,7 @@ def test_urdf_writes_a_model_pinocchio_loads(runs, case):
 
 @pytest.mark.parametrize("case", [*BAD_SUBJECTS, *BAD_PATHS])
 def test_bad_input_fails_with_one_line_and_writes_nothing(runs, case):
-    folder, output, code, stdout, stderr = runs[case]
+    folder, _, code, _, stderr = runs[case]
     assert code != 0
     assert "Traceback" not in stderr
     lines = stderr.strip().splitlines()

@@ -120,7 +120,7 @@ def test_step_derivatives_agree_with_finite_differences(plant, rng):
         # the acceleration's own Jacobians, without the identity blocks of the integrator around them
         a_x = (A[nv:] - np.hstack([np.zeros((nv, nv)), np.eye(nv)])) / plant.dt
         a_u = B[nv:] / plant.dt
-        acc = lambda y, w: acceleration(plant, fd_data, y[:nv], y[nv:], w)  # noqa: E731
+        acc = lambda y, w: acceleration(plant, fd_data, y[:nv], y[nv:], w)
         assert_numdiff(a_x, lambda y: acc(y, u), x, rtol=1e-6, label=f"da/dx, sample {i}")
         assert_numdiff(a_u, lambda w: acc(x, w), u, rtol=1e-6, label=f"da/du, sample {i}")
 
@@ -242,7 +242,9 @@ def test_hand_position_and_jacobian(human_agent, human_plant, rng):
     hand = human_agent.tip
     for _ in range(5):
         q = rng.uniform(-1.5, 1.5, human_plant.nv)
-        np.testing.assert_allclose(frame_position(human_plant, data, q, hand), chain_points(human_agent, q)[1])
+        np.testing.assert_allclose(
+            frame_position(human_plant, data, q, hand), chain_points(human_agent, q)[1]
+        )
         J = frame_jacobian(human_plant, data, q, hand)
         assert_numdiff(J, lambda y: frame_position(human_plant, data, y, hand), q, rtol=1e-8, label="hand J")
 

@@ -35,7 +35,7 @@ def test_yourdfpy_loads_and_validates_the_written_file(written):
 
 
 def test_pinocchio_loads_five_revolute_joints_about_y(written):
-    agent, anthro, path = written
+    _, anthro, path = written
     model = pin.buildModelFromUrdf(str(path))
     assert (model.nq, model.nv, model.njoints) == (5, 5, 6)
     assert [model.names[j] for j in range(1, 6)] == list(JOINTS)
@@ -58,7 +58,9 @@ def test_tip_frame_is_at_the_distal_end_of_the_forearm(written):
     upright = sum(s.length for s in anthro.segments)  # ankle height + every moving segment
     np.testing.assert_allclose(data.oMf[model.getFrameId(TIP[agent])].translation, [0.0, 0.0, upright])
     for j, seg in zip(range(2, 6), MOVING_SEGMENTS):  # each joint at its proximal segment's length
-        np.testing.assert_allclose(model.jointPlacements[j].translation, [0.0, 0.0, anthro.segment(seg).length])
+        np.testing.assert_allclose(
+            model.jointPlacements[j].translation, [0.0, 0.0, anthro.segment(seg).length]
+        )
     np.testing.assert_allclose(model.jointPlacements[1].translation, [0.0, 0.0, anthro.ankle_height])
 
 
