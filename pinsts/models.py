@@ -21,7 +21,7 @@ from .urdf import TIP_FRAME, urdf_string
 
 ROBOT_MASS = REFERENCE_MASS  # kg
 ROBOT_HEIGHT = REFERENCE_HEIGHT  # m
-DEFAULT_BASE_DISTANCE = 0.55  # m, robot ankle in front of the human's ankle
+DEFAULT_BASE_DISTANCE = 0.5  # m, robot ankle in front of the human's ankle
 HUMAN_DAMPING = 3.0  # N m s / rad, passive joint viscosity (see tasks.human)
 ROBOT_DAMPING = 3.0  # N m s / rad
 

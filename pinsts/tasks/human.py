@@ -1,0 +1,174 @@
+"""Human assistance prediction (paper Section III-B-1, eq. 7).
+
+Decision: the human's joint torques ``tau`` (5) and the assistive force ``F`` (2, world frame, on the
+hand), each a sum of ``n_basis`` control primitives (5 RBFs by default). The cost ``c_H``::
+
+    c_H = sum_t dt ( sum_j r0 R_j tau_j^2 + wF ||F||^2 )                 effort; R = disability
+        + W_up  ||(phi_shank, phi_thigh, phi_trunk)(T)||^2                standing: segments vertical
+        + W_still ||v(T)||^2                                              ... and still
+        + W_com hinge^2(CoM_x(T) outside the foot support)
+        + W_lim sum_t dt hinge^2(q_t outside the joint ranges)
+        + W_reach sum_t dt hinge^2(|p_hand - p_shoulder_robot| outside [rho0, rho1] L_arm_robot)
+        + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2
+
+The last term is ours: the robot holds the hands, so they must stay within its reach (a disc around
+the upright robot's shoulder, between 0.4 and 0.9 of its arm length). Without it the predicted arms swing
+freely (over the head and back) to help the trunk, a motion no assisting robot could follow; the
+arm-speed term keeps the held arms from flailing inside that disc.
+
+``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep R = 1. A high R_j makes that joint's torque
+expensive, and the optimum shifts the effort to the robot's force.
+
+Sitting posture (t = 0, at rest): shank vertical, thigh horizontal, trunk upright, upper arms 10 deg
+below horizontal and forearms 10 deg above, reaching forward to where the robot holds the hands:
+q0 = (0, -90, 90, 100, -20) deg. The chair is not in the dynamics: t = 0 is the instant of seat-off.
+
+Control law: ``tau_t = g(q_t) + (Psi w)_t`` by default, i.e. the primitives shape the torque on top of
+the posture-holding gravity torque (``feedforward='gravity'``). The open-loop sit-to-stand rollout is
+unstable (SPEC section 3); holding the current posture against gravity removes the exponential
+divergence from the shooting problem while the cost still penalises the whole applied torque.
+``feedforward='none'`` gives the paper's plain ``u = Psi w``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PinstsError
+from ..ilqr import OCP, ILQRResult, Settings, solve
+from ..anthropometry import anthropometry
+from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, ROBOT_HEIGHT, ROBOT_MASS, Agent, human, human_plant
+from ..primitives import basis
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, StateTarget
+
+SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
+
+
+@dataclass(frozen=True)
+class Situation:
+    """Who stands up: mass [kg], height [m], disability weights R = (ankle, knee, hip) in (0, inf)."""
+
+    mass: float
+    height: float
+    weights: tuple[float, float, float]
+
+    def __post_init__(self):
+        from ..anthropometry import check_subject
+
+        check_subject(self.mass, self.height)
+        R = tuple(float(r) for r in self.weights)
+        if len(R) != 3 or not all(np.isfinite(r) and r > 0 for r in R):
+            raise PinstsError(f"weights must be three positive finite numbers (ankle, knee, hip), got {self.weights}")
+        object.__setattr__(self, "weights", R)
+
+
+@dataclass(frozen=True)
+class HumanTask:
+    """Settings of the human assistance prediction problem (defaults documented in the module)."""
+
+    T: int = 100
+    dt: float = 0.02
+    n_basis: int = 5
+    basis: str = "rbf"
+    damping: float = HUMAN_DAMPING
+    feedforward: str = "gravity"
+    r0: float = 1e-4  # torque weight [1/(N m)^2 s] times R_j
+    w_force: float = 2e-4  # force weight [1/N^2 s]
+    w_up: float = 1e3  # final segment angles [1/rad^2]
+    w_still: float = 1e3  # final joint speeds [1/(rad/s)^2]
+    w_com: float = 1e4  # final CoM outside the support [1/m^2]
+    w_limits: float = 1e4  # joint ranges [1/(rad^2 s)]
+    w_reach: float = 1e4  # hand outside the robot's reach [1/(m^2 s)]
+    reach: float = 0.9  # farthest hand from the robot's shoulder, fraction of its arm length
+    reach_min: float = 0.4  # nearest
+    w_arm_speed: float = 1.0  # shoulder and elbow speeds [1/((rad/s)^2 s)]
+    base_distance: float = DEFAULT_BASE_DISTANCE  # robot ankle in front of the human's [m]
+    sitting_deg: tuple[float, ...] = SITTING_DEG
+
+
+def robot_reach(base_distance: float) -> tuple[np.ndarray, float]:
+    """World (x, z) of the upright robot's shoulder [m] and its arm length [m]."""
+    a = anthropometry(ROBOT_MASS, ROBOT_HEIGHT, "robot")
+    height = sum(a.segment(n).length for n in ("foot", "shank", "thigh", "trunk"))
+    arm = a.segment("upper_arm").length + a.segment("forearm").length
+    return np.array([base_distance, height]), arm
+
+
+def sitting_state(task: HumanTask = HumanTask()) -> np.ndarray:
+    """x0 (10,): the sitting posture at rest."""
+    return np.concatenate([np.radians(task.sitting_deg), np.zeros(5)])
+
+
+def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Agent | None = None) -> OCP:
+    """The OCP of eq. (7) for one situation."""
+    h = agent or human(situation.mass, situation.height)
+    plant = human_plant(h, task.dt, task.damping)
+    nv, nx = plant.nv, plant.nx
+    R = np.array([*situation.weights, 1.0, 1.0])
+    effort = np.concatenate([task.r0 * R, [task.w_force, task.w_force]])
+    # absolute angles of shank, thigh, trunk = cumulative sums of the joint angles
+    S_up = np.zeros((3, nx))
+    S_up[:, :3] = np.tril(np.ones((3, 3)))
+    S_still = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
+    S_q = np.hstack([np.eye(nv), np.zeros((nv, nv))])
+    model = h.model
+    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    heel, toe = h.support
+    shoulder, arm = robot_reach(task.base_distance)
+    terms = (
+        ControlRegularisation("effort", effort, task.dt),
+        StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
+        StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
+        ComOverSupport("com", model, slice(0, nv), nx, heel, toe, task.w_com, knots=-1),
+        BoxPenalty("limits", S_q, lower, upper, task.w_limits, task.dt),
+        FrameInAnnulus("reach", plant, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt),
+        StateTarget("arms", S_still[3:], np.zeros(2), np.full(2, task.w_arm_speed * task.dt), knots=slice(1, None)),
+    )
+    if task.feedforward not in ("gravity", "none"):
+        raise PinstsError(f"feedforward must be 'gravity' or 'none', got {task.feedforward!r}")
+    mask = np.ones(nv) if task.feedforward == "gravity" else None
+    return OCP(
+        plant=plant,
+        x0=sitting_state(task),
+        Phi=basis(task.basis, task.T, task.n_basis),
+        channels=tuple(range(plant.nu)),
+        terms=terms,
+        gravity_mask=mask,
+    )
+
+
+def cold_start(ocp: OCP) -> np.ndarray:
+    """The situation-independent cold start, the same for every method: hold the sitting posture.
+
+    With the gravity feed-forward these are zero weights; without it, the weights whose torques best
+    match the gravity torques at the sitting posture (zero force).
+    """
+    import pinocchio as pin
+
+    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
+    if ocp.gravity_mask is not None:
+        return np.zeros(nb * nc)
+    nv = ocp.plant.nv
+    g = pin.computeGeneralizedGravity(ocp.plant.model, ocp.plant.create_data(), ocp.x0[:nv])
+    target = np.zeros((ocp.T, nc))
+    for c, ch in enumerate(ocp.channels):
+        if ch < nv:
+            target[:, c] = g[ch]
+    W, *_ = np.linalg.lstsq(ocp.Phi, target, rcond=None)
+    return W.reshape(-1)
+
+
+def solve_human(
+    situation: Situation,
+    task: HumanTask = HumanTask(),
+    w0: np.ndarray | None = None,
+    extra_terms=(),
+    settings: Settings = Settings(),
+    callback=None,
+) -> tuple[OCP, ILQRResult]:
+    """Build and solve eq. (7); ``w0=None`` means the cold start."""
+    ocp = human_problem(situation, task)
+    result = solve(ocp, cold_start(ocp) if w0 is None else w0, extra_terms, settings, callback)
+    return ocp, result

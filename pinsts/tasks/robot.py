@@ -1,0 +1,175 @@
+"""The robot controller (paper Section III-B-2, eq. 8).
+
+Both agents in one plant (``models.coupled_plant``): state ``x = [q_H, q_R, v_H, v_R]`` (20), controls
+``u = [tau_H, tau_R, F']`` (12). The human keeps the control law the prediction found for it,
+``tau_H = g_H(q_H) + (Psi_H w_H*)``, and feels ``F'`` at its hand; the robot feels ``-F'`` at its
+end-effector and applies ``tau_R = g_R(q_R) + J_ee(q_R)^T F' + (Psi_R w)``: its controller compensates
+its gravity and the interaction force, and the primitives (8 RBFs per channel) move it. Decision: the robot's torques and ``F'``. The cost ``c_R``::
+
+    c_R = sum_t dt ( w_track ||p_ee - p_hand*||^2        end-effector on the planned hand path
+                   + w_together ||p_ee - p_hand||^2     ... and on the simulated human's hand
+                   + w_force ||F' - F*||^2              the planned assistance
+                   + r_R ||tau_R||^2                    robot effort
+                   + w_limits hinge^2(q_R) )            robot joint ranges
+        + w_up ||human segment angles(T)||^2 + w_still ||v(T)||^2 (both agents)
+        + w_com (hinge^2 human CoM(T) + hinge^2 robot CoM(T))
+
+The robot starts at rest, legs and trunk upright, its arm placed by inverse kinematics so that its
+end-effector is on the human's hand (``initial_robot_posture``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import PinstsError
+from ..ilqr import OCP, ILQRResult, Settings, solve
+from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, coupled_plant, robot
+from ..primitives import basis
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameTracking, StateTarget
+from .human import HumanTask
+
+ARM = (3, 4)  # shoulder, elbow
+
+
+@dataclass(frozen=True)
+class RobotTask:
+    """Settings of the robot controller problem."""
+
+    n_basis: int = 8
+    basis: str = "rbf"
+    base_distance: float = DEFAULT_BASE_DISTANCE
+    damping: float = ROBOT_DAMPING
+    r_robot: float = 1e-4  # robot torque weight [1/(N m)^2 s]
+    w_force: float = 1e-2  # F' around F* [1/N^2 s]
+    w_track: float = 1e4  # end-effector on the planned hand path [1/m^2 s]
+    w_together: float = 1e6  # end-effector on the simulated hand [1/m^2 s]
+    w_up: float = 1e3
+    w_still: float = 1e3
+    w_com: float = 1e4
+    w_limits: float = 1e4
+
+
+def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
+    """Robot joint angles (5,) [rad] with legs and trunk upright and the end-effector at the world
+    point ``target_xz`` (2,) [m], by damped least-squares inverse kinematics on shoulder and elbow."""
+    model, data = r.model, r.model.createData()
+    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))
+    q = np.radians(np.array(guess_deg, dtype=float))
+    for _ in range(200):
+        pin.framesForwardKinematics(model, data, q)
+        err = data.oMf[r.tip].translation - target_local
+        if np.linalg.norm(err) < 1e-10:
+            break
+        J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3][:, ARM]
+        dq = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(2), J.T @ err)
+        q[list(ARM)] += dq
+    q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
+    pin.framesForwardKinematics(model, data, q)
+    miss = np.linalg.norm(data.oMf[r.tip].translation - target_local)
+    outside = np.any(q < model.lowerPositionLimit) or np.any(q > model.upperPositionLimit)
+    if miss > 1e-6 or outside:
+        raise PinstsError(
+            f"the robot cannot reach the human's hand from base distance {r.base.translation[0]:.2f} m "
+            f"within its joint ranges (misses by {miss * 100:.1f} cm)"
+        )
+    return q
+
+
+def robot_problem(
+    h: Agent,
+    human_ocp: OCP,
+    human_result: ILQRResult,
+    task: RobotTask = RobotTask(),
+    r: Agent | None = None,
+) -> OCP:
+    """The OCP of eq. (8), given the human agent and its predicted solution (eq. 7)."""
+    r = r or robot(task.base_distance)
+    hp = human_ocp.plant
+    dt, T = hp.dt, human_ocp.T
+    plant = coupled_plant(h, r, dt, human_damping=float(hp.damping[0]), robot_damping=task.damping)
+    nh, nr = h.model.nv, r.model.nv
+    nv, nx, nu = plant.nv, plant.nx, plant.nu
+    hand, ee = plant.force_points[0][0], plant.force_points[1][0]
+
+    # the human's planned hand path and force
+    X_H, U_H = human_result.X, human_result.U
+    hdata = hp.create_data()
+    hand_path = np.array([_frame_xz(hp.model, hdata, x[:nh], h.tip) for x in X_H])
+    F_star = U_H[:, nh:]
+
+    q_R0 = initial_robot_posture(r, hand_path[0])
+    x0 = np.concatenate([X_H[0, :nh], q_R0, np.zeros(nv)])
+    # fixed part of the controls: the human's primitive torques (its g(q) is in the control law)
+    u0 = np.zeros((T, nu))
+    u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
+    channels = tuple(range(nh, nh + nr)) + (nv, nv + 1)
+
+    effort = np.zeros(nu)
+    effort[nh : nh + nr] = task.r_robot
+    effort[nv:] = task.w_force
+    F_ref = np.zeros((T, nu))
+    F_ref[:, nv:] = F_star
+    S_up = np.zeros((3, nx))
+    S_up[:, :3] = np.tril(np.ones((3, 3)))
+    S_still = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
+    S_qR = np.zeros((nr, nx))
+    S_qR[:, nh : nh + nr] = np.eye(nr)
+    lower = r.model.lowerPositionLimit.copy()
+    upper = r.model.upperPositionLimit.copy()
+    heel_h, toe_h = h.support
+    heel_r, toe_r = r.anthro.heel_x, r.anthro.toe_x  # in the robot's own frame
+    terms = (
+        FrameTracking("track", plant, ee, task.w_track, dt, target=hand_path),
+        FrameTracking("together", plant, ee, task.w_together, dt, other_frame=hand),
+        ControlRegularisation("effort", effort, dt, reference=F_ref),
+        BoxPenalty("limits", S_qR, lower, upper, task.w_limits, dt),
+        StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
+        StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
+        ComOverSupport("human_com", h.model, slice(0, nh), nx, heel_h, toe_h, task.w_com, knots=-1),
+        ComOverSupport("robot_com", r.model, slice(nh, nh + nr), nx, heel_r, toe_r, task.w_com, knots=-1),
+    )
+    return OCP(
+        plant=plant,
+        x0=x0,
+        Phi=basis(task.basis, T, task.n_basis),
+        channels=channels,
+        terms=terms,
+        u0=u0,
+        gravity_mask=np.ones(nv),
+        compensate=1,
+    )
+
+
+def _frame_xz(model, data, q, frame_id) -> np.ndarray:
+    pin.framesForwardKinematics(model, data, q)
+    return data.oMf[frame_id].translation[[0, 2]].copy()
+
+
+def cold_start(ocp: OCP) -> np.ndarray:
+    """The robot's cold start, the same for every method: the robot only compensates its gravity
+    (zero torque weights) and gives the planned force, ``F'`` = ``F*`` projected on its basis."""
+    force = next(t for t in ocp.terms if t.name == "effort").reference[:, -2:]
+    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
+    W = np.zeros((nb, nc))
+    W[:, -2:] = np.linalg.lstsq(ocp.Phi, force, rcond=None)[0]
+    return W.reshape(-1)
+
+
+def solve_robot(
+    h: Agent,
+    human_ocp: OCP,
+    human_result: ILQRResult,
+    task: RobotTask = RobotTask(),
+    w0: np.ndarray | None = None,
+    extra_terms=(),
+    settings: Settings = Settings(),
+    callback=None,
+) -> tuple[OCP, ILQRResult]:
+    """Build and solve eq. (8); ``w0=None`` means the cold start."""
+    ocp = robot_problem(h, human_ocp, human_result, task)
+    result = solve(ocp, cold_start(ocp) if w0 is None else w0, extra_terms, settings, callback)
+    return ocp, result
