@@ -99,10 +99,10 @@ def _bridge_class():
     import tornado.ioloop
     import tornado.netutil
     import zmq
-    from meshcat.servers.tree import SceneTree
 
     with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop.ioloop
         warnings.simplefilter("ignore", DeprecationWarning)
+        from meshcat.servers.tree import SceneTree
         from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
     class LoopbackBridge(ZMQWebSocketBridge):
@@ -550,17 +550,27 @@ def serve(
     announce=print,
 ) -> dict:
     """Open the live viewer on 127.0.0.1, announce its URL, and keep serving the looping animation
-    until Ctrl-C or ``duration`` seconds. Returns a summary."""
-    with Replay(solution, port=port) as replay:
-        replay.animate(loop)
-        announce(f"meshcat viewer: {replay.url}  (Ctrl-C to quit)")
-        start = _time.perf_counter()
-        try:
-            while duration is None or _time.perf_counter() - start < duration:
-                _time.sleep(0.1 if duration is None else min(0.1, max(0.0, duration)))
-        except KeyboardInterrupt:
-            pass
-        return {"url": replay.url, "frames": replay.n_frames, "duration_s": float(replay.time[-1])}
+    until Ctrl-C (SIGINT), SIGTERM or ``duration`` seconds. Returns a summary."""
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, stop) if main_thread else None
+    try:
+        with Replay(solution, port=port) as replay:
+            replay.animate(loop)
+            announce(f"meshcat viewer: {replay.url}  (Ctrl-C to quit)")
+            start = _time.perf_counter()
+            try:
+                while duration is None or _time.perf_counter() - start < duration:
+                    _time.sleep(0.1)
+            except KeyboardInterrupt:
+                pass
+            return {"url": replay.url, "frames": replay.n_frames, "duration_s": float(replay.time[-1])}
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def cmd_replay(args) -> dict:

@@ -197,9 +197,16 @@ def _descendants(pid: int) -> set[int]:
     return pids
 
 
+def _ignores_sigint(pid: int) -> bool:
+    with open(f"/proc/{pid}/status") as f:
+        mask = next(int(line.split()[1], 16) for line in f if line.startswith("SigIgn:"))
+    return bool(mask >> (signal.SIGINT - 1) & 1)
+
+
 def test_live_viewer_listens_on_loopback_only(solution_file):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pinsts.cli", "replay", str(solution_file), "--port", "0", "--duration", "60"],
+        [sys.executable, "-X", "faulthandler", "-m", "pinsts.cli", "replay", str(solution_file)]
+        + ["--port", "0", "--duration", "60"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -215,8 +222,15 @@ def test_live_viewer_listens_on_loopback_only(solution_file):
         assert all(addr == "127.0.0.1" for addr, _ in sockets), sockets
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/static/", timeout=10) as page:
             assert b"MeshCat" in page.read()
-        proc.send_signal(signal.SIGINT)  # Ctrl-C is the way out
-        assert proc.wait(timeout=20) == 0
+        # Ctrl-C is the way out; a shell's background job (pytest run with &) starts with SIGINT
+        # ignored, as its children do: then the viewer's other way out, SIGTERM
+        proc.send_signal(signal.SIGTERM if _ignores_sigint(proc.pid) else signal.SIGINT)
+        try:
+            assert proc.wait(timeout=20) == 0
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)  # faulthandler prints where it hangs
+            proc.wait()
+            pytest.fail(f"the viewer did not quit on Ctrl-C:\n{proc.stderr.read()[-4000:]}")
     finally:
         if proc.poll() is None:
             proc.kill()
