@@ -22,6 +22,10 @@ Scene (world frame, z up; meshcat converts to three.js' y-up itself):
   (``robot_force``) when the file has it, else the planned ``F*`` (``force``); knot t shows step t's
   force, the last knot repeats the last step's.
 
+The scene root ``pinsts`` is shifted so that the point between the agents at mid-height sits at meshcat's
+origin: meshcat 0.3.2's camera orbits the origin and cannot be retargeted (nor do pinocchio's camera
+presets work with it). The camera looks from -y (the human on the left, the robot on the right).
+
 Timing: knot i is shown at ``time[i] - time[0]`` seconds; the animation holds the first pose
 ``HOLD_START`` s and the last one ``HOLD_END`` s, then loops.
 
@@ -343,7 +347,8 @@ class Replay:
         for name, (size, centre) in parts.items():
             vis[f"{ROOT}/chair/{name}"].set_object(mg.Box(list(size)), material)
             vis[f"{ROOT}/chair/{name}"].set_transform(_translation(*centre))
-        # force arrow: a unit cylinder and a unit-height cone along the group's +y, scaled per frame
+        # force arrow along the group's +y: a unit-length shaft stretched to the length, and a cone
+        # HEAD_LENGTH long, shrunk uniformly only when the whole arrow is shorter than that
         red = mg.MeshLambertMaterial(color=FORCE_COLOR)
         vis[f"{ROOT}/force/shaft"].set_object(mg.Cylinder(1.0, 0.012 * h), red)
         vis[f"{ROOT}/force/head"].set_object(
