@@ -59,6 +59,9 @@ def synthetic_solution(T: int = 50, dt: float = 0.02, mass: float = 80.0, height
         robot_tau=np.zeros((T, 5)),
         robot_force=force,
         robot_base=r.base.homogeneous,
+        executed_human_q=human_q,
+        executed_human_v=np.gradient(human_q, dt, axis=0),
+        executed_human_tau=np.zeros((T, 5)),
     )
 
 

@@ -34,6 +34,85 @@ def _check_writable(path: str) -> None:
         raise PinstsError(f"cannot write {path}: it is a folder")
 
 
+def _weights(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(x) for x in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers A,K,H, got {text!r}") from None
+    if len(values) != 3 or not all(math.isfinite(v) and v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected three positive finite numbers A,K,H, got {text!r}")
+    return values
+
+
+def _progress(enabled: bool):
+    """A callback drawing one tqdm bar per problem on stderr, and a function to close them."""
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bars = {}
+
+    def callback(problem, iteration, state):
+        bar = bars.get(problem)
+        if bar is None:
+            for other in bars.values():
+                other.close()
+            bar = bars[problem] = tqdm(desc=f"{problem:>5} iLQR", unit="it", file=sys.stderr, leave=False)
+        bar.update(1)
+        bar.set_postfix_str(f"cost {state.cost:.4g}", refresh=False)
+
+    return callback, lambda: [b.close() for b in bars.values()]
+
+
+def cmd_solve(args) -> dict:
+    import numpy as np
+
+    from .memory import default_library, load_library, settings_signature
+    from .plan import Method, plan
+    from .ilqr import Settings
+    from .solution import save
+    from .tasks.human import HumanTask, Situation
+    from .tasks.robot import RobotTask
+
+    situation = Situation(args.mass, args.height, args.weights)
+    method = Method(args.method)
+    _check_writable(args.output)
+    human_task = HumanTask(base_distance=args.base_distance)
+    robot_task, settings = RobotTask(base_distance=args.base_distance), Settings()
+    predictor = None
+    if method.needs_demos:
+        path = args.library or default_library(situation)
+        library = load_library(path, expect=settings_signature(human_task, robot_task, settings))
+        predictor = library.predictor()
+    callback, close = _progress(not args.json and sys.stderr.isatty())
+    try:
+        p = plan(situation, method, predictor, human_task, robot_task, settings, callback=callback)
+    finally:
+        close()
+    save(args.output, p.to_solution())
+    summary = {**p.summary(), "output": args.output}
+    X, U = p.robot.X, p.robot.U
+    standing = np.degrees(np.abs(np.cumsum(X[-1, :3])))
+    summary["final"] = {
+        "human_segments_from_vertical_deg": standing.round(3).tolist(),
+        "max_joint_speed": float(np.abs(X[-1, 10:]).max()),
+        "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, 10:] ** 2, axis=1)))),
+    }
+    if not args.json:
+        for name in ("human", "robot"):
+            r = summary[name]
+            state = "converged" if r["converged"] else f"NOT converged ({r['status']})"
+            print(f"{name:>5}: {state} in {r['iterations']} iterations, {r['time_s']:.2f} s, cost {r['cost']:.4g}")
+        f = summary["final"]
+        print(
+            f"  end: shank/thigh/trunk {', '.join(f'{a:.2f}' for a in f['human_segments_from_vertical_deg'])} deg "
+            f"from vertical, fastest joint {f['max_joint_speed']:.3f} rad/s; robot force {f['force_rms_N']:.0f} N RMS"
+        )
+        print(f"wrote {args.output}")
+    return summary
+
+
 def cmd_urdf(args) -> dict:
     from .anthropometry import check_subject
     from .urdf import write_urdf
@@ -50,8 +129,15 @@ def cmd_urdf(args) -> dict:
     return summary
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line: ``pinsts CMD: error: ...``, exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pinsts",
         description="Robot-assisted sit-to-stand by optimal control (emulation + imitation).",
     )
@@ -69,10 +155,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", required=True, help="URDF file to write (written atomically)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_urdf)
+
+    p = sub.add_parser(
+        "solve",
+        help="plan an assisted sit-to-stand: human assistance prediction, then the robot controller",
+        description="Solve the human assistance prediction (eq. 7) and the robot controller (eq. 8) "
+        "for one person by batch iLQR over control primitives, and write the solution file (.npz). "
+        "Methods: std (cold start), warm (1-NN warm start), imitation (imitation term, eq. 9), "
+        "combined (both); the last three use a demonstration library.",
+    )
+    p.add_argument("--mass", type=float, required=True, help="body mass [kg], 20 to 300")
+    p.add_argument("--height", type=float, required=True, help="body height [m], 1.0 to 2.5")
+    p.add_argument(
+        "--weights",
+        type=_weights,
+        required=True,
+        metavar="A,K,H",
+        help="disability: torque cost weights of ankle, knee, hip, each in (0, inf); 1 = healthy, 1e4 = severe",
+    )
+    p.add_argument("--method", choices=["std", "warm", "imitation", "combined"], default="std")
+    p.add_argument("--library", help="demonstration library (.npz); default: the shipped one for the subject")
+    p.add_argument("--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]")
+    p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=cmd_solve)
     add_replay_parser(sub)  # pinsts.viz defers meshcat's imports to the replay itself
     return parser
-
-
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,7 +11,14 @@ Fields (T control steps, T+1 knots)::
     mass ()  [kg]   height () [m]   weights (3,)  R = (ankle, knee, hip)
     meta        ()  str             JSON: method, iterations, costs, dt, integrator, versions, ...
 
-``robot_*`` fields are optional (a human-only solution); ``save`` writes atomically.
+    executed_human_q, executed_human_v (T+1, 5), executed_human_tau (T, 5)
+                the human as simulated in the robot problem, driven by robot_force
+
+``human_q, human_v, human_tau`` and ``force`` are the human assistance prediction (eq. 7): re-simulating
+the human from ``human_tau`` and ``force`` reproduces ``human_q, human_v``. ``robot_*`` and
+``executed_human_*`` come from the robot controller (eq. 8): the robot driven by ``robot_tau`` and
+``-robot_force`` at its end-effector, the human by ``executed_human_tau`` and ``robot_force`` at its hand.
+The robot fields are optional (a human-only solution); ``save`` writes atomically.
 """
 
 from __future__ import annotations
@@ -29,7 +36,16 @@ from .errors import PinstsError
 FORMAT = "pinsts-solution"
 VERSION = 1
 HUMAN_FIELDS = ("time", "human_q", "human_v", "human_tau", "force", "mass", "height", "weights")
-ROBOT_FIELDS = ("robot_q", "robot_v", "robot_tau", "robot_force", "robot_base")
+ROBOT_FIELDS = (
+    "robot_q",
+    "robot_v",
+    "robot_tau",
+    "robot_force",
+    "robot_base",
+    "executed_human_q",
+    "executed_human_v",
+    "executed_human_tau",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +66,9 @@ class Solution:
     robot_tau: np.ndarray | None = None
     robot_force: np.ndarray | None = None
     robot_base: np.ndarray | None = None
+    executed_human_q: np.ndarray | None = None
+    executed_human_v: np.ndarray | None = None
+    executed_human_tau: np.ndarray | None = None
 
     @property
     def T(self) -> int:
@@ -72,7 +91,14 @@ def _shape_errors(s: Solution) -> list[str]:
     }
     if s.has_robot:
         want.update(
-            robot_q=(T + 1, 5), robot_v=(T + 1, 5), robot_tau=(T, 5), robot_force=(T, 2), robot_base=(4, 4)
+            robot_q=(T + 1, 5),
+            robot_v=(T + 1, 5),
+            robot_tau=(T, 5),
+            robot_force=(T, 2),
+            robot_base=(4, 4),
+            executed_human_q=(T + 1, 5),
+            executed_human_v=(T + 1, 5),
+            executed_human_tau=(T, 5),
         )
     errors = []
     for name, shape in want.items():

@@ -310,11 +310,17 @@ class Replay:
         viz.loadViewerModel(rootNodeName=f"{ROOT}/{name}")
         return viz
 
+    @property
+    def _human_q(self) -> np.ndarray:
+        """The human shown: as the robot moved it (``executed_human_q``) when the file has a robot."""
+        s = self.solution
+        return s.executed_human_q if s.has_robot else s.human_q
+
     def _hand(self, i: int) -> np.ndarray:
         import pinocchio as pin
 
         m, d = self.human.model, self.human.model.createData()
-        pin.framesForwardKinematics(m, d, self.solution.human_q[i])
+        pin.framesForwardKinematics(m, d, self._human_q[i])
         return d.oMf[self.human.tip].translation.copy()
 
     def _build_static(self) -> None:
@@ -372,7 +378,7 @@ class Replay:
         import pinocchio as pin
 
         s, out = self.solution, {}
-        qs = {"human": s.human_q[i], "robot": None if s.robot_q is None else s.robot_q[i]}
+        qs = {"human": self._human_q[i], "robot": None if s.robot_q is None else s.robot_q[i]}
         for name, viz in self._viz.items():
             pin.forwardKinematics(viz.model, viz.data, qs[name])
             pin.updateGeometryPlacements(viz.model, viz.data, viz.visual_model, viz.visual_data)

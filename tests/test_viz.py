@@ -53,6 +53,9 @@ def solution_file(tmp_path_factory):
         robot_tau=np.zeros((T, 5)),
         robot_force=force,
         robot_base=robot().base.homogeneous,
+        executed_human_q=human_q,
+        executed_human_v=np.gradient(human_q, DT, axis=0),
+        executed_human_tau=np.zeros((T, 5)),
     )
     return Path(save(tmp_path_factory.mktemp("replay") / "solution.npz", sol))
 

@@ -219,3 +219,35 @@ class FrameInAnnulus:
                     J = frame_jacobian(self.plant, self._data, q, self.frame)
                     Jx[i, 0, :nv] = sw * (d / dist) @ J
         return Residual(k, r, Jx, None)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameInBox:
+    """Hinge-squared penalty keeping a frame's world (x, z) inside [lower, upper] (2,) [m] at knots
+    1..T, scaled by dt."""
+
+    name: str
+    plant: object
+    frame: int
+    lower: np.ndarray
+    upper: np.ndarray
+    weight: float
+    dt: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "_data", self.plant.create_data())
+
+    def __call__(self, X, U, derivatives):
+        T, nv = U.shape[0], self.plant.nv
+        k = np.arange(1, T + 1)
+        sw = np.sqrt(self.weight * self.dt)
+        r = np.zeros((T, 2))
+        Jx = np.zeros((T, 2, self.plant.nx)) if derivatives else None
+        for i, t in enumerate(k):
+            q = X[t, :nv]
+            p = frame_position(self.plant, self._data, q, self.frame)
+            r[i] = sw * (p - np.clip(p, self.lower, self.upper))
+            if derivatives and np.any(r[i] != 0.0):
+                J = frame_jacobian(self.plant, self._data, q, self.frame)
+                Jx[i, :, :nv] = sw * (r[i] != 0.0)[:, None] * J
+        return Residual(k, r, Jx, None)

@@ -9,10 +9,12 @@ hand), each a sum of ``n_basis`` control primitives (5 RBFs by default). The cos
         + W_com hinge^2(CoM_x(T) outside the foot support)
         + W_lim sum_t dt hinge^2(q_t outside the joint ranges)
         + W_reach sum_t dt hinge^2(|p_hand - p_shoulder_robot| outside [rho0, rho1] L_arm_robot)
+        + W_reach sum_t dt hinge^2(p_hand outside the space between the agents)
         + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2
 
 The last term is ours: the robot holds the hands, so they must stay within its reach (a disc around
-the upright robot's shoulder, between 0.4 and 0.9 of its arm length). Without it the predicted arms swing
+the upright robot's shoulder, between 0.4 and 0.9 of its arm length, in front of the robot's chest by
+``chest_clearance`` and no higher than its shoulder). Without it the predicted arms swing
 freely (over the head and back) to help the trunk, a motion no assisting robot could follow; the
 arm-speed term keeps the held arms from flailing inside that disc.
 
@@ -41,7 +43,7 @@ from ..ilqr import OCP, ILQRResult, Settings, solve
 from ..anthropometry import anthropometry
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, ROBOT_HEIGHT, ROBOT_MASS, Agent, human, human_plant
 from ..primitives import basis
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, StateTarget
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, FrameInBox, StateTarget
 
 SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
 
@@ -83,7 +85,8 @@ class HumanTask:
     w_reach: float = 1e4  # hand outside the robot's reach [1/(m^2 s)]
     reach: float = 0.9  # farthest hand from the robot's shoulder, fraction of its arm length
     reach_min: float = 0.4  # nearest
-    w_arm_speed: float = 1.0  # shoulder and elbow speeds [1/((rad/s)^2 s)]
+    chest_clearance: float = 0.2  # hands at least this far in front of the robot's trunk [m]
+    w_arm_speed: float = 5.0  # shoulder and elbow speeds [1/((rad/s)^2 s)]
     base_distance: float = DEFAULT_BASE_DISTANCE  # robot ankle in front of the human's [m]
     sitting_deg: tuple[float, ...] = SITTING_DEG
 
@@ -124,6 +127,15 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
         ComOverSupport("com", model, slice(0, nv), nx, heel, toe, task.w_com, knots=-1),
         BoxPenalty("limits", S_q, lower, upper, task.w_limits, task.dt),
         FrameInAnnulus("reach", plant, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt),
+        FrameInBox(
+            "between",
+            plant,
+            h.tip,
+            np.array([-np.inf, 0.0]),
+            np.array([task.base_distance - task.chest_clearance, shoulder[1]]),
+            task.w_reach,
+            task.dt,
+        ),
         StateTarget("arms", S_still[3:], np.zeros(2), np.full(2, task.w_arm_speed * task.dt), knots=slice(1, None)),
     )
     if task.feedforward not in ("gravity", "none"):

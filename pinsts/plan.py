@@ -1,0 +1,211 @@
+"""Plan an assisted sit-to-stand: the human assistance prediction (eq. 7), then the robot controller
+(eq. 8), with one of the four methods of the paper (Section IV):
+
+- ``std``: cold starts, emulation cost only;
+- ``warm``: warm start from the nearest demonstration's CP weights (Section III-C);
+- ``imitation``: cold start, cost plus ``lambda ||q - q_d||^2`` with ``q_d`` the nearest demonstration's
+  projected joint angles (eq. 9, Section III-D);
+- ``combined``: both.
+
+Each method runs the whole pipeline: its own human solution feeds its own robot problem.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .errors import PinstsError
+from .ilqr import OCP, ILQRResult, Settings, solve
+from .memory import Demonstration, Library, NearestNeighbour, load_library, settings_signature
+from .models import human as make_human
+from .models import robot as make_robot
+from .primitives import basis, controls, project
+from .solution import Solution
+from .tasks import human as human_task_module
+from .tasks import robot as robot_task_module
+from .tasks.costs import Imitation
+from .tasks.human import HumanTask, Situation, human_problem
+from .tasks.robot import RobotTask, robot_problem
+
+METHODS = ("std", "warm", "imitation", "combined")
+LAMBDA_HUMAN = 1.0  # imitation weight of the human problem [1/(rad^2 s)] (see benchmarks/sweep_lambda.py)
+LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)]
+
+
+@dataclass(frozen=True)
+class Method:
+    """How the demonstrations are used: ``warm`` start and/or ``imitation`` term with weights lambda."""
+
+    name: str = "std"
+    lambda_human: float = LAMBDA_HUMAN
+    lambda_robot: float = LAMBDA_ROBOT
+
+    def __post_init__(self):
+        if self.name not in METHODS:
+            raise PinstsError(f"unknown method {self.name!r}; choose one of {', '.join(METHODS)}")
+
+    @property
+    def warm(self) -> bool:
+        return self.name in ("warm", "combined")
+
+    @property
+    def imitation(self) -> bool:
+        return self.name in ("imitation", "combined")
+
+    @property
+    def needs_demos(self) -> bool:
+        return self.name != "std"
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Both problems solved for one situation with one method."""
+
+    situation: Situation
+    method: Method
+    human_ocp: OCP
+    human: ILQRResult
+    robot_ocp: OCP | None
+    robot: ILQRResult | None
+    demo: Demonstration | None
+    human_task: HumanTask
+    robot_task: RobotTask
+
+    @property
+    def converged(self) -> bool:
+        return self.human.converged and (self.robot is None or self.robot.converged)
+
+    def summary(self) -> dict:
+        """JSON-able summary of both problems."""
+
+        def one(r: ILQRResult | None):
+            if r is None:
+                return None
+            return {
+                "iterations": r.iterations,
+                "converged": r.converged,
+                "status": r.status,
+                "time_s": r.time_s,
+                "cost": r.cost,
+            }
+
+        return {"method": self.method.name, "human": one(self.human), "robot": one(self.robot)}
+
+    def to_solution(self) -> Solution:
+        """The solution file's content (SPEC section 6)."""
+        from . import __version__
+        import pinocchio
+
+        T, dt = self.human_ocp.T, self.human_ocp.plant.dt
+        nh = 5
+        meta = {
+            "method": self.method.name,
+            "dt": dt,
+            "integrator": "semi-implicit Euler: v+ = v + dt a, q+ = q + dt v+",
+            "human": self.summary()["human"],
+            "robot": self.summary()["robot"],
+            "human_costs": self.human.costs.tolist(),
+            "robot_costs": None if self.robot is None else self.robot.costs.tolist(),
+            "human_damping": float(self.human_ocp.plant.damping[0]),
+            "human_task": asdict(self.human_task),
+            "robot_task": asdict(self.robot_task),
+            "lambda": [self.method.lambda_human, self.method.lambda_robot],
+            "demo": None if self.demo is None else list(self.demo.situation.weights)
+            + [self.demo.situation.mass, self.demo.situation.height],
+            "versions": {"pinsts": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__},
+        }
+        fields = dict(
+            time=dt * np.arange(T + 1),
+            human_q=self.human.X[:, :nh],
+            human_v=self.human.X[:, nh:],
+            human_tau=self.human.U[:, :nh],
+            force=self.human.U[:, nh:],
+            mass=self.situation.mass,
+            height=self.situation.height,
+            weights=np.array(self.situation.weights),
+            meta=meta,
+        )
+        if self.robot is not None:
+            X, U = self.robot.X, self.robot.U
+            nv = 10
+            meta["robot_damping"] = float(self.robot_ocp.plant.damping[-1])
+            meta["base_distance"] = self.robot_task.base_distance
+            base = make_robot(self.robot_task.base_distance).base
+            fields.update(
+                robot_q=X[:, nh:nv],
+                robot_v=X[:, nv + nh :],
+                robot_tau=U[:, nh:nv],
+                robot_force=U[:, nv:],
+                robot_base=base.homogeneous,
+                executed_human_q=X[:, :nh],
+                executed_human_v=X[:, nv : nv + nh],
+                executed_human_tau=U[:, :nh],
+            )
+        return Solution(**fields)
+
+
+def joint_angle_weights(Phi_states: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Joint angles q (T+1, n) projected on a basis sampled at the T+1 knots (eq. 12)."""
+    return project(Phi_states, q)
+
+
+def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis: int) -> Imitation:
+    Phi_states = basis(kind, ocp.T + 1, n_basis)
+    q_desired = controls(Phi_states, qw)
+    return Imitation("imitation", q_desired, np.asarray(q_index), lam, ocp.plant.dt, ocp.plant.nx)
+
+
+def plan(
+    situation: Situation,
+    method: Method | str = "std",
+    predictor: NearestNeighbour | None = None,
+    human_task: HumanTask = HumanTask(),
+    robot_task: RobotTask = RobotTask(),
+    settings: Settings = Settings(),
+    with_robot: bool = True,
+    callback=None,
+) -> Plan:
+    """Solve eq. (7) and then eq. (8) for ``situation`` with ``method``.
+
+    ``predictor`` (fitted, e.g. ``Library.predictor()``) is needed by every method but ``std``.
+    ``callback(problem, iteration, state)`` is called at every iteration ('human' or 'robot').
+    """
+    method = Method(method) if isinstance(method, str) else method
+    demo = None
+    if method.needs_demos:
+        if predictor is None:
+            raise PinstsError(f"method {method.name!r} needs demonstrations (a library)")
+        demo = predictor.predict(situation)
+
+    h = make_human(situation.mass, situation.height)
+    hocp = human_problem(situation, human_task, agent=h)
+    w0 = demo.human_w if (demo is not None and method.warm) else human_task_module.cold_start(hocp)
+    extra = ()
+    if demo is not None and method.imitation:
+        extra = (_imitation(hocp, demo.human_qw, range(5), method.lambda_human, human_task.basis, human_task.n_basis),)
+    cb = None if callback is None else (lambda i, s: callback("human", i, s))
+    hres = solve(hocp, w0, extra, settings, cb)
+
+    rocp = rres = None
+    if with_robot:
+        r = make_robot(robot_task.base_distance)
+        rocp = robot_problem(h, hocp, hres, robot_task, r=r)
+        w0 = demo.robot_w if (demo is not None and method.warm) else robot_task_module.cold_start(rocp)
+        extra = ()
+        if demo is not None and method.imitation:
+            extra = (_imitation(rocp, demo.robot_qw, range(5, 10), method.lambda_robot, robot_task.basis, robot_task.n_basis),)
+        cb = None if callback is None else (lambda i, s: callback("robot", i, s))
+        rres = solve(rocp, w0, extra, settings, cb)
+    return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task)
+
+
+def demonstration(p: Plan) -> Demonstration:
+    """A plan (solved with ``std``) as a demonstration: weights and projected joint angles (eq. 12)."""
+    ht, rt = p.human_task, p.robot_task
+    T = p.human_ocp.T
+    human_qw = joint_angle_weights(basis(ht.basis, T + 1, ht.n_basis), p.human.X[:, :5])
+    robot_qw = joint_angle_weights(basis(rt.basis, T + 1, rt.n_basis), p.robot.X[:, 5:10])
+    return Demonstration(p.situation, p.human.w.copy(), p.robot.w.copy(), human_qw, robot_qw)
