@@ -44,9 +44,9 @@ def fourier(T: int, n_basis: int) -> np.ndarray:
     columns = [np.ones(T)]
     k = 1
     while len(columns) < n_basis:
-        columns.append(np.cos(np.pi * k * t))
+        columns.append(np.cos(2.0 * np.pi * k * t))
         if len(columns) < n_basis:
-            columns.append(np.sin(np.pi * k * t))
+            columns.append(np.sin(2.0 * np.pi * k * t))
         k += 1
     return np.stack(columns, axis=1)
 
