@@ -77,9 +77,12 @@ added to a ``CostModelSum`` with a weight:
   multiplied by ``dt``; a pinsts term ``w ||r||^2`` summed over steps becomes weight ``2 w / dt``
   on a running node and ``2 w`` on the terminal node, so that the two solvers minimise the same
   function and the final emulation costs compare directly.
-- Solver: ``crocoddyl.SolverFDDP(problem)``, ``solve(xs_init, us_init, maxiter, is_feasible=False)``
-  single-threaded. Its stopping rule: ``stop = sum_t ||Q_u,t||^2 < th_stop`` (default 1e-9), else
-  ``maxiter``; compare with pinsts at equal final cost, not equal tolerance.
+- Solver: ``crocoddyl.SolverFDDP(problem)``, ``solve(xs_init, us_init, maxiter, is_feasible)``
+  single-threaded. Its stopping rule (``SolverDDP::stoppingCriteria``, read in loco-3d/crocoddyl's
+  source): ``stop = |d1 + d2 / 2| < th_stop`` (default 1e-9) at a feasible iterate, the absolute cost
+  decrease the local model expects from a full step (older releases used ``sum_t ||Q_u,t||^2``), else
+  ``maxiter``; compare with pinsts at equal final cost, not equal tolerance. As built:
+  ``croco_human.py`` (the frame residuals there are Python: Crocoddyl's own read zeros with pin 4.1.0).
 """
 
 from __future__ import annotations
