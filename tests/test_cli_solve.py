@@ -1,0 +1,120 @@
+"""``pinsts solve`` end to end (SPEC section 6, issues 3 and 4): one quick subject solved in a subprocess
+writes a solution file with every field and a ``--json`` summary of both problems; bad input ends
+with one line on stderr, a non-zero exit, no traceback and nothing written.
+
+Every case runs in its own process; the processes are started together to keep the suite fast."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pinsts.solution import load
+
+SUBJECT = ["--mass", "80", "--height", "1.8", "--weights", "1,1,1"]
+BAD = {  # case: (arguments replacing SUBJECT and the method, output relative to the case folder, word in the error)
+    "mass -1": (["--mass", "-1", "--height", "1.8", "--weights", "1,1,1"], "out.npz", "mass"),
+    "mass 0": (["--mass", "0", "--height", "1.8", "--weights", "1,1,1"], "out.npz", "mass"),
+    "mass nan": (["--mass", "nan", "--height", "1.8", "--weights", "1,1,1"], "out.npz", "mass"),
+    "height 0": (["--mass", "80", "--height", "0", "--weights", "1,1,1"], "out.npz", "height"),
+    "height 4": (["--mass", "80", "--height", "4", "--weights", "1,1,1"], "out.npz", "height"),
+    "weights zero": (["--mass", "80", "--height", "1.8", "--weights=1,0,1"], "out.npz", "weights"),
+    "weights negative": (["--mass", "80", "--height", "1.8", "--weights=-1,1,1"], "out.npz", "weights"),
+    "weights nan": (["--mass", "80", "--height", "1.8", "--weights=1,nan,1"], "out.npz", "weights"),
+    "weights two numbers": (["--mass", "80", "--height", "1.8", "--weights=1,1"], "out.npz", "weights"),
+    "weights text": (["--mass", "80", "--height", "1.8", "--weights=weak,knee,hip"], "out.npz", "weights"),
+    "unknown method": ([*SUBJECT, "--method", "magic"], "out.npz", "method"),
+    "missing library": ([*SUBJECT, "--method", "warm", "--library", "/nonexistent/demos.npz"], "out.npz", "library"),
+    "missing folder": (SUBJECT, "missing/out.npz", "cannot write"),
+    "folder is a file": (SUBJECT, "afile/out.npz", "cannot write"),
+    "output is a folder": (SUBJECT, "existing_folder", "cannot write"),
+}
+PREPARED = ["afile", "existing_folder"]
+
+
+def _prepare(folder):
+    folder.mkdir()
+    (folder / "afile").write_text("a regular file\n")
+    (folder / "existing_folder").mkdir()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """{case: (folder, output, returncode, stdout, stderr)}; the good run and every bad one in parallel."""
+    root = tmp_path_factory.mktemp("solve")
+    cases = {"good": ([*SUBJECT, "--method", "std", "--json"], "solution.npz")}
+    cases.update({name: (args, rel) for name, (args, rel, _) in BAD.items()})
+    procs = {}
+    for i, (name, (args, rel)) in enumerate(cases.items()):
+        folder = root / f"case{i}"
+        _prepare(folder)
+        output = str(folder / rel)
+        cmd = [sys.executable, "-m", "pinsts.cli", "solve", *args, "--output", output]
+        procs[name] = (folder, output, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    results = {}
+    for name, (folder, output, proc) in procs.items():
+        stdout, stderr = proc.communicate(timeout=300)
+        results[name] = (folder, output, proc.returncode, stdout, stderr)
+    return results
+
+
+SPEC_FIELDS = (
+    "time", "human_q", "human_v", "human_tau", "force", "robot_q", "robot_v", "robot_tau", "robot_force",
+    "robot_base", "mass", "height", "weights", "meta",
+)  # fmt: skip
+
+
+def test_solve_writes_a_complete_solution_file(runs):
+    folder, output, code, stdout, stderr = runs["good"]
+    assert code == 0, stderr
+    assert "Traceback" not in stderr
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*PREPARED, "solution.npz"])  # no temp file
+    with np.load(output, allow_pickle=False) as z:
+        assert set(SPEC_FIELDS) <= set(z.files), sorted(set(SPEC_FIELDS) - set(z.files))
+    s = load(output)
+    T = s.T
+    assert s.time.shape == (T + 1,) and s.human_q.shape == (T + 1, 5) and s.human_v.shape == (T + 1, 5)
+    assert s.human_tau.shape == (T, 5) and s.force.shape == (T, 2)
+    assert s.robot_q.shape == (T + 1, 5) and s.robot_v.shape == (T + 1, 5) and s.robot_tau.shape == (T, 5)
+    assert s.robot_force.shape == (T, 2) and s.robot_base.shape == (4, 4)
+    assert (s.mass, s.height) == (80.0, 1.8) and np.array_equal(s.weights, [1.0, 1.0, 1.0])
+    m = s.meta
+    for key in ("method", "human", "robot", "dt", "integrator", "versions", "human_costs", "robot_costs"):
+        assert key in m, key
+    assert m["method"] == "std" and m["dt"] > 0
+    assert {"pinsts", "pinocchio", "numpy"} <= set(m["versions"])
+    assert len(m["human_costs"]) == m["human"]["iterations"] + 1
+    assert len(m["robot_costs"]) == m["robot"]["iterations"] + 1
+
+
+def test_solve_json_summary_reports_both_problems(runs):
+    _, output, code, stdout, _ = runs["good"]
+    assert code == 0
+    summary = json.loads(stdout)  # one JSON object, nothing else on stdout
+    s = load(output)
+    for problem in ("human", "robot"):
+        r = summary[problem]
+        assert {"iterations", "converged", "time_s", "cost"} <= set(r)
+        assert isinstance(r["iterations"], int) and r["iterations"] >= 1
+        assert r["converged"] is True
+        assert r["time_s"] > 0 and math.isfinite(r["cost"]) and r["cost"] > 0
+        assert r["iterations"] == s.meta[problem]["iterations"]
+        assert r["cost"] == pytest.approx(s.meta[f"{problem}_costs"][-1], rel=1e-12)
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_input_fails_with_one_line_and_writes_nothing(runs, case):
+    folder, output, code, stdout, stderr = runs[case]
+    assert code != 0
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], stderr
+    assert BAD[case][2] in lines[0], lines[0]
+    assert sorted(p.name for p in folder.iterdir()) == PREPARED, "something was written"
+    assert list((folder / "existing_folder").iterdir()) == []
+    assert "nan" not in stdout.lower()
