@@ -35,7 +35,7 @@ def worst_limit(agent, Q: np.ndarray) -> str:
     excess = np.maximum(lo - Q, 0.0) + np.maximum(Q - hi, 0.0)
     k, j = np.unravel_index(np.argmax(excess), excess.shape)
     side = "below" if Q[k, j] < lo[j] else "above"
-    return f"{agent.model.names[j + 1]} {side} its range at knot {k}"
+    return f"{agent.model.names[int(j) + 1]} {side} its range at knot {int(k)}"
 
 
 def standing(agent, Q: np.ndarray, V: np.ndarray) -> dict:
