@@ -1,0 +1,176 @@
+"""Cost of the batch iLQR per iteration (issues 3 and 4), against a floor of bare Pinocchio calls.
+
+For a standard subject (80 kg, 1.8 m, R = (1, 1, 1)) and a disabled one (R = (1, 1000, 10)), method
+``std``, from the cold start, both problems: iterations, total time, time per iteration, and
+
+- human problem (eq. 7): time per iteration / time of T bare ``pin.computeABADerivatives`` calls on the
+  human model (nv = 5): the floor, one linearisation of the trajectory (target <= 3);
+- robot problem (eq. 8): time per iteration / T bare calls on the coupled model (nv = 10, the plant the
+  solver linearises), and / 2T bare calls on a single-agent model (nv = 5, issue 4's "2T": one call per
+  agent and step).
+
+The floors are measured in the same run, at the states of the solution, as the median of ``--reps``
+blocks. A per-iteration breakdown follows, from timers around the solver's parts: rollouts (every
+evaluation: line-search trials and the geodesic probe included), cost residuals of those evaluations,
+the dynamics derivatives (``trajectory_derivatives``), the forward sensitivities around them (the
+control law's gravity and force-compensation Jacobians and the recursion Su), the Gauss-Newton assembly
+(residual Jacobians, Jw = Jx Su + Ju Uw, Jw^T Jw) and the rest (Cholesky solves, bookkeeping).
+The paper reports about 0.13 s per iteration (its Section IV); ours is printed beside it.
+
+Run single-threaded::
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_ilqr.py [--reps 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections import defaultdict
+
+import numpy as np
+import pinocchio as pin
+
+import pinsts.ilqr as ilqr
+from pinsts.ilqr import Settings, Solver
+from pinsts.models import coupled_plant, human, robot
+from pinsts.tasks import human as human_task
+from pinsts.tasks import robot as robot_task
+from pinsts.tasks.human import HumanTask, Situation
+from pinsts.tasks.robot import RobotTask
+
+PAPER_S_PER_ITERATION = 0.13
+SUBJECTS = {
+    "standard": Situation(80.0, 1.8, (1.0, 1.0, 1.0)),
+    "disabled": Situation(80.0, 1.8, (1.0, 1000.0, 10.0)),
+}
+PARTS = ("rollouts", "cost residuals", "derivatives", "sensitivities", "Gauss-Newton assembly", "rest")
+
+
+class TimedSolver(Solver):
+    """The solver with timers around its parts (seconds accumulated in ``self.timers``)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.timers = defaultdict(float)
+        self.counts = defaultdict(int)
+
+    def _timed(self, key, fn, *args):
+        start = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self.timers[key] += time.perf_counter() - start
+            self.counts[key] += 1
+
+    def rollout(self, w):
+        return self._timed("rollouts", super().rollout, w)
+
+    def evaluate(self, w):
+        return self._timed("evaluate", super().evaluate, w)
+
+    def sensitivities(self, X, U):
+        return self._timed("sensitivities+derivatives", super().sensitivities, X, U)
+
+    def gauss_newton(self, X, U, Su, Uw, terms):
+        return self._timed("Gauss-Newton assembly", super().gauss_newton, X, U, Su, Uw, terms)
+
+
+def timed_solve(ocp, w0, reps: int):
+    """Solve ``reps`` times; the run with the median wall time: (result, {part: s}, rollouts, derivatives)."""
+    original = ilqr.trajectory_derivatives
+    runs = []
+    for _ in range(reps):
+        solver = TimedSolver(ocp, settings=Settings())
+
+        def derivatives(*args, _solver=solver):
+            return _solver._timed("derivatives", original, *args)
+
+        ilqr.trajectory_derivatives = derivatives
+        try:
+            result = solver.solve(w0)
+        finally:
+            ilqr.trajectory_derivatives = original
+        t = solver.timers
+        parts = {
+            "rollouts": t["rollouts"],
+            "cost residuals": t["evaluate"] - t["rollouts"],
+            "derivatives": t["derivatives"],
+            "sensitivities": t["sensitivities+derivatives"] - t["derivatives"],
+            "Gauss-Newton assembly": t["Gauss-Newton assembly"],
+        }
+        parts["rest"] = result.time_s - sum(parts.values())
+        runs.append((result, parts, solver.counts["rollouts"], solver.counts["derivatives"]))
+    runs.sort(key=lambda run: run[0].time_s)
+    return runs[len(runs) // 2]
+
+
+def aba_derivatives_time(model, X: np.ndarray, U: np.ndarray, calls: int, reps: int) -> float:
+    """Median seconds of ``calls`` bare pin.computeABADerivatives at the trajectory's states."""
+    data = model.createData()
+    nv = model.nv
+    T = U.shape[0]
+    Q, V, tau = X[:, :nv], X[:, nv : 2 * nv], U[:, :nv]
+    samples = []
+    for _ in range(reps + 1):  # the first block warms up
+        start = time.perf_counter()
+        for i in range(calls):
+            t = i % T
+            pin.computeABADerivatives(model, data, Q[t], V[t], tau[t])
+        samples.append(time.perf_counter() - start)
+    return float(np.median(samples[1:]))
+
+
+def report_problem(label, result, parts, rollouts, derivatives, floors):
+    it = max(result.iterations, 1)
+    per_it = result.time_s / it
+    state = "converged" if result.converged else f"NOT converged ({result.status})"
+    print(f"  {label}: {result.iterations} iterations, {state}, {result.time_s:.2f} s total, {1e3 * per_it:.1f} ms/iteration")
+    for name, floor in floors:
+        print(f"      / {name} ({1e3 * floor:.2f} ms): {per_it / floor:.1f}x")
+    print(
+        f"      paper: {PAPER_S_PER_ITERATION:.2f} s/iteration; ours {1e3 * per_it:.1f} ms = "
+        f"{PAPER_S_PER_ITERATION / per_it:.1f}x faster ({rollouts / it:.1f} rollouts and "
+        f"{derivatives / it:.1f} linearisations per iteration)"
+    )
+    print("      per iteration: " + ", ".join(f"{p} {1e3 * parts[p] / it:.2f} ms ({100 * parts[p] / result.time_s:.0f}%)" for p in PARTS))
+    return per_it
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reps", type=int, default=3, help="solves per problem (median kept)")
+    args = parser.parse_args()
+    if os.environ.get("OMP_NUM_THREADS") != "1":
+        print("note: run with OMP_NUM_THREADS=1 for comparable figures")
+    print(f"pin {pin.__version__}, numpy {np.__version__}, method std, cold start, median of {args.reps} solves")
+    for name, situation in SUBJECTS.items():
+        print(f"\n{name}: {situation.mass:g} kg, {situation.height:g} m, R = {situation.weights}")
+        h = human(situation.mass, situation.height)
+        hocp = human_task.human_problem(situation, HumanTask(), agent=h)
+        hres, hparts, hroll, hder = timed_solve(hocp, human_task.cold_start(hocp), args.reps)
+        T = hocp.T
+        floor_h = aba_derivatives_time(h.model, hres.X, hres.U, T, 51)
+        report_problem("human (eq. 7)", hres, hparts, hroll, hder, [(f"T = {T} ABA derivatives, nv = 5", floor_h)])
+
+        r = robot(RobotTask().base_distance)
+        rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=r)
+        rres, rparts, rroll, rder = timed_solve(rocp, robot_task.cold_start(rocp), args.reps)
+        coupled = coupled_plant(h, r, hocp.plant.dt).model
+        floor_c = aba_derivatives_time(coupled, rres.X[:, np.r_[0:10, 10:20]], rres.U, T, 51)
+        # 2T calls on one agent's model (the robot's, nv = 5), at the robot's states
+        XR = np.hstack([rres.X[:, 5:10], rres.X[:, 15:20]])
+        floor_2t = aba_derivatives_time(r.model, XR, rres.U[:, 5:10], 2 * T, 51)
+        report_problem(
+            "robot (eq. 8)",
+            rres,
+            rparts,
+            rroll,
+            rder,
+            [(f"T = {T} ABA derivatives, coupled nv = 10", floor_c), (f"2T = {2 * T} ABA derivatives, one agent nv = 5", floor_2t)],
+        )
+
+
+if __name__ == "__main__":
+    main()
