@@ -24,6 +24,7 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_dynamics.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_ilqr.py
 
 urdf: $(STAMP)
 	$(BIN)/python -m pinsts.reference_models
