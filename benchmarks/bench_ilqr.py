@@ -32,7 +32,7 @@ from collections import defaultdict
 import numpy as np
 import pinocchio as pin
 
-import pinsts.ilqr as ilqr
+from pinsts import ilqr
 from pinsts.ilqr import Settings, Solver
 from pinsts.models import coupled_plant, human, robot
 from pinsts.tasks import human as human_task
@@ -126,7 +126,9 @@ def report_problem(label, result, parts, rollouts, derivatives, floors):
     it = max(result.iterations, 1)
     per_it = result.time_s / it
     state = "converged" if result.converged else f"NOT converged ({result.status})"
-    print(f"  {label}: {result.iterations} iterations, {state}, {result.time_s:.2f} s total, {1e3 * per_it:.1f} ms/iteration")
+    print(
+        f"  {label}: {result.iterations} iterations, {state}, {result.time_s:.2f} s total, {1e3 * per_it:.1f} ms/iteration"
+    )
     for name, floor in floors:
         print(f"      / {name} ({1e3 * floor:.2f} ms): {per_it / floor:.1f}x")
     print(
@@ -134,7 +136,12 @@ def report_problem(label, result, parts, rollouts, derivatives, floors):
         f"{PAPER_S_PER_ITERATION / per_it:.1f}x faster ({rollouts / it:.1f} rollouts and "
         f"{derivatives / it:.1f} linearisations per iteration)"
     )
-    print("      per iteration: " + ", ".join(f"{p} {1e3 * parts[p] / it:.2f} ms ({100 * parts[p] / result.time_s:.0f}%)" for p in PARTS))
+    print(
+        "      per iteration: "
+        + ", ".join(
+            f"{p} {1e3 * parts[p] / it:.2f} ms ({100 * parts[p] / result.time_s:.0f}%)" for p in PARTS
+        )
+    )
     return per_it
 
 
@@ -144,7 +151,9 @@ def main() -> None:
     args = parser.parse_args()
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: run with OMP_NUM_THREADS=1 for comparable figures")
-    print(f"pin {pin.__version__}, numpy {np.__version__}, method std, cold start, median of {args.reps} solves")
+    print(
+        f"pin {pin.__version__}, numpy {np.__version__}, method std, cold start, median of {args.reps} solves"
+    )
     for name, situation in SUBJECTS.items():
         print(f"\n{name}: {situation.mass:g} kg, {situation.height:g} m, R = {situation.weights}")
         h = human(situation.mass, situation.height)
@@ -152,7 +161,9 @@ def main() -> None:
         hres, hparts, hroll, hder = timed_solve(hocp, human_task.cold_start(hocp), args.reps)
         T = hocp.T
         floor_h = aba_derivatives_time(h.model, hres.X, hres.U, T, 51)
-        report_problem("human (eq. 7)", hres, hparts, hroll, hder, [(f"T = {T} ABA derivatives, nv = 5", floor_h)])
+        report_problem(
+            "human (eq. 7)", hres, hparts, hroll, hder, [(f"T = {T} ABA derivatives, nv = 5", floor_h)]
+        )
 
         r = robot(RobotTask().base_distance)
         rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=r)
@@ -168,7 +179,10 @@ def main() -> None:
             rparts,
             rroll,
             rder,
-            [(f"T = {T} ABA derivatives, coupled nv = 10", floor_c), (f"2T = {2 * T} ABA derivatives, one agent nv = 5", floor_2t)],
+            [
+                (f"T = {T} ABA derivatives, coupled nv = 10", floor_c),
+                (f"2T = {2 * T} ABA derivatives, one agent nv = 5", floor_2t),
+            ],
         )
 
 

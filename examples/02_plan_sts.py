@@ -35,7 +35,10 @@ def main() -> None:
     print(f"person: {person.mass:g} kg, {person.height:g} m, R (ankle, knee, hip) = {person.weights}")
 
     p = plan(person, "std")  # eq. (7), then eq. (8) on the predicted human
-    for name, result in (("human assistance prediction (eq. 7)", p.human), ("robot controller (eq. 8)", p.robot)):
+    for name, result in (
+        ("human assistance prediction (eq. 7)", p.human),
+        ("robot controller (eq. 8)", p.robot),
+    ):
         state = "converged" if result.converged else f"NOT converged ({result.status})"
         print(
             f"{name}: {state} in {result.iterations} iterations, {result.time_s:.2f} s; "
@@ -45,7 +48,9 @@ def main() -> None:
     F_star, F_robot = p.human.U[:, 5:], p.robot.U[:, 10:]  # world (Fx, Fz) on the human's hand [N]
     peak = np.linalg.norm(F_star, axis=1)
     t_peak = p.human_ocp.plant.dt * np.argmax(peak)
-    print(f"planned assistance F*: peak {peak.max():.0f} N at t = {t_peak:.2f} s, (Fx, Fz) = {F_star[np.argmax(peak)].round(0)} N")
+    print(
+        f"planned assistance F*: peak {peak.max():.0f} N at t = {t_peak:.2f} s, (Fx, Fz) = {F_star[np.argmax(peak)].round(0)} N"
+    )
     print(f"robot's force F': peak {np.linalg.norm(F_robot, axis=1).max():.0f} N")
     knee = p.human.U[:, 1]
     print(f"human knee torque: RMS {np.sqrt(np.mean(knee**2)):.0f} N m, peak {np.abs(knee).max():.0f} N m")

@@ -57,13 +57,17 @@ def assert_stands(agent, Q: np.ndarray, V: np.ndarray, label: str = "") -> None:
     heel, toe = s["support"]
     problems = []
     if np.any(s["segments_deg"] > UPRIGHT_DEG):
-        problems.append(f"segments {np.round(s['segments_deg'], 2).tolist()} deg from vertical (> {UPRIGHT_DEG})")
+        problems.append(
+            f"segments {np.round(s['segments_deg'], 2).tolist()} deg from vertical (> {UPRIGHT_DEG})"
+        )
     if s["max_speed"] >= STILL:
         problems.append(f"fastest joint {s['max_speed']:.4f} rad/s at T (>= {STILL})")
     if not heel <= s["com_x"] <= toe:
         problems.append(f"CoM x {s['com_x']:.4f} m outside the support [{heel:.4f}, {toe:.4f}]")
     if s["limit_violation_deg"] > LIMIT_SLACK_DEG:
-        problems.append(f"joint limits exceeded by {s['limit_violation_deg']:.2f} deg ({worst_limit(agent, Q)})")
+        problems.append(
+            f"joint limits exceeded by {s['limit_violation_deg']:.2f} deg ({worst_limit(agent, Q)})"
+        )
     assert not problems, f"{label}: " + "; ".join(problems)
 
 

@@ -29,7 +29,11 @@ BAD = {  # case: (arguments replacing SUBJECT and the method, output relative to
     "weights two numbers": (["--mass", "80", "--height", "1.8", "--weights=1,1"], "out.npz", "weights"),
     "weights text": (["--mass", "80", "--height", "1.8", "--weights=weak,knee,hip"], "out.npz", "weights"),
     "unknown method": ([*SUBJECT, "--method", "magic"], "out.npz", "method"),
-    "missing library": ([*SUBJECT, "--method", "warm", "--library", "/nonexistent/demos.npz"], "out.npz", "library"),
+    "missing library": (
+        [*SUBJECT, "--method", "warm", "--library", "/nonexistent/demos.npz"],
+        "out.npz",
+        "library",
+    ),
     "missing folder": (SUBJECT, "missing/out.npz", "cannot write"),
     "folder is a file": (SUBJECT, "afile/out.npz", "cannot write"),
     "output is a folder": (SUBJECT, "existing_folder", "cannot write"),
@@ -55,7 +59,11 @@ def runs(tmp_path_factory):
         _prepare(folder)
         output = str(folder / rel)
         cmd = [sys.executable, "-m", "pinsts.cli", "solve", *args, "--output", output]
-        procs[name] = (folder, output, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        procs[name] = (
+            folder,
+            output,
+            subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+        )
     results = {}
     for name, (folder, output, proc) in procs.items():
         stdout, stderr = proc.communicate(timeout=300)
@@ -70,7 +78,7 @@ SPEC_FIELDS = (
 
 
 def test_solve_writes_a_complete_solution_file(runs):
-    folder, output, code, stdout, stderr = runs["good"]
+    folder, output, code, _stdout, stderr = runs["good"]
     assert code == 0, stderr
     assert "Traceback" not in stderr
     assert sorted(p.name for p in folder.iterdir()) == sorted([*PREPARED, "solution.npz"])  # no temp file
@@ -109,7 +117,7 @@ def test_solve_json_summary_reports_both_problems(runs):
 
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_input_fails_with_one_line_and_writes_nothing(runs, case):
-    folder, output, code, stdout, stderr = runs[case]
+    folder, _output, code, stdout, stderr = runs[case]
     assert code != 0
     assert "Traceback" not in stderr
     lines = stderr.strip().splitlines()

@@ -28,7 +28,9 @@ def weak_knee():
 
 
 def _check(agent, result, label):
-    assert result.converged, f"{label}: {result.status} after {result.iterations} iterations, cost {result.cost:.4g}"
+    assert result.converged, (
+        f"{label}: {result.status} after {result.iterations} iterations, cost {result.cost:.4g}"
+    )
     assert np.isfinite(result.costs).all() and np.all(np.diff(result.costs) <= 1e-9 * result.costs[:-1])
     assert_stands(agent, result.X[:, :5], result.X[:, 5:], label)
 
@@ -56,11 +58,17 @@ def test_a_weak_knee_moves_effort_to_the_robot(healthy, weak_knee):
 R_SET = [(1.0, 1.0, 1.0), (1e4, 1.0, 1.0), (1.0, 1e4, 1.0), (1.0, 1.0, 1e4)]
 CORNERS = [(60.0, 1.6), (60.0, 2.0), (100.0, 1.6), (100.0, 2.0), (80.0, 1.8)]
 CORNER_R = [(1.0, 1.0, 1.0), (100.0, 1e4, 1000.0)]
-GRID = [(80.0, 1.8, R) for R in R_SET] + [(m, h, R) for m, h in CORNERS for R in CORNER_R if (m, h, R) != (80.0, 1.8, R_SET[0])]
+GRID = [(80.0, 1.8, R) for R in R_SET] + [
+    (m, h, R) for m, h in CORNERS for R in CORNER_R if (m, h, R) != (80.0, 1.8, R_SET[0])
+]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mass, height, weights", GRID, ids=[f"{m:g}kg-{h:g}m-R{'-'.join(f'{r:g}' for r in R)}" for m, h, R in GRID])
+@pytest.mark.parametrize(
+    "mass, height, weights",
+    GRID,
+    ids=[f"{m:g}kg-{h:g}m-R{'-'.join(f'{r:g}' for r in R)}" for m, h, R in GRID],
+)
 def test_grid_stands_from_the_cold_start(mass, height, weights):
     agent, _, result = _solve(mass, height, weights)
     _check(agent, result, f"{mass:g} kg, {height:g} m, R = {weights}")

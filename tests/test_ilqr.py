@@ -85,7 +85,9 @@ def lq(rng):
     S_final = np.eye(4)
     S_pos = np.hstack([np.eye(2), np.zeros((2, 2))])
     terms = (
-        StateTarget("final", S_final, np.array([1.0, -0.5, 0.0, 0.0]), np.array([1e3, 1e3, 1e2, 1e2]), knots=-1),
+        StateTarget(
+            "final", S_final, np.array([1.0, -0.5, 0.0, 0.0]), np.array([1e3, 1e3, 1e2, 1e2]), knots=-1
+        ),
         StateTarget("mid", S_pos, np.array([0.4, 0.3]), np.array([10.0, 10.0]), knots=[T // 2]),
         ControlRegularisation("effort", np.array([1.0, 2.0]), dt),
     )
@@ -142,7 +144,7 @@ def test_linear_quadratic_with_default_damping_stops_within_the_tolerance(lq):
     """With the default LM damping (1e-6 diag(Hw)) the first step is not exact on this ill-conditioned
     Hessian; the rule then stops when the GN model, exact for linear residuals, predicts a decrease of at
     most tol * c: so c - c* <= tol * c, the rule's own promise, and the cost is never below the optimum."""
-    w_star, c_star = lq_optimum(lq)
+    _w_star, c_star = lq_optimum(lq)
     settings = Settings()
     result = LinearSolver(lq, settings=settings).solve()
     assert result.converged and result.iterations <= 3
@@ -168,7 +170,7 @@ def _gradient_and_fd(solver: Solver, w: np.ndarray, eps: float = 1e-6):
     cur = solver.evaluate(w)
     terms = solver.ocp.terms + solver.extra_terms
     Su, Uw = solver.sensitivities(cur.X, cur.U)
-    gw, Hw, Jw, r = solver.gauss_newton(cur.X, cur.U, Su, Uw, terms)
+    gw, Hw, _Jw, r = solver.gauss_newton(cur.X, cur.U, Su, Uw, terms)
     assert np.isclose(np.sum(r**2), cur.total, rtol=1e-12), "gauss_newton's residuals are not the cost's"
     fd = numdiff(lambda ww: np.array([solver.evaluate(ww).total]), w, eps=eps)[0]
     return 2.0 * gw, fd, (cur, Su, Uw, gw, Hw)
@@ -176,7 +178,9 @@ def _gradient_and_fd(solver: Solver, w: np.ndarray, eps: float = 1e-6):
 
 def _assert_close(analytic, fd, rtol, label):
     err = np.linalg.norm(analytic - fd) / np.linalg.norm(fd)
-    assert err <= rtol, f"{label}: |2 gw - FD| / |FD| = {err:.2e} > {rtol:g} (|FD| = {np.linalg.norm(fd):.3e})"
+    assert err <= rtol, (
+        f"{label}: |2 gw - FD| / |FD| = {err:.2e} > {rtol:g} (|FD| = {np.linalg.norm(fd):.3e})"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -256,7 +260,7 @@ def test_line_search_slope_is_the_derivative_of_the_cost_it_scores(human_ocp, rn
     is the directional derivative of the very cost ``evaluate`` returns (FD along the damped GN step)."""
     solver = Solver(human_ocp)
     w = cold_start(human_ocp) + np.tile([5.0] * 5 + [20.0, 20.0], 5) * rng.normal(size=human_ocp.nw)
-    _, _, (cur, Su, Uw, gw, Hw) = _gradient_and_fd(solver, w)
+    _, _, (_cur, _Su, _Uw, gw, Hw) = _gradient_and_fd(solver, w)
     D = np.diag(np.diag(Hw))
     for mu in (1e-6, 1e-2, 1.0):
         v = np.linalg.solve(Hw + mu * D, -gw)

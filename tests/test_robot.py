@@ -53,7 +53,9 @@ def check_plan(p, s, label: str) -> None:
     hand, ee = hand_and_end_effector(s)
     gap = np.linalg.norm(hand - ee, axis=1)
     assert gap[0] < 1e-6, f"{label}: the robot does not start on the hand ({gap[0]:.2e} m)"
-    assert gap.max() <= GAP_MAX, f"{label}: end-effector {100 * gap.max():.2f} cm from the hand at step {gap.argmax()}"
+    assert gap.max() <= GAP_MAX, (
+        f"{label}: end-effector {100 * gap.max():.2f} cm from the hand at step {gap.argmax()}"
+    )
     rel = rms(s.robot_force - s.force) / rms(s.force)
     assert rel <= FORCE_RTOL, f"{label}: F' differs from F* by {100 * rel:.1f}% RMS"
     h, r = human(s.mass, s.height), robot(s.meta["base_distance"])
@@ -61,7 +63,9 @@ def check_plan(p, s, label: str) -> None:
     speed = np.abs(s.robot_v[-1]).max()
     assert speed < STILL, f"{label}: robot joint at {speed:.4f} rad/s at T"
     excess = limit_violation_deg(r, s.robot_q)
-    assert excess <= 1.0, f"{label}: robot joint limits exceeded by {excess:.2f} deg ({worst_limit(r, s.robot_q)})"
+    assert excess <= 1.0, (
+        f"{label}: robot joint limits exceeded by {excess:.2f} deg ({worst_limit(r, s.robot_q)})"
+    )
     heel, toe = r.support
     com = whole_body_com_x(r, s.robot_q[-1])
     assert heel <= com <= toe, f"{label}: robot CoM x {com:.3f} m outside its support [{heel:.3f}, {toe:.3f}]"
@@ -119,7 +123,9 @@ def test_file_prediction_resimulates(planned):
     """(i) human_q, human_v from human_tau and force at the hand, from the first state on."""
     _, s = planned
     m, h = s.meta, human(s.mass, s.height)
-    Q, V = simulate(h.model, h.tip, s.human_q[0], s.human_v[0], s.human_tau, s.force, m["human_damping"], m["dt"])
+    Q, V = simulate(
+        h.model, h.tip, s.human_q[0], s.human_v[0], s.human_tau, s.force, m["human_damping"], m["dt"]
+    )
     assert np.abs(Q - s.human_q).max() < 1e-8 and np.abs(V - s.human_v).max() < 1e-8
 
 
@@ -132,7 +138,14 @@ def test_file_executed_motion_resimulates_agent_by_agent(planned):
     m, h, r = s.meta, human(s.mass, s.height), robot(s.meta["base_distance"])
     dt, bh, br = m["dt"], m["human_damping"], m["robot_damping"]
     cases = {
-        "executed human": (h, s.executed_human_q, s.executed_human_v, s.executed_human_tau, s.robot_force, bh),
+        "executed human": (
+            h,
+            s.executed_human_q,
+            s.executed_human_v,
+            s.executed_human_tau,
+            s.robot_force,
+            bh,
+        ),
         "robot": (r, s.robot_q, s.robot_v, s.robot_tau, robot_frame_force(s), br),
     }
     for label, (agent, Qs, Vs, tau, force, b) in cases.items():
@@ -159,7 +172,10 @@ def test_file_executed_motion_resimulates_coupled(planned):
     hand, ee = model.getFrameId("hand"), model.getFrameId("R_end_effector")
     b = np.concatenate([np.full(5, m["human_damping"]), np.full(5, m["robot_damping"])])
     tau = np.hstack([s.executed_human_tau, s.robot_tau])
-    q, v = np.concatenate([s.executed_human_q[0], s.robot_q[0]]), np.concatenate([s.executed_human_v[0], s.robot_v[0]])
+    q, v = (
+        np.concatenate([s.executed_human_q[0], s.robot_q[0]]),
+        np.concatenate([s.executed_human_v[0], s.robot_v[0]]),
+    )
     Q, V = [q], [v]
     for t in range(s.T):
         pin.computeJointJacobians(model, data, q)
@@ -195,7 +211,11 @@ SUBJECTS = _subjects()
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("situation", SUBJECTS, ids=[f"{s.mass:g}kg-{s.height:g}m-R{'-'.join(f'{r:g}' for r in s.weights)}" for s in SUBJECTS])
+@pytest.mark.parametrize(
+    "situation",
+    SUBJECTS,
+    ids=[f"{s.mass:g}kg-{s.height:g}m-R{'-'.join(f'{r:g}' for r in s.weights)}" for s in SUBJECTS],
+)
 def test_subjects_meet_the_criteria(situation, tmp_path):
     p, s = _planned(situation, tmp_path)
     check_plan(p, s, f"{situation.mass:g} kg, {situation.height:g} m, R = {situation.weights}")
