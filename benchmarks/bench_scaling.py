@@ -7,7 +7,8 @@ the time per iteration. Two sweeps:
 - horizon T in (50, 100, 200, 400) over the same 2 s of motion (dt = 2.0 / T), 5 RBFs per channel;
 - bases per channel in (5, 10, 20, 40) at T = 100.
 
-Per case: time per iteration (median over ``--reps`` solves), rollouts per iteration (line search and
+Per case: time per iteration (median and best over ``--reps`` solves: on a machine shared with other
+jobs the best is the steadier estimate of the intrinsic cost, and the figure and the fit use it), rollouts per iteration (line search and
 geodesic probe), peak traced memory (``tracemalloc``, a separate solve: tracing slows numpy), and the
 ratio to the Pinocchio derivative floor ``T * t(pin.computeABADerivatives)`` (the bare analytical
 derivatives of one step, on the same model, timed here). Where the time goes in an iteration: the
@@ -17,7 +18,7 @@ is fitted by least squares on the log-log points.
 
 Run::
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_scaling.py [--reps 3] [--figure docs/scaling.png]
+    OMP_NUM_THREADS=1 python benchmarks/bench_scaling.py [--reps 7] [--figure docs/scaling.png]
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ def _time_call(fn, owner):
 
 
 def derivative_floor(ocp, calls: int = 2000) -> float:
-    """Median seconds of one bare ``pin.computeABADerivatives`` on the problem's model."""
+    """Seconds of one bare ``pin.computeABADerivatives`` on the problem's model (best of 7 blocks)."""
     model = ocp.plant.model
     data = model.createData()
     rng = np.random.default_rng(0)
@@ -115,7 +116,7 @@ def derivative_floor(ocp, calls: int = 2000) -> float:
         for _ in range(calls):
             pin.computeABADerivatives(model, data, q, v, tau)
         blocks.append((time.perf_counter() - start) / calls)
-    return float(np.median(blocks))
+    return float(np.min(blocks))
 
 
 def measure(task: HumanTask, reps: int, iterations: int) -> dict:
@@ -146,6 +147,7 @@ def measure(task: HumanTask, reps: int, iterations: int) -> dict:
         "n_basis": task.n_basis,
         "nw": ocp.nw,
         "time_per_iter_s": float(np.median(per_iter)),
+        "best_per_iter_s": float(np.min(per_iter)),
         "rollouts_per_iter": float(np.median(rollouts)),
         "peak_mb": peak / 2**20,
         "floor_s": floor,
@@ -156,13 +158,15 @@ def measure(task: HumanTask, reps: int, iterations: int) -> dict:
 def print_table(rows, title):
     print(f"\n{title}\n")
     print(
-        "| T | dt [s] | bases/channel | nw | time/iteration [ms] | rollouts/iteration | floor T*ABA-derivs [ms] | iteration/floor | peak memory [MB] |"
+        "| T | dt [s] | bases/channel | nw | time/iteration, median [ms] | best [ms] | rollouts/iteration "
+        "| floor T*ABA-derivs [ms] | best iteration/floor | peak memory [MB] |"
     )
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(
             f"| {r['T']} | {2.0 / r['T']:.4g} | {r['n_basis']} | {r['nw']} | {1e3 * r['time_per_iter_s']:.2f} | "
-            f"{r['rollouts_per_iter']:.1f} | {1e3 * r['floor_s']:.2f} | {r['time_per_iter_s'] / r['floor_s']:.1f} | {r['peak_mb']:.1f} |"
+            f"{1e3 * r['best_per_iter_s']:.2f} | {r['rollouts_per_iter']:.1f} | {1e3 * r['floor_s']:.2f} | "
+            f"{r['best_per_iter_s'] / r['floor_s']:.1f} | {r['peak_mb']:.1f} |"
         )
 
 
@@ -174,10 +178,10 @@ def figure(by_T, by_basis, path: Path):
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     T = np.array([r["T"] for r in by_T])
-    t = np.array([1e3 * r["time_per_iter_s"] for r in by_T])
+    t = np.array([1e3 * r["best_per_iter_s"] for r in by_T])
     f = np.array([1e3 * r["floor_s"] for r in by_T])
     m = np.array([r["peak_mb"] for r in by_T])
-    ax[0].loglog(T, t, "o-", label="pinsts iteration")
+    ax[0].loglog(T, t, "o-", label="pinsts iteration (best of reps)")
     ax[0].loglog(T, f, "s--", label="floor: T x computeABADerivatives")
     ax[0].loglog(T, t[0] * T / T[0], ":", color="gray", label="linear in T")
     ax[0].set_xlabel("horizon T (dt = 2 s / T), 5 RBFs per channel")
@@ -189,9 +193,10 @@ def figure(by_T, by_basis, path: Path):
     ax[0].legend(lines, [ln.get_label() for ln in lines], loc="upper left", fontsize=8)
     ax[0].set_xticks(T, [str(x) for x in T])
     n = np.array([r["n_basis"] for r in by_basis])
-    tb = np.array([1e3 * r["time_per_iter_s"] for r in by_basis])
+    tb = np.array([1e3 * r["best_per_iter_s"] for r in by_basis])
     mb = np.array([r["peak_mb"] for r in by_basis])
-    ax[1].loglog(n, tb, "o-", label="pinsts iteration (T = 100)")
+    ax[1].semilogx(n, tb, "o-", label="pinsts iteration, T = 100 (best of reps)")
+    ax[1].set_ylim(0, 1.15 * tb.max())
     ax[1].set_xlabel("bases per channel")
     ax[1].set_ylabel("time [ms]")
     ax[1].set_xticks(n, [str(x) for x in n])
@@ -204,8 +209,8 @@ def figure(by_T, by_basis, path: Path):
 
     for a in ax:
         a.xaxis.set_minor_formatter(NullFormatter())
-        a.yaxis.set_major_formatter(ScalarFormatter())
-        a.yaxis.set_minor_formatter(NullFormatter())
+    ax[0].yaxis.set_major_formatter(ScalarFormatter())
+    ax[0].yaxis.set_minor_formatter(NullFormatter())
     fig.suptitle("pinsts batch iLQR: cost of one iteration (human assistance prediction)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -214,7 +219,7 @@ def figure(by_T, by_basis, path: Path):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--iterations", type=int, default=5)
     ap.add_argument(
         "--figure", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "scaling.png"
@@ -227,9 +232,11 @@ def main(argv=None):
     )
     print_table(by_T, "Horizon (5 RBFs per channel, 2 s of motion):")
     T = np.array([r["T"] for r in by_T], dtype=float)
-    t = np.array([r["time_per_iter_s"] for r in by_T])
-    slope = np.polyfit(np.log(T), np.log(t), 1)[0]
-    print(f"\nfitted exponent of time per iteration in T: {slope:.2f} (1 = linear)")
+    slope = np.polyfit(np.log(T), np.log([r["best_per_iter_s"] for r in by_T]), 1)[0]
+    slope_med = np.polyfit(np.log(T), np.log([r["time_per_iter_s"] for r in by_T]), 1)[0]
+    print(
+        f"\nfitted exponent of time per iteration in T: {slope:.2f} on the best times, {slope_med:.2f} on the medians (1 = linear)"
+    )
     print_table(by_basis, "Bases per channel (T = 100, dt = 0.02 s):")
     print("\nWhere an iteration's time goes (share of the wall time):\n")
     print("| T | bases | " + " | ".join(STAGES) + " |")

@@ -70,8 +70,11 @@ def test_crocoddyl_cost_equals_pinsts_cost(problems, rng):
                 )
                 if ref > 1e-6 * ev.cost:
                     seen.add(term.name)
-    missing = {t.name for t in problems[0][0].terms} - seen
-    assert not missing, f"terms never active in the check: {missing}"
+    weighted = {
+        t.name for t in problems[0][0].terms if np.any(getattr(t, "weights", getattr(t, "weight", 1.0)))
+    }
+    missing = weighted - seen
+    assert not missing, f"weighted terms never active in the check: {missing}"
 
 
 def _random_point(ocp, rng):
