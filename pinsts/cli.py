@@ -4,14 +4,19 @@ exit status 2, and leaves no output file behind."""
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
 import os
-import sys
 
-from .errors import PinstsError
-from .viz import add_replay_parser
+# The solver's matrices are small (tens of columns): BLAS threads only add contention, and on a busy
+# two-core machine they made a Gauss-Newton step ten times slower. Before numpy loads.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+
+from .errors import PinstsError  # noqa: E402
+from .viz import add_replay_parser  # noqa: E402
 
 
 def _positive_float(text: str) -> float:
@@ -113,6 +118,69 @@ def cmd_solve(args) -> dict:
     return summary
 
 
+def _workers(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def cmd_demos(args) -> dict:
+    from .experiments import build_library
+    from .memory import save_library
+
+    _check_writable(args.output)
+    library = build_library(args.experiment, args.count, args.seed, args.workers, progress=not args.json)
+    save_library(args.output, library)
+    summary = {
+        "experiment": args.experiment,
+        "count": len(library.demos),
+        "seed": args.seed,
+        "failed_candidates": library.meta["failed_candidates"],
+        "output": args.output,
+    }
+    if not args.json:
+        print(f"wrote {args.output}: {len(library.demos)} demonstrations for experiment {args.experiment}")
+    return summary
+
+
+def cmd_experiment(args) -> dict:
+    import time
+
+    from .experiments import run_experiment
+    from .memory import load_library
+
+    folder = os.path.abspath(args.output)
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise PinstsError(f"cannot write into {args.output}: it is a file")
+    if not os.path.isdir(folder):
+        _check_writable(folder)
+    library = load_library(args.library) if args.library else None
+    start = time.perf_counter()
+    result = run_experiment(
+        args.experiment,
+        folder,
+        tests=args.tests,
+        demos=args.demos,
+        seed=args.seed,
+        workers=args.workers,
+        library=library,
+        progress=not args.json,
+    )
+    summary = {key: result[key] for key in ("human", "robot")}
+    summary["wall_time_s"] = time.perf_counter() - start
+    if not args.json:
+        from .experiments import table2_markdown
+
+        print(table2_markdown(result, args.experiment))
+        print(f"wrote {args.output}/: table2.md, table2.csv, fig2.png, results.jsonl "
+              f"({summary['wall_time_s']:.0f} s)")
+    return summary
+
+
 def cmd_urdf(args) -> dict:
     from .anthropometry import check_subject
     from .urdf import write_urdf
@@ -179,6 +247,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "demos",
+        help="build a demonstration library: solve the standard problems for N situations",
+        description="Solve the standard problems (no imitation) for N seeded situations of an experiment "
+        "and store situations, CP weights of both problems and projected joint angles (eq. 12).",
+    )
+    p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
+    p.add_argument("--count", type=_workers, default=15, help="number of demonstrations (default 15)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--workers", type=_workers, default=None, help="parallel processes (default: all cores)")
+    p.add_argument("--output", required=True, help="library file to write (.npz)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=cmd_demos)
+
+    p = sub.add_parser(
+        "experiment",
+        help="run Experiment 1 or 2 of the paper: Table II and Fig. 2",
+        description="Run the four methods (std, warm, imitation, combined) on seeded test situations, "
+        "appending each finished test to DIR/results.jsonl (an interrupted run resumes), then write "
+        "DIR/table2.md, table2.csv and fig2.png.",
+    )
+    p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
+    p.add_argument("--tests", type=_workers, default=100, help="number of test situations (default 100)")
+    p.add_argument("--demos", type=_workers, default=15, help="number of demonstrations (default 15)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--workers", type=_workers, default=None, help="parallel processes (default: all cores)")
+    p.add_argument("--library", help="use this demonstration library instead of building DIR/demos.npz")
+    p.add_argument("--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=cmd_experiment)
     add_replay_parser(sub)  # pinsts.viz defers meshcat's imports to the replay itself
     return parser
 

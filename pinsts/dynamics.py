@@ -183,6 +183,23 @@ def force_torque_derivative(J: np.ndarray, F: np.ndarray) -> np.ndarray:
     return C[..., lo, hi]
 
 
+def point_velocity_derivative(J: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """d(J v)/dq (3, nv): how a frame origin's world velocity ``J v`` changes with q, at fixed v.
+
+    J (6, nv) is the world-aligned frame Jacobian (linear rows, then angular). For revolute joints on
+    the frame's support chain the kinematic Hessian gives, column j::
+
+        d(J v)/dq_j = w_j x (sum_{k >= j} J_k v_k) + (sum_{k < j} w_k v_k) x J_j
+
+    (the same identity as ``force_torque_derivative``; Pinocchio's getFrameVelocityDerivatives in
+    LOCAL_WORLD_ALIGNED disagrees with finite differences in pin 4.1.0, so we do not use it).
+    """
+    lin, omega = J[:3] * v, J[3:] * v  # columns scaled by v_k
+    after = np.cumsum(lin[:, ::-1], axis=1)[:, ::-1]  # sum over k >= j
+    before = np.cumsum(omega, axis=1) - omega  # sum over k < j
+    return np.cross(J[3:].T, after.T).T + np.cross(before.T, J[:3].T).T
+
+
 def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray):
     """Exact Jacobians of ``f`` along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t]) (eq. 1).
 
@@ -248,8 +265,8 @@ def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray)
 
 def frame_position(plant: Plant, data: pin.Data, q: np.ndarray, frame_id: int) -> np.ndarray:
     """World (x, z) position (2,) [m] of a frame."""
-    pin.framesForwardKinematics(plant.model, data, q)
-    return data.oMf[frame_id].translation[PLANAR_ROWS].copy()
+    pin.forwardKinematics(plant.model, data, q)
+    return pin.updateFramePlacement(plant.model, data, frame_id).translation[PLANAR_ROWS]
 
 
 def frame_jacobian(plant: Plant, data: pin.Data, q: np.ndarray, frame_id: int) -> np.ndarray:

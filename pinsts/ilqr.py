@@ -43,7 +43,7 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import Plant, force_torque_derivative, step, trajectory_derivatives
+from .dynamics import Plant, force_torque_derivative, point_velocity_derivative, step, trajectory_derivatives
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,6 +86,9 @@ class OCP:
     u0 : (T, nu) fixed open-loop part of the controls, or None for zeros
     gravity_mask : (nv,) 1 where the control law adds g(q) to the joint torque, or None
     compensate : index into ``plant.force_points`` whose force the joint torques cancel, or None
+    tracking : (follower frame, target frame, Kp [N/m], Kd [N s/m], joint mask (nv,)) or None: the
+        masked joints add ``J_f^T (Kp (p_target - p_f) + Kd (pdot_target - pdot_f))``, a Cartesian
+        spring-damper that keeps the follower on the target (the robot's hand on the human's)
     """
 
     plant: Plant
@@ -96,6 +99,7 @@ class OCP:
     u0: np.ndarray | None = None
     gravity_mask: np.ndarray | None = None
     compensate: int | None = None
+    tracking: tuple | None = None
 
     @property
     def T(self) -> int:
@@ -209,8 +213,35 @@ class Solver:
                 U[t, :nv] += mask * pin.computeGeneralizedGravity(plant.model, data, q)
             if ocp.compensate is not None:
                 U[t, :nv] -= self._compensation_jacobian(q).T @ U[t, nv:]
+            if ocp.tracking is not None:
+                U[t, :nv] += self._tracking(X[t], derivatives=False)
             X[t + 1] = step(plant, data, X[t], U[t])
         return X, U
+
+    def _tracking(self, x: np.ndarray, derivatives: bool):
+        """Torque (nv,) of the Cartesian spring-damper of ``ocp.tracking`` at state x, and with
+        ``derivatives`` its Jacobian (nv, nx)."""
+        model, data = self.ocp.plant.model, self.data
+        follower, target, Kp, Kd, mask = self.ocp.tracking
+        nv = model.nv
+        q, v = x[:nv], x[nv:]
+        LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        Jf6 = pin.getFrameJacobian(model, data, follower, LWA)
+        Jt6 = pin.getFrameJacobian(model, data, target, LWA)
+        Jf, Jt = Jf6[[0, 2]], Jt6[[0, 2]]
+        gap = data.oMf[target].translation[[0, 2]] - data.oMf[follower].translation[[0, 2]]
+        force = Kp * gap + Kd * (Jt @ v - Jf @ v)
+        tau = mask * (Jf.T @ force)
+        if not derivatives:
+            return tau
+        dvf_dq = point_velocity_derivative(Jf6, v)[[0, 2]]
+        dvt_dq = point_velocity_derivative(Jt6, v)[[0, 2]]
+        dforce_dq = Kp * (Jt - Jf) + Kd * (dvt_dq - dvf_dq)
+        dforce_dv = Kd * (Jt - Jf)
+        dtau_dq = force_torque_derivative(Jf6[None], force[None]) + Jf.T @ dforce_dq
+        return tau, mask[:, None] * np.hstack([dtau_dq, Jf.T @ dforce_dv])
 
     def _compensation_jacobian(self, q: np.ndarray) -> np.ndarray:
         """sign * (x, z) rows of the compensated force point's world-aligned Jacobian (2, nv)."""
@@ -253,6 +284,9 @@ class Solver:
                 F = U[t, nv:]
                 dtau_dq = -force_torque_derivative(J6[None], sign * F[None])
                 Uw[t, :nv] += dtau_dq @ Su[t, :nv] - sign * J6[[0, 2]].T @ Uw[t, nv:]
+            if ocp.tracking is not None:  # through the Cartesian spring-damper
+                _, dtau_dx = self._tracking(X[t], derivatives=True)
+                Uw[t, :nv] += dtau_dx @ Su[t]
             Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
         return Su, Uw
 
@@ -267,9 +301,9 @@ class Solver:
                 continue
             Jw = np.zeros(res.r.shape + (nw,))
             if res.Jx is not None:
-                Jw += np.einsum("kmx,kxw->kmw", res.Jx, Su[res.knots])
+                Jw += np.matmul(res.Jx, Su[res.knots])
             if res.Ju is not None:
-                Jw += np.einsum("kmu,kuw->kmw", res.Ju, Uw[res.knots])
+                Jw += np.matmul(res.Ju, Uw[res.knots])
             blocks.append((Jw.reshape(-1, nw), res.r.reshape(-1)))
         J = np.concatenate([b[0] for b in blocks])
         r = np.concatenate([b[1] for b in blocks])

@@ -83,9 +83,11 @@ def robot(base_distance: float = DEFAULT_BASE_DISTANCE) -> Agent:
     return make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT, base=robot_base(base_distance))
 
 
-def human_plant(h: Agent, dt: float, damping: float = HUMAN_DAMPING) -> Plant:
-    """The human alone, driven by its torques and the hand force F (world frame)."""
-    return Plant(h.model, ((h.tip, 1.0),), np.full(h.model.nv, damping), dt)
+def human_plant(h: Agent, dt: float, damping=HUMAN_DAMPING) -> Plant:
+    """The human alone, driven by its torques and the hand force F (world frame).
+
+    ``damping`` [N m s/rad]: one value for every joint, or one per joint (nv,)."""
+    return Plant(h.model, ((h.tip, 1.0),), np.broadcast_to(np.asarray(damping, float), (h.model.nv,)).copy(), dt)
 
 
 def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
@@ -100,9 +102,7 @@ def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
     return model
 
 
-def coupled_plant(
-    h: Agent, r: Agent, dt: float, human_damping: float = HUMAN_DAMPING, robot_damping: float = ROBOT_DAMPING
-) -> Plant:
+def coupled_plant(h: Agent, r: Agent, dt: float, human_damping=HUMAN_DAMPING, robot_damping=ROBOT_DAMPING) -> Plant:
     """Both agents in one model: q = [q_H (5), q_R (5)], u = [tau_H, tau_R, F'].
 
     F' acts on the human's hand, -F' on the robot's end-effector (world frame).
@@ -114,5 +114,7 @@ def coupled_plant(
         raise RuntimeError("pin.appendModel did not keep the human's joints first")
     hand = model.getFrameId(h.model.frames[h.tip].name)
     ee = model.getFrameId("robot/" + r.model.frames[r.tip].name)
-    damping = np.concatenate([np.full(nh, human_damping), np.full(r.model.nv, robot_damping)])
+    damping = np.concatenate(
+        [np.broadcast_to(np.asarray(human_damping, float), (nh,)), np.full(r.model.nv, float(robot_damping))]
+    )
     return Plant(model, ((hand, 1.0), (ee, -1.0)), damping, dt)

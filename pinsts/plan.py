@@ -109,7 +109,7 @@ class Plan:
             "robot": self.summary()["robot"],
             "human_costs": self.human.costs.tolist(),
             "robot_costs": None if self.robot is None else self.robot.costs.tolist(),
-            "human_damping": float(self.human_ocp.plant.damping[0]),
+            "human_damping": self.human_ocp.plant.damping.tolist(),
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
             "lambda": [self.method.lambda_human, self.method.lambda_robot],

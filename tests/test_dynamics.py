@@ -277,3 +277,24 @@ def test_whole_body_com_by_hand_and_its_jacobian(human_agent, human_plant, rng):
         com, Jc = center_of_mass(model, data, q)
         np.testing.assert_allclose(com, expected, rtol=1e-12, atol=1e-12)
         assert_numdiff(Jc, lambda y: center_of_mass(model, data, y)[0], q, rtol=1e-8, label="CoM J")
+
+
+def test_point_velocity_derivative_matches_finite_differences(rng):
+    """d(J v)/dq of a frame origin, by the kinematic Hessian identity, against central FD."""
+    import pinocchio as pin
+
+    from pinsts.dynamics import point_velocity_derivative
+    from pinsts.models import coupled_plant, human, robot
+
+    plant = coupled_plant(human(80.0, 1.8), robot(), 0.02)
+    model, data = plant.model, plant.create_data()
+    for _ in range(5):
+        q, v = rng.uniform(-1.5, 1.5, model.nv), rng.normal(0.0, 2.0, model.nv)
+        for frame, _sign in plant.force_points:
+
+            def pdot(qq, frame=frame):
+                J = pin.computeFrameJacobian(model, data, qq, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                return J[:3] @ v
+
+            J6 = pin.computeFrameJacobian(model, data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            assert_numdiff(point_velocity_derivative(J6, v), pdot, q, rtol=1e-6, label="d(Jv)/dq")

@@ -114,7 +114,8 @@ def test_file_records_the_integrator_and_damping(planned):
     _, s = planned
     m = s.meta
     assert m["integrator"].startswith("semi-implicit Euler")
-    assert m["dt"] > 0 and m["human_damping"] >= 0 and m["robot_damping"] >= 0
+    assert m["dt"] > 0 and min(m["human_damping"]) >= 0 and m["robot_damping"] >= 0
+    assert len(m["human_damping"]) == 5
     assert np.allclose(s.time, m["dt"] * np.arange(s.T + 1))
     assert np.allclose(s.robot_base, robot(m["base_distance"]).base.homogeneous)
 
@@ -170,7 +171,7 @@ def test_file_executed_motion_resimulates_coupled(planned):
     model = pin.appendModel(h.model, rm, 0, pin.SE3(s.robot_base))
     data = model.createData()
     hand, ee = model.getFrameId("hand"), model.getFrameId("R_end_effector")
-    b = np.concatenate([np.full(5, m["human_damping"]), np.full(5, m["robot_damping"])])
+    b = np.concatenate([np.asarray(m["human_damping"]), np.full(5, m["robot_damping"])])
     tau = np.hstack([s.executed_human_tau, s.robot_tau])
     q, v = (
         np.concatenate([s.executed_human_q[0], s.robot_q[0]]),

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import center_of_mass, frame_jacobian, frame_position
+from ..dynamics import WORLD_ALIGNED, center_of_mass, frame_jacobian, frame_position, point_velocity_derivative
 from ..ilqr import Residual
 
 
@@ -250,4 +250,34 @@ class FrameInBox:
             if derivatives and np.any(r[i] != 0.0):
                 J = frame_jacobian(self.plant, self._data, q, self.frame)
                 Jx[i, :, :nv] = sw * (r[i] != 0.0)[:, None] * J
+        return Residual(k, r, Jx, None)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameSpeed:
+    """``sqrt(weight dt) pdot`` at knots 1..T: the world (x, z) velocity ``J(q) v`` of a frame."""
+
+    name: str
+    plant: object
+    frame: int
+    weight: float
+    dt: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "_data", self.plant.create_data())
+
+    def __call__(self, X, U, derivatives):
+        T, nv = U.shape[0], self.plant.nv
+        model, data = self.plant.model, self._data
+        k = np.arange(1, T + 1)
+        sw = np.sqrt(self.weight * self.dt)
+        r = np.empty((T, 2))
+        Jx = np.zeros((T, 2, self.plant.nx)) if derivatives else None
+        for i, t in enumerate(k):
+            q, v = X[t, :nv], X[t, nv:]
+            J6 = pin.computeFrameJacobian(model, data, q, self.frame, WORLD_ALIGNED)
+            r[i] = sw * (J6[[0, 2]] @ v)
+            if derivatives:
+                Jx[i, :, :nv] = sw * point_velocity_derivative(J6, v)[[0, 2]]
+                Jx[i, :, nv:] = sw * J6[[0, 2]]
         return Residual(k, r, Jx, None)

@@ -10,15 +10,17 @@ hand), each a sum of ``n_basis`` control primitives (5 RBFs by default). The cos
         + W_lim sum_t dt hinge^2(q_t outside the joint ranges)
         + W_reach sum_t dt hinge^2(|p_hand - p_shoulder_robot| outside [rho0, rho1] L_arm_robot)
         + W_reach sum_t dt hinge^2(p_hand outside the space between the agents)
-        + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2
+        + W_hand sum_t dt ||pdot_hand||^2
+        + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2                          (off by default)
 
-The last term is ours: the robot holds the hands, so they must stay within its reach (a disc around
-the upright robot's shoulder, between 0.4 and 0.9 of its arm length, in front of the robot's chest by
-``chest_clearance`` and no higher than its shoulder). Without it the predicted arms swing
-freely (over the head and back) to help the trunk, a motion no assisting robot could follow; the
-arm-speed term keeps the held arms from flailing inside that disc.
+The last terms are ours: the robot holds the hands, so they must stay within its reach (a ring around
+the robot's shoulder where it first takes the hands, at most 0.9 of its arm length, in front of the robot's base by
+``chest_clearance`` and no higher than that shoulder). Without it the predicted arms swing
+freely (over the head and back) to help the trunk, a motion no assisting robot could follow; and a
+held hand moves smoothly (the hand-speed term), without which a large initial pull flings the arms up
+faster than any robot arm could follow.
 
-``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep R = 1. A high R_j makes that joint's torque
+``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep a fixed R = ``r_arm`` = 1. A high R_j makes that joint's torque
 expensive, and the optimum shifts the effort to the robot's force.
 
 Sitting posture (t = 0, at rest): shank vertical, thigh horizontal, trunk upright, upper arms 10 deg
@@ -40,10 +42,11 @@ import numpy as np
 
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
-from ..anthropometry import anthropometry
-from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, ROBOT_HEIGHT, ROBOT_MASS, Agent, human, human_plant
+import pinocchio as pin
+
+from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
 from ..primitives import basis
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, FrameInBox, StateTarget
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, FrameInBox, FrameSpeed, StateTarget
 
 SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
 
@@ -74,29 +77,38 @@ class HumanTask:
     dt: float = 0.02
     n_basis: int = 5
     basis: str = "rbf"
-    damping: float = HUMAN_DAMPING
+    damping: float = HUMAN_DAMPING  # passive joint viscosity of the legs and trunk [N m s/rad]
+    arm_damping: float = HUMAN_DAMPING  # of shoulder and elbow
     feedforward: str = "gravity"
     r0: float = 1e-4  # torque weight [1/(N m)^2 s] times R_j
     w_force: float = 2e-4  # force weight [1/N^2 s]
+    r_arm: float = 1.0  # the fixed R of shoulder and elbow
     w_up: float = 1e3  # final segment angles [1/rad^2]
     w_still: float = 1e3  # final joint speeds [1/(rad/s)^2]
     w_com: float = 1e4  # final CoM outside the support [1/m^2]
     w_limits: float = 1e4  # joint ranges [1/(rad^2 s)]
-    w_reach: float = 1e4  # hand outside the robot's reach [1/(m^2 s)]
+    w_reach: float = 1e3  # hand outside the robot's reach [1/(m^2 s)]
     reach: float = 0.9  # farthest hand from the robot's shoulder, fraction of its arm length
-    reach_min: float = 0.4  # nearest
+    reach_min: float = 0.0  # nearest
     chest_clearance: float = 0.2  # hands at least this far in front of the robot's trunk [m]
-    w_arm_speed: float = 5.0  # shoulder and elbow speeds [1/((rad/s)^2 s)]
+    w_hand_speed: float = 50.0  # hand speed [1/((m/s)^2 s)]: the robot holds it
+    w_arm_speed: float = 0.0  # shoulder and elbow speeds [1/((rad/s)^2 s)]
     base_distance: float = DEFAULT_BASE_DISTANCE  # robot ankle in front of the human's [m]
     sitting_deg: tuple[float, ...] = SITTING_DEG
 
 
-def robot_reach(base_distance: float) -> tuple[np.ndarray, float]:
-    """World (x, z) of the upright robot's shoulder [m] and its arm length [m]."""
-    a = anthropometry(ROBOT_MASS, ROBOT_HEIGHT, "robot")
-    height = sum(a.segment(n).length for n in ("foot", "shank", "thigh", "trunk"))
-    arm = a.segment("upper_arm").length + a.segment("forearm").length
-    return np.array([base_distance, height]), arm
+def robot_reach(h: Agent, task: "HumanTask") -> tuple[np.ndarray, float]:
+    """World (x, z) of the robot's shoulder [m] where it first holds the human's sitting hand, and
+    the robot's arm length [m]."""
+    from .robot import initial_robot_posture, robot_shoulder
+
+    r = robot(task.base_distance)
+    data = h.model.createData()
+    pin.framesForwardKinematics(h.model, data, np.radians(task.sitting_deg))
+    hand = data.oMf[h.tip].translation[[0, 2]]
+    q = initial_robot_posture(r, hand)
+    arm = r.anthro.segment("upper_arm").length + r.anthro.segment("forearm").length
+    return robot_shoulder(r, q), arm
 
 
 def sitting_state(task: HumanTask = HumanTask()) -> np.ndarray:
@@ -107,9 +119,9 @@ def sitting_state(task: HumanTask = HumanTask()) -> np.ndarray:
 def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Agent | None = None) -> OCP:
     """The OCP of eq. (7) for one situation."""
     h = agent or human(situation.mass, situation.height)
-    plant = human_plant(h, task.dt, task.damping)
+    plant = human_plant(h, task.dt, [task.damping] * 3 + [task.arm_damping] * 2)
     nv, nx = plant.nv, plant.nx
-    R = np.array([*situation.weights, 1.0, 1.0])
+    R = np.array([*situation.weights, task.r_arm, task.r_arm])
     effort = np.concatenate([task.r0 * R, [task.w_force, task.w_force]])
     # absolute angles of shank, thigh, trunk = cumulative sums of the joint angles
     S_up = np.zeros((3, nx))
@@ -119,7 +131,7 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
     model = h.model
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     heel, toe = h.support
-    shoulder, arm = robot_reach(task.base_distance)
+    shoulder, arm = robot_reach(h, task)
     terms = (
         ControlRegularisation("effort", effort, task.dt),
         StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
@@ -136,8 +148,11 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
             task.w_reach,
             task.dt,
         ),
-        StateTarget("arms", S_still[3:], np.zeros(2), np.full(2, task.w_arm_speed * task.dt), knots=slice(1, None)),
+        FrameSpeed("hand_speed", plant, h.tip, task.w_hand_speed, task.dt),
     )
+    if task.w_arm_speed > 0:
+        arms = np.full(2, task.w_arm_speed * task.dt)
+        terms += (StateTarget("arms", S_still[3:], np.zeros(2), arms, knots=slice(1, None)),)
     if task.feedforward not in ("gravity", "none"):
         raise PinstsError(f"feedforward must be 'gravity' or 'none', got {task.feedforward!r}")
     mask = np.ones(nv) if task.feedforward == "gravity" else None

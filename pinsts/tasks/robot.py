@@ -3,8 +3,13 @@
 Both agents in one plant (``models.coupled_plant``): state ``x = [q_H, q_R, v_H, v_R]`` (20), controls
 ``u = [tau_H, tau_R, F']`` (12). The human keeps the control law the prediction found for it,
 ``tau_H = g_H(q_H) + (Psi_H w_H*)``, and feels ``F'`` at its hand; the robot feels ``-F'`` at its
-end-effector and applies ``tau_R = g_R(q_R) + J_ee(q_R)^T F' + (Psi_R w)``: its controller compensates
-its gravity and the interaction force, and the primitives (8 RBFs per channel) move it. Decision: the robot's torques and ``F'``. The cost ``c_R``::
+end-effector and applies::
+
+    tau_R = g_R(q_R) + J_ee^T F' + J_ee^T (Kp (p_hand - p_ee) + Kd (pdot_hand - pdot_ee)) + (Psi_R w)
+
+its controller compensates its gravity and the interaction force, holds its end-effector on the
+human's hand with a Cartesian spring-damper (as an impedance controller holding a hand would), and the
+primitives (8 RBFs per channel) shape the rest. Decision: the robot's torques and ``F'``. The cost ``c_R``::
 
     c_R = sum_t dt ( w_track ||p_ee - p_hand*||^2        end-effector on the planned hand path
                    + w_together ||p_ee - p_hand||^2     ... and on the simulated human's hand
@@ -14,8 +19,8 @@ its gravity and the interaction force, and the primitives (8 RBFs per channel) m
         + w_up ||human segment angles(T)||^2 + w_still ||v(T)||^2 (both agents)
         + w_com (hinge^2 human CoM(T) + hinge^2 robot CoM(T))
 
-The robot starts at rest, legs and trunk upright, its arm placed by inverse kinematics so that its
-end-effector is on the human's hand (``initial_robot_posture``).
+The robot starts at rest, legs upright, its trunk and arm placed by inverse kinematics so that its
+end-effector is on the human's hand with the trunk as upright as possible (``initial_robot_posture``).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ from ..primitives import basis
 from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameTracking, StateTarget
 from .human import HumanTask
 
-ARM = (3, 4)  # shoulder, elbow
+UPPER_BODY = (2, 3, 4)  # hip, shoulder, elbow
 
 
 @dataclass(frozen=True)
@@ -44,32 +49,42 @@ class RobotTask:
     base_distance: float = DEFAULT_BASE_DISTANCE
     damping: float = ROBOT_DAMPING
     r_robot: float = 1e-4  # robot torque weight [1/(N m)^2 s]
-    w_force: float = 1e-2  # F' around F* [1/N^2 s]
+    w_force: float = 1.0  # F' around F* [1/N^2 s]: the robot gives the planned assistance
     w_track: float = 1e4  # end-effector on the planned hand path [1/m^2 s]
     w_together: float = 1e6  # end-effector on the simulated hand [1/m^2 s]
     w_up: float = 1e3
     w_still: float = 1e3
     w_com: float = 1e4
     w_limits: float = 1e4
+    kp: float = 4000.0  # the controller's Cartesian stiffness to the human's hand [N/m]
+    kd: float = 40.0  # and damping [N s/m]
 
 
 def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
-    """Robot joint angles (5,) [rad] with legs and trunk upright and the end-effector at the world
-    point ``target_xz`` (2,) [m], by damped least-squares inverse kinematics on shoulder and elbow."""
+    """Robot joint angles (5,) [rad] with its legs upright (ankle = knee = 0) and the end-effector at
+    the world point ``target_xz`` (2,) [m].
+
+    Damped least-squares inverse kinematics with Pinocchio's frame Jacobian on hip, shoulder and
+    elbow; the redundancy keeps the trunk as upright as it can (null-space pull of the hip to 0).
+    Raises PinstsError if the point is out of reach within the joint ranges.
+    """
     model, data = r.model, r.model.createData()
-    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))
+    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
+    joints = list(UPPER_BODY)
     q = np.radians(np.array(guess_deg, dtype=float))
-    for _ in range(200):
+    for _ in range(500):
         pin.framesForwardKinematics(model, data, q)
-        err = data.oMf[r.tip].translation - target_local
+        err = data.oMf[r.tip].translation[[0, 2]] - target_local
         if np.linalg.norm(err) < 1e-10:
             break
-        J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3][:, ARM]
-        dq = -np.linalg.solve(J.T @ J + 1e-9 * np.eye(2), J.T @ err)
-        q[list(ARM)] += dq
+        J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = J[[0, 2]][:, joints]
+        J_pinv = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(2), np.eye(2))
+        upright = np.array([-q[2], 0.0, 0.0])  # null-space task: hip back to 0
+        q[joints] += -J_pinv @ err + 0.1 * (np.eye(3) - J_pinv @ J) @ upright
     q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
     pin.framesForwardKinematics(model, data, q)
-    miss = np.linalg.norm(data.oMf[r.tip].translation - target_local)
+    miss = np.linalg.norm(data.oMf[r.tip].translation[[0, 2]] - target_local)
     outside = np.any(q < model.lowerPositionLimit) or np.any(q > model.upperPositionLimit)
     if miss > 1e-6 or outside:
         raise PinstsError(
@@ -77,6 +92,13 @@ def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 1
             f"within its joint ranges (misses by {miss * 100:.1f} cm)"
         )
     return q
+
+
+def robot_shoulder(r: Agent, q: np.ndarray) -> np.ndarray:
+    """World (x, z) [m] of the robot's shoulder joint at posture q."""
+    data = r.model.createData()
+    pin.forwardKinematics(r.model, data, q)
+    return r.base.act(data.oMi[r.model.getJointId("shoulder")].translation)[[0, 2]]
 
 
 def robot_problem(
@@ -90,7 +112,7 @@ def robot_problem(
     r = r or robot(task.base_distance)
     hp = human_ocp.plant
     dt, T = hp.dt, human_ocp.T
-    plant = coupled_plant(h, r, dt, human_damping=float(hp.damping[0]), robot_damping=task.damping)
+    plant = coupled_plant(h, r, dt, human_damping=hp.damping, robot_damping=task.damping)
     nh, nr = h.model.nv, r.model.nv
     nv, nx, nu = plant.nv, plant.nx, plant.nu
     hand, ee = plant.force_points[0][0], plant.force_points[1][0]
@@ -141,6 +163,7 @@ def robot_problem(
         u0=u0,
         gravity_mask=np.ones(nv),
         compensate=1,
+        tracking=(ee, hand, task.kp, task.kd, np.r_[np.zeros(nh), np.ones(nr)]),
     )
 
 

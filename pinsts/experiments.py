@@ -1,0 +1,405 @@
+"""The paper's experiments (Section IV, Table II, Fig. 2; SPEC section 5).
+
+- Experiment 1: m = 80 kg, h = 1.8 m; demonstrations draw each R_j from {1, 10, 100, 1000, 10000},
+  tests draw R_j log-uniformly in [1, 1e4]; 1-NN on log10 R.
+- Experiment 2: demonstrations also draw m from {60, ..., 100} kg and h from {1.6, ..., 2.0} m, tests
+  draw them uniformly in [60, 100] and [1.6, 2.0]; 1-NN on normalised (log10 R, m, h).
+
+Every test runs the four methods, each its whole pipeline (its own human solution feeds its own robot
+problem). Random draws are seeded: demonstrations from ``default_rng([seed, experiment, 0])``, tests from
+``default_rng([seed, experiment, 1])``. A finished test is appended to ``results.jsonl`` at once, so an
+interrupted run resumes where it stopped; the tables and the figure are made from the records sorted
+by test index.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict
+from multiprocessing import get_context
+
+import numpy as np
+
+from . import __version__
+from .errors import PinstsError
+from .ilqr import Settings
+from .memory import Library, load_library, save_library, settings_signature
+from .plan import METHODS, Method, demonstration, plan
+from .tasks.human import HumanTask, Situation
+from .tasks.robot import RobotTask
+
+R_LEVELS = (1.0, 10.0, 100.0, 1000.0, 10000.0)
+MASS_LEVELS = (60.0, 70.0, 80.0, 90.0, 100.0)
+HEIGHT_LEVELS = (1.6, 1.7, 1.8, 1.9, 2.0)
+FIG2_ITERATION = 60  # Fig. 2 normalises by the lowest cost any method reached at this iteration
+PROBLEMS = ("human", "robot")
+
+
+def _check_experiment(experiment: int) -> None:
+    if experiment not in (1, 2):
+        raise PinstsError(f"experiment must be 1 or 2, got {experiment}")
+
+
+def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
+    """The candidate demonstration situations, in order (discrete levels, Section IV)."""
+    _check_experiment(experiment)
+    rng = np.random.default_rng([seed, experiment, 0])
+    out = []
+    for _ in range(count):
+        R = tuple(float(r) for r in rng.choice(R_LEVELS, size=3))
+        if experiment == 1:
+            out.append(Situation(80.0, 1.8, R))
+        else:
+            out.append(Situation(float(rng.choice(MASS_LEVELS)), float(rng.choice(HEIGHT_LEVELS)), R))
+    return out
+
+
+def test_situations(experiment: int, count: int, seed: int) -> list[Situation]:
+    """The test situations, in order (continuous ranges, Section IV)."""
+    _check_experiment(experiment)
+    rng = np.random.default_rng([seed, experiment, 1])
+    out = []
+    for _ in range(count):
+        R = tuple(float(r) for r in 10.0 ** rng.uniform(0.0, 4.0, size=3))
+        if experiment == 1:
+            out.append(Situation(80.0, 1.8, R))
+        else:
+            out.append(Situation(float(rng.uniform(60.0, 100.0)), float(rng.uniform(1.6, 2.0)), R))
+    return out
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"))
+
+
+def _solve_demo(args):
+    situation, human_task, robot_task, settings = args
+    p = plan(situation, "std", None, human_task, robot_task, settings)
+    return (demonstration(p) if p.converged else None), p.summary()
+
+
+def build_library(
+    experiment: int,
+    count: int = 15,
+    seed: int = 0,
+    workers: int | None = None,
+    human_task: HumanTask = HumanTask(),
+    robot_task: RobotTask = RobotTask(),
+    settings: Settings = Settings(),
+    progress: bool = False,
+) -> Library:
+    """Solve the standard problems for ``count`` demonstration situations (parallel ``workers``).
+
+    Candidates that do not converge are replaced by the next ones of the same seeded stream.
+    """
+    if count < 1:
+        raise PinstsError(f"a library needs at least one demonstration, got count={count}")
+    workers = workers or os.cpu_count() or 1
+    candidates = demo_situations(experiment, 3 * count, seed)
+    demos, tried, failed = [], 0, 0
+    bar = _bar(count, f"demos exp{experiment}", progress)
+    with _pool(workers) as pool:
+        while len(demos) < count and tried < len(candidates):
+            batch = candidates[tried : tried + max(count - len(demos), 1)]
+            tried += len(batch)
+            results = list(pool.map(_solve_demo, [(s, human_task, robot_task, settings) for s in batch]))
+            for demo, _ in results:
+                if demo is not None and len(demos) < count:
+                    demos.append(demo)
+                    bar.update(1)
+                elif demo is None:
+                    failed += 1
+    bar.close()
+    if len(demos) < count:
+        raise PinstsError(f"only {len(demos)} of {count} demonstrations converged")
+    import pinocchio
+
+    meta = {
+        "experiment": experiment,
+        "seed": seed,
+        "count": count,
+        "failed_candidates": failed,
+        "metric": "log" if experiment == 1 else "normalised",
+        **settings_signature(human_task, robot_task, settings),
+        "versions": {"pinsts": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__},
+    }
+    return Library(tuple(demos), meta)
+
+
+def _bar(total: int, desc: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="test" if "exp" in desc and "demos" not in desc else "demo",
+                disable=not enabled, leave=False)
+
+
+def _record(r) -> dict:
+    return {
+        "iterations": r.iterations,
+        "converged": r.converged,
+        "status": r.status,
+        "time_s": r.time_s,
+        "cost": r.cost,
+        "costs": [float(c) for c in r.costs],
+    }
+
+
+def _run_test(args) -> dict:
+    index, situation, library, human_task, robot_task, settings, lambdas = args
+    predictor = library.predictor()
+    record = {"test": index, "situation": {"mass": situation.mass, "height": situation.height,
+                                           "weights": list(situation.weights)}, "methods": {}}
+    for name in METHODS:
+        method = Method(name, *lambdas)
+        p = plan(situation, method, predictor, human_task, robot_task, settings)
+        record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
+    record["neighbour"] = predictor.predict_index(situation)
+    return record
+
+
+def _config(experiment, tests, seed, library: Library, human_task, robot_task, settings, lambdas) -> dict:
+    return {
+        "experiment": experiment,
+        "tests": tests,
+        "seed": seed,
+        "lambda": list(lambdas),
+        "library": {"experiment": library.meta.get("experiment"), "seed": library.meta.get("seed"),
+                    "count": len(library.demos)},
+        **settings_signature(human_task, robot_task, settings),
+    }
+
+
+def _write_atomic(path: str, text: str) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def read_results(folder: str) -> list[dict]:
+    """The finished tests of an experiment folder, sorted by test index (a torn last line is ignored)."""
+    path = os.path.join(folder, "results.jsonl")
+    if not os.path.exists(path):
+        return []
+    records = {}
+    with open(path) as f:
+        for line in f:
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut short by an interruption: that test runs again
+            records[r["test"]] = r
+    return [records[k] for k in sorted(records)]
+
+
+def _drop_torn_tail(path: str) -> None:
+    """Cut a last line that an interruption left without its newline (that test runs again)."""
+    if not os.path.exists(path):
+        return
+    with open(path, "rb+") as f:
+        data = f.read()
+        if data and not data.endswith(b"\n"):
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+def run_experiment(
+    experiment: int,
+    output: str,
+    tests: int = 100,
+    demos: int = 15,
+    seed: int = 0,
+    workers: int | None = None,
+    library: Library | None = None,
+    human_task: HumanTask = HumanTask(),
+    robot_task: RobotTask = RobotTask(),
+    settings: Settings = Settings(),
+    lambdas: tuple[float, float] | None = None,
+    progress: bool = False,
+    stop_after: int | None = None,
+) -> dict:
+    """Run (or resume) an experiment into the folder ``output``; returns the summary statistics.
+
+    ``stop_after`` stops after that many newly finished tests (to test resuming).
+    """
+    from .plan import LAMBDA_HUMAN, LAMBDA_ROBOT
+
+    _check_experiment(experiment)
+    if tests < 1:
+        raise PinstsError(f"an experiment needs at least one test, got {tests}")
+    lambdas = lambdas or (LAMBDA_HUMAN, LAMBDA_ROBOT)
+    workers = workers or os.cpu_count() or 1
+    os.makedirs(output, exist_ok=True)
+    signature = settings_signature(human_task, robot_task, settings)
+    demos_path = os.path.join(output, "demos.npz")
+    if library is None:
+        if os.path.exists(demos_path):
+            library = load_library(demos_path, expect=signature)
+            if library.meta.get("experiment") != experiment or len(library.demos) != demos:
+                raise PinstsError(f"{demos_path} belongs to another experiment; use another output folder")
+        else:
+            library = build_library(experiment, demos, seed, workers, human_task, robot_task, settings, progress)
+            save_library(demos_path, library)
+    config = _config(experiment, tests, seed, library, human_task, robot_task, settings, lambdas)
+    config_path = os.path.join(output, "config.json")
+    if os.path.exists(config_path):
+        with open(config_path) as f:
+            old = json.load(f)
+        if old != json.loads(json.dumps(config)):
+            raise PinstsError(f"{output} holds an experiment with other settings; use another output folder")
+    else:
+        _write_atomic(config_path, json.dumps(config, indent=1, sort_keys=True) + "\n")
+
+    situations = test_situations(experiment, tests, seed)
+    results_path = os.path.join(output, "results.jsonl")
+    _drop_torn_tail(results_path)
+    done = {r["test"] for r in read_results(output)}
+    todo = [i for i in range(tests) if i not in done]
+    bar = _bar(tests, f"exp{experiment}", progress)
+    bar.update(len(done))
+    new = 0
+    if todo and (stop_after is None or stop_after > 0):
+        with _pool(workers) as pool, open(results_path, "a") as out:
+            futures = [
+                pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, lambdas))
+                for i in todo
+            ]
+            for future in as_completed(futures):
+                out.write(json.dumps(future.result()) + "\n")
+                out.flush()
+                os.fsync(out.fileno())
+                bar.update(1)
+                new += 1
+                if stop_after is not None and new >= stop_after:
+                    for f in futures:
+                        f.cancel()
+                    break
+    bar.close()
+    records = read_results(output)
+    stats = statistics(records)
+    if len(records) == tests:
+        write_outputs(output, records, stats, experiment)
+    return {"finished": len(records), "tests": tests, **stats}
+
+
+# --- statistics, Table II and Fig. 2 -------------------------------------------------------------
+
+
+def statistics(records: list[dict]) -> dict:
+    """``{problem: {method: STATS}}`` with STATS as SPEC section 6 says."""
+    out = {}
+    for problem in PROBLEMS:
+        out[problem] = {}
+        for m in METHODS:
+            rs = [r["methods"][m][problem] for r in records]
+            if not rs:
+                continue
+            it = np.array([r["iterations"] for r in rs], dtype=float)
+            t = np.array([r["time_s"] for r in rs])
+            ratio = np.array([r["cost"] / rec["methods"]["std"][problem]["cost"] for r, rec in zip(rs, records)])
+            out[problem][m] = {
+                "iterations": float(it.mean()),
+                "iterations_std": float(it.std()),
+                "time_s": float(t.mean()),
+                "time_s_std": float(t.std()),
+                "converged": float(np.mean([r["converged"] for r in rs])),
+                "cost_ratio": float(np.median(ratio)),
+            }
+    return out
+
+
+LABELS = {"std": "STD", "warm": "Only warm start", "imitation": "Only imitation", "combined": "Combined"}
+
+
+def table2_markdown(stats: dict, experiment: int) -> str:
+    lines = [
+        f"Experiment {experiment}: mean ± std over tests of iterations and convergence time; converged "
+        "fraction; final emulation cost relative to STD (median of per-test ratios).",
+        "",
+        "| problem | method | # iterations | conv. time (s) | converged | cost / STD |",
+        "|---|---|---|---|---|---|",
+    ]
+    for problem, title in (("human", "Human assistance prediction"), ("robot", "The robot controller")):
+        for m in METHODS:
+            s = stats[problem][m]
+            lines.append(
+                f"| {title} | {LABELS[m]} | {s['iterations']:.2f} ± {s['iterations_std']:.2f} | "
+                f"{s['time_s']:.3f} ± {s['time_s_std']:.3f} | {100 * s['converged']:.0f}% | {s['cost_ratio']:.4f} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def table2_csv(stats: dict) -> str:
+    rows = ["problem,method,iterations,iterations_std,time_s,time_s_std,converged,cost_ratio"]
+    for problem in PROBLEMS:
+        for m in METHODS:
+            s = stats[problem][m]
+            rows.append(
+                f"{problem},{m},{s['iterations']:.4f},{s['iterations_std']:.4f},{s['time_s']:.5f},"
+                f"{s['time_s_std']:.5f},{s['converged']:.4f},{s['cost_ratio']:.6f}"
+            )
+    return "\n".join(rows) + "\n"
+
+
+def normalised_cost_curves(records: list[dict], problem: str, n: int = FIG2_ITERATION) -> dict:
+    """Fig. 2's curves: per test, each method's emulation cost at iterations 0..n (a converged run
+    keeps its final cost), divided by the lowest value any method reached at iteration n; then the
+    mean over tests. Returns {method: (n+1,) array}."""
+    curves = {m: [] for m in METHODS}
+    for r in records:
+        padded = {}
+        for m in METHODS:
+            c = np.array(r["methods"][m][problem]["costs"], dtype=float)
+            padded[m] = np.concatenate([c, np.full(max(0, n + 1 - len(c)), c[-1])])[: n + 1]
+        lowest = min(p[n] for p in padded.values())
+        for m in METHODS:
+            curves[m].append(padded[m] / lowest)
+    return {m: np.mean(v, axis=0) for m, v in curves.items()}
+
+
+def draw_fig2(rows: list[tuple[int, list[dict]]], path: str) -> None:
+    """Fig. 2: one row per experiment, human (left) and robot (right), mean normalised cost (log)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(rows), 2, figsize=(10, 3.6 * len(rows)), squeeze=False)
+    for (experiment, records), row in zip(rows, axes):
+        for problem, ax in zip(PROBLEMS, row):
+            curves = normalised_cost_curves(records, problem)
+            for m in METHODS:
+                ax.semilogy(np.arange(len(curves[m])), curves[m], label=LABELS[m])
+            title = "human assistance prediction" if problem == "human" else "robot controller"
+            ax.set_title(f"Experiment {experiment}: {title}")
+            ax.set_xlabel("iteration")
+            ax.set_ylabel(f"mean normalised cost (÷ lowest at it. {FIG2_ITERATION})")
+            ax.grid(True, which="both", alpha=0.3)
+        row[0].legend()
+    fig.tight_layout()
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".fig-", suffix=".png", dir=folder)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_outputs(folder: str, records: list[dict], stats: dict, experiment: int) -> None:
+    """table2.md, table2.csv, fig2.png and summary.json in ``folder``."""
+    _write_atomic(os.path.join(folder, "table2.md"), table2_markdown(stats, experiment))
+    _write_atomic(os.path.join(folder, "table2.csv"), table2_csv(stats))
+    _write_atomic(os.path.join(folder, "summary.json"), json.dumps(stats, indent=1, sort_keys=True) + "\n")
+    draw_fig2([(experiment, records)], os.path.join(folder, "fig2.png"))

@@ -1,0 +1,93 @@
+"""Experiments: seeded situations, warm starts from demonstrations, resuming an interrupted run."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from pinsts.errors import PinstsError
+from pinsts.experiments import (
+    HEIGHT_LEVELS,
+    MASS_LEVELS,
+    R_LEVELS,
+    demo_situations,
+    read_results,
+    run_experiment,
+    test_situations as draw_tests,
+)
+from pinsts.memory import NearestNeighbour
+from pinsts.plan import demonstration, plan
+from pinsts.tasks.human import Situation
+
+
+
+def test_situations_follow_section_iv():
+    demos1, demos2 = demo_situations(1, 30, 0), demo_situations(2, 30, 0)
+    assert all(s.mass == 80 and s.height == 1.8 and set(s.weights) <= set(R_LEVELS) for s in demos1)
+    assert all(s.mass in MASS_LEVELS and s.height in HEIGHT_LEVELS for s in demos2)
+    tests2 = draw_tests(2, 200, 0)
+    W = np.log10([s.weights for s in tests2])
+    assert W.min() >= 0 and W.max() <= 4 and W.std() > 0.8  # log-uniform on [1, 1e4]
+    assert all(60 <= s.mass <= 100 and 1.6 <= s.height <= 2.0 for s in tests2)
+    assert len({s.mass for s in tests2}) == 200  # continuous, not the demo levels
+    # seeded: the same seed gives the same draws, another seed other ones
+    assert [s.weights for s in draw_tests(1, 5, 3)] == [s.weights for s in draw_tests(1, 5, 3)]
+    assert [s.weights for s in draw_tests(1, 5, 3)] != [s.weights for s in draw_tests(1, 5, 4)]
+    with pytest.raises(PinstsError):
+        draw_tests(3, 5, 0)
+
+
+def test_warm_start_from_a_demonstrations_own_situation_converges_at_once():
+    situation = Situation(80.0, 1.8, (10.0, 100.0, 1.0))
+    p = plan(situation, "std")
+    assert p.converged
+    demo = demonstration(p)
+    predictor = NearestNeighbour("log").fit([situation], [demo])
+    for method in ("warm", "combined"):
+        q = plan(situation, method, predictor)
+        assert q.human.converged and q.human.iterations <= 2, (method, q.human.iterations)
+        assert q.robot.converged and q.robot.iterations <= 2, (method, q.robot.iterations)
+    # the projected joint angles are the least-squares fit of eq. (12): residual orthogonal to Psi
+    from pinsts.primitives import basis, controls
+
+    Phi = basis("rbf", p.human_ocp.T + 1, 5)
+    residual = p.human.X[:, :5] - controls(Phi, demo.human_qw)
+    assert np.abs(Phi.T @ residual).max() < 1e-8 * np.abs(Phi.T @ p.human.X[:, :5]).max()
+
+
+def _strip_times(records):
+    out = []
+    for r in records:
+        r = json.loads(json.dumps(r))
+        for m in r["methods"].values():
+            for prob in m.values():
+                prob.pop("time_s")
+        out.append(r)
+    return out
+
+
+def _csv_without_times(path):
+    with open(path) as f:
+        return [{k: v for k, v in row.items() if not k.startswith("time")} for row in csv.DictReader(f)]
+
+
+def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
+    kwargs = dict(tests=2, demos=1, seed=5, workers=2)
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    run_experiment(1, str(whole), **kwargs)
+    partial = run_experiment(1, str(cut), stop_after=1, **kwargs)
+    assert partial["finished"] == 1 and not (cut / "table2.md").exists()
+    with open(cut / "results.jsonl", "a") as f:
+        f.write('{"test": 1, "methods": {"std"')  # a line torn by the interruption
+    final = run_experiment(1, str(cut), **kwargs)
+    assert final["finished"] == 2
+    assert _strip_times(read_results(str(cut))) == _strip_times(read_results(str(whole)))
+    assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
+    for name in ("table2.md", "fig2.png", "summary.json", "demos.npz", "config.json"):
+        assert (cut / name).exists() and (whole / name).exists()
+    # resuming with other settings into the same folder is refused
+    with pytest.raises(PinstsError, match="other settings"):
+        run_experiment(1, str(cut), **{**kwargs, "tests": 3})

@@ -1,0 +1,119 @@
+"""Demonstrations, the 1-NN predictor (both distances of Section IV) and library files."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from pinsts.errors import PinstsError
+from pinsts.memory import (
+    Demonstration,
+    Library,
+    NearestNeighbour,
+    load_library,
+    save_library,
+    situation_vector,
+)
+from pinsts.tasks.human import Situation
+
+
+def _demos(rng, n=12):
+    situations = [
+        Situation(float(rng.uniform(60, 100)), float(rng.uniform(1.6, 2.0)), tuple(10 ** rng.uniform(0, 4, 3)))
+        for _ in range(n)
+    ]
+    demos = [
+        Demonstration(s, rng.normal(size=35), rng.normal(size=56), rng.normal(size=25), rng.normal(size=40))
+        for s in situations
+    ]
+    return situations, demos
+
+
+def _brute_force(situations, query, metric):
+    """The nearest neighbour by an independent computation of the paper's distances."""
+    S = np.array([situation_vector(s) for s in situations])
+    q = situation_vector(query)
+    if metric == "log":
+        d = [np.sqrt(np.sum((np.log10(s[2:]) - np.log10(q[2:])) ** 2)) for s in S]
+    else:
+        F = np.column_stack([np.log10(S[:, 2:]), S[:, :2]])
+        mu, sd = F.mean(axis=0), F.std(axis=0)
+        f = (np.concatenate([np.log10(q[2:]), q[:2]]) - mu) / sd
+        d = [np.linalg.norm((row - mu) / sd - f) for row in F]
+    return int(np.argmin(d))
+
+
+@pytest.mark.parametrize("metric", ["log", "normalised"])
+def test_predictor_returns_the_true_nearest_neighbour(rng, metric):
+    situations, demos = _demos(rng)
+    predictor = NearestNeighbour(metric).fit(situations, demos)
+    for _ in range(50):
+        query = Situation(float(rng.uniform(60, 100)), float(rng.uniform(1.6, 2.0)), tuple(10 ** rng.uniform(0, 4, 3)))
+        expected = _brute_force(situations, query, metric)
+        assert predictor.predict_index(query) == expected
+        assert predictor.predict(query) is demos[expected]
+
+
+def test_log_metric_ignores_mass_and_height_and_normalised_does_not(rng):
+    a = Situation(60.0, 1.6, (10.0, 10.0, 10.0))
+    b = Situation(100.0, 2.0, (10.5, 10.5, 10.5))  # same disability, another body
+    c = Situation(61.0, 1.61, (30.0, 30.0, 30.0))  # same body, a little more disabled
+    spread = [Situation(80.0, 1.8, (1.0, 1.0, 1.0)), Situation(80.0, 1.8, (1e4, 1e4, 1e4))]
+    situations = [b, c, *spread]
+    demos = [Demonstration(s, np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)) for s in situations]
+    assert NearestNeighbour("log").fit(situations, demos).predict(a) is demos[0]
+    assert NearestNeighbour("normalised").fit(situations, demos).predict(a) is demos[1]
+
+
+def test_predictor_rejects_bad_input():
+    with pytest.raises(PinstsError):
+        NearestNeighbour("cosine")
+    with pytest.raises(PinstsError):
+        NearestNeighbour("log").fit([], [])
+
+
+def test_library_round_trip(tmp_path, rng):
+    situations, demos = _demos(rng, 5)
+    meta = {"experiment": 2, "metric": "normalised", "human_task": {"T": 100}}
+    path = save_library(tmp_path / "demos.npz", Library(tuple(demos), meta))
+    back = load_library(path, expect={"human_task": {"T": 100}})
+    assert back.metric == "normalised" and len(back.demos) == 5
+    for d0, d1 in zip(demos, back.demos):
+        assert np.allclose(situation_vector(d0.situation), situation_vector(d1.situation))
+        assert np.array_equal(d0.robot_w, d1.robot_w) and np.array_equal(d0.human_qw, d1.human_qw)
+
+
+def test_library_errors_are_one_line(tmp_path, rng):
+    situations, demos = _demos(rng, 3)
+    good = save_library(tmp_path / "good.npz", Library(tuple(demos), {"human_task": {"T": 100}}))
+    cases = {}
+    (tmp_path / "garbage.npz").write_bytes(b"not a zip at all")
+    cases["garbage"] = tmp_path / "garbage.npz"
+    np.savez(tmp_path / "foreign.npz", x=np.arange(3))
+    cases["foreign"] = tmp_path / "foreign.npz"
+    with np.load(good) as z:
+        data = {k: z[k] for k in z.files}
+    bad = dict(data, human_w=data["human_w"][:2])
+    np.savez(tmp_path / "sizes.npz", **bad)
+    cases["sizes"] = tmp_path / "sizes.npz"
+    nan = dict(data, robot_w=np.full_like(data["robot_w"], np.nan))
+    np.savez(tmp_path / "nan.npz", **nan)
+    cases["nan"] = tmp_path / "nan.npz"
+    meta = json.loads(str(data["meta"]))
+    newer = dict(data, meta=np.array(json.dumps({**meta, "version": 99})))
+    np.savez(tmp_path / "newer.npz", **newer)
+    cases["newer"] = tmp_path / "newer.npz"
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(open(good, "rb").read()[:200])
+    cases["truncated"] = cut
+    cases["missing"] = tmp_path / "missing.npz"
+    for label, path in cases.items():
+        with pytest.raises(PinstsError) as e:
+            load_library(path)
+        assert "\n" not in str(e.value), label
+    with pytest.raises(PinstsError, match="other human task settings"):
+        load_library(good, expect={"human_task": {"T": 50}})
+    assert zipfile.is_zipfile(good)
