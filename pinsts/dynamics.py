@@ -184,9 +184,9 @@ def force_torque_derivative(J: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def point_velocity_derivative(J: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """d(J v)/dq (3, nv): how a frame origin's world velocity ``J v`` changes with q, at fixed v.
+    """d(J v)/dq (..., 3, nv): how a frame origin's world velocity ``J v`` changes with q, at fixed v.
 
-    J (6, nv) is the world-aligned frame Jacobian (linear rows, then angular). For revolute joints on
+    J (..., 6, nv) is the world-aligned frame Jacobian, v (..., nv) (linear rows, then angular). For revolute joints on
     the frame's support chain the kinematic Hessian gives, column j::
 
         d(J v)/dq_j = w_j x (sum_{k >= j} J_k v_k) + (sum_{k < j} w_k v_k) x J_j
@@ -194,10 +194,12 @@ def point_velocity_derivative(J: np.ndarray, v: np.ndarray) -> np.ndarray:
     (the same identity as ``force_torque_derivative``; Pinocchio's getFrameVelocityDerivatives in
     LOCAL_WORLD_ALIGNED disagrees with finite differences in pin 4.1.0, so we do not use it).
     """
-    lin, omega = J[:3] * v, J[3:] * v  # columns scaled by v_k
-    after = np.cumsum(lin[:, ::-1], axis=1)[:, ::-1]  # sum over k >= j
-    before = np.cumsum(omega, axis=1) - omega  # sum over k < j
-    return np.cross(J[3:].T, after.T).T + np.cross(before.T, J[:3].T).T
+    lin = J[..., :3, :] * v[..., None, :]  # columns scaled by v_k
+    omega = J[..., 3:, :] * v[..., None, :]
+    after = np.flip(np.cumsum(np.flip(lin, -1), axis=-1), -1)  # sum over k >= j
+    before = np.cumsum(omega, axis=-1) - omega  # sum over k < j
+    cross = dict(axisa=-2, axisb=-2, axisc=-2)
+    return np.cross(J[..., 3:, :], after, **cross) + np.cross(before, J[..., :3, :], **cross)
 
 
 def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray):

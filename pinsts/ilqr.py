@@ -134,7 +134,7 @@ class Settings:
         rollout per iteration buys steps that follow the curved valleys the terminal penalties carve
     """
 
-    max_iter: int = 500
+    max_iter: int = 1000
     tol: float = 1e-4
     mu0: float = 1e-6
     alpha_min: float = 1.0 / 64
@@ -255,8 +255,9 @@ class Solver:
             return _Eval(w, X, U, np.inf, np.inf)
         r_emulation = [term(X, U, False).r.reshape(-1) for term in self.ocp.terms]
         r_extra = [term(X, U, False).r.reshape(-1) for term in self.extra_terms]
-        cost = float(sum(np.sum(r**2) for r in r_emulation))
-        total = cost + float(sum(np.sum(r**2) for r in r_extra))
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial is simply rejected
+            cost = float(sum(np.sum(r**2) for r in r_emulation))
+            total = cost + float(sum(np.sum(r**2) for r in r_extra))
         if not np.isfinite(total):
             return _Eval(w, X, U, np.inf, np.inf)
         return _Eval(w, X, U, cost, total, np.concatenate(r_emulation + r_extra))

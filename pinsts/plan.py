@@ -2,7 +2,9 @@
 (eq. 8), with one of the four methods of the paper (Section IV):
 
 - ``std``: cold starts, emulation cost only;
-- ``warm``: warm start from the nearest demonstration's CP weights (Section III-C);
+- ``warm``: warm start from the nearest demonstration's CP weights (Section III-C); for the robot, its
+  torque weights, with the force channels taken from this problem's own planned force F* (the
+  neighbour's F' matched another human's F*, and would throw this human off its path);
 - ``imitation``: cold start, cost plus ``lambda ||q - q_d||^2`` with ``q_d`` the nearest demonstration's
   projected joint angles (eq. 9, Section III-D);
 - ``combined``: both.
@@ -193,7 +195,9 @@ def plan(
     if with_robot:
         r = make_robot(robot_task.base_distance)
         rocp = robot_problem(h, hocp, hres, robot_task, r=r)
-        w0 = demo.robot_w if (demo is not None and method.warm) else robot_task_module.cold_start(rocp)
+        w0 = robot_task_module.cold_start(rocp)
+        if demo is not None and method.warm:
+            w0 = robot_task_module.warm_start(rocp, demo.robot_w)
         extra = ()
         if demo is not None and method.imitation:
             extra = (_imitation(rocp, demo.robot_qw, range(5, 10), method.lambda_robot, robot_task.basis, robot_task.n_basis),)

@@ -12,8 +12,40 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ..dynamics import WORLD_ALIGNED, center_of_mass, frame_jacobian, frame_position, point_velocity_derivative
+from ..dynamics import PLANAR_ROWS as PLANAR
+from ..dynamics import WORLD_ALIGNED, center_of_mass, point_velocity_derivative
 from ..ilqr import Residual
+
+
+class FrameKinematics:
+    """World-aligned positions (K, 3) and Jacobians (K, 6, nv) of some frames at every knot of a
+    trajectory, computed in one Pinocchio pass per knot and shared by the terms that read them.
+
+    The last trajectory is remembered by identity (``X is last``): the solver never changes a state
+    array after its rollout, so the terms of one evaluation reuse a single pass.
+    """
+
+    def __init__(self, plant, frames):
+        self.plant, self.frames = plant, tuple(frames)
+        self._data = plant.create_data()
+        self._X = None
+        self._out = None
+
+    def __call__(self, X: np.ndarray) -> dict:
+        """{frame: (P (T+1, 3), J (T+1, 6, nv))} for the states X (T+1, nx)."""
+        if X is self._X:
+            return self._out
+        model, data, nv = self.plant.model, self._data, self.plant.nv
+        K = X.shape[0]
+        out = {f: (np.empty((K, 3)), np.empty((K, 6, nv))) for f in self.frames}
+        for t in range(K):
+            pin.computeJointJacobians(model, data, X[t, :nv])
+            for f in self.frames:
+                P, J = out[f]
+                P[t] = pin.updateFramePlacement(model, data, f).translation
+                J[t] = pin.getFrameJacobian(model, data, f, WORLD_ALIGNED)
+        self._X, self._out = X, out
+        return out
 
 
 def _knots(knots, T: int) -> np.ndarray:
@@ -125,37 +157,33 @@ class FrameTracking:
     """``sqrt(weight dt) (p_frame(q_t) - target_t)`` at knots 1..T, p the world (x, z) of a frame.
 
     ``target`` (T+1, 2) [m], or ``other_frame``: track another frame of the same plant (targets ignored).
+    ``kin`` computes the frames' kinematics (shared between terms).
     """
 
     name: str
-    plant: object
+    kin: FrameKinematics
     frame: int
     weight: float
     dt: float
     target: np.ndarray | None = None
     other_frame: int | None = None
 
-    def __post_init__(self):
-        object.__setattr__(self, "_data", self.plant.create_data())
-
     def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.plant.nv
+        T, nv = U.shape[0], self.kin.plant.nv
         k = np.arange(1, T + 1)
         sw = np.sqrt(self.weight * self.dt)
-        r = np.empty((T, 2))
-        Jx = np.zeros((T, 2, self.plant.nx)) if derivatives else None
-        for i, t in enumerate(k):
-            q = X[t, :nv]
-            p = frame_position(self.plant, self._data, q, self.frame)
-            ref = self.target[t] if self.other_frame is None else frame_position(
-                self.plant, self._data, q, self.other_frame
-            )
-            r[i] = sw * (p - ref)
-            if derivatives:
-                J = frame_jacobian(self.plant, self._data, q, self.frame)
-                if self.other_frame is not None:
-                    J = J - frame_jacobian(self.plant, self._data, q, self.other_frame)
-                Jx[i, :, :nv] = sw * J
+        kin = self.kin(X)
+        P, J = kin[self.frame]
+        if self.other_frame is None:
+            r = sw * (P[k][:, PLANAR] - self.target[k])
+        else:
+            P2, J2 = kin[self.other_frame]
+            r = sw * (P[k] - P2[k])[:, PLANAR]
+            J = J - J2
+        Jx = None
+        if derivatives:
+            Jx = np.zeros((T, 2, self.kin.plant.nx))
+            Jx[:, :, :nv] = sw * J[k][:, PLANAR]
         return Residual(k, r, Jx, None)
 
 
@@ -192,7 +220,7 @@ class FrameInAnnulus:
     [inner, outer] [m] at knots 1..T, scaled by dt: ``sqrt(w dt) (d - clip(d, inner, outer))``."""
 
     name: str
-    plant: object
+    kin: FrameKinematics
     frame: int
     centre: np.ndarray
     inner: float
@@ -200,24 +228,20 @@ class FrameInAnnulus:
     weight: float
     dt: float
 
-    def __post_init__(self):
-        object.__setattr__(self, "_data", self.plant.create_data())
-
     def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.plant.nv
+        T, nv = U.shape[0], self.kin.plant.nv
         k = np.arange(1, T + 1)
         sw = np.sqrt(self.weight * self.dt)
-        r = np.zeros((T, 1))
-        Jx = np.zeros((T, 1, self.plant.nx)) if derivatives else None
-        for i, t in enumerate(k):
-            q = X[t, :nv]
-            d = frame_position(self.plant, self._data, q, self.frame) - self.centre
-            dist = float(np.hypot(*d))
-            if not self.inner <= dist <= self.outer:
-                r[i, 0] = sw * (dist - np.clip(dist, self.inner, self.outer))
-                if derivatives:
-                    J = frame_jacobian(self.plant, self._data, q, self.frame)
-                    Jx[i, 0, :nv] = sw * (d / dist) @ J
+        P, J = self.kin(X)[self.frame]
+        d = P[k][:, PLANAR] - self.centre
+        dist = np.hypot(d[:, 0], d[:, 1])
+        r = (sw * (dist - np.clip(dist, self.inner, self.outer)))[:, None]
+        if not derivatives:
+            return Residual(k, r)
+        Jx = np.zeros((T, 1, self.kin.plant.nx))
+        active = r[:, 0] != 0.0
+        unit = d[active] / dist[active, None]
+        Jx[active, 0, :nv] = sw * np.einsum("kc,kcj->kj", unit, J[k][active][:, PLANAR])
         return Residual(k, r, Jx, None)
 
 
@@ -227,29 +251,24 @@ class FrameInBox:
     1..T, scaled by dt."""
 
     name: str
-    plant: object
+    kin: FrameKinematics
     frame: int
     lower: np.ndarray
     upper: np.ndarray
     weight: float
     dt: float
 
-    def __post_init__(self):
-        object.__setattr__(self, "_data", self.plant.create_data())
-
     def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.plant.nv
+        T, nv = U.shape[0], self.kin.plant.nv
         k = np.arange(1, T + 1)
         sw = np.sqrt(self.weight * self.dt)
-        r = np.zeros((T, 2))
-        Jx = np.zeros((T, 2, self.plant.nx)) if derivatives else None
-        for i, t in enumerate(k):
-            q = X[t, :nv]
-            p = frame_position(self.plant, self._data, q, self.frame)
-            r[i] = sw * (p - np.clip(p, self.lower, self.upper))
-            if derivatives and np.any(r[i] != 0.0):
-                J = frame_jacobian(self.plant, self._data, q, self.frame)
-                Jx[i, :, :nv] = sw * (r[i] != 0.0)[:, None] * J
+        P, J = self.kin(X)[self.frame]
+        p = P[k][:, PLANAR]
+        r = sw * (p - np.clip(p, self.lower, self.upper))
+        if not derivatives:
+            return Residual(k, r)
+        Jx = np.zeros((T, 2, self.kin.plant.nx))
+        Jx[:, :, :nv] = sw * (r != 0.0)[:, :, None] * J[k][:, PLANAR]
         return Residual(k, r, Jx, None)
 
 
@@ -258,26 +277,21 @@ class FrameSpeed:
     """``sqrt(weight dt) pdot`` at knots 1..T: the world (x, z) velocity ``J(q) v`` of a frame."""
 
     name: str
-    plant: object
+    kin: FrameKinematics
     frame: int
     weight: float
     dt: float
 
-    def __post_init__(self):
-        object.__setattr__(self, "_data", self.plant.create_data())
-
     def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.plant.nv
-        model, data = self.plant.model, self._data
+        T, nv = U.shape[0], self.kin.plant.nv
         k = np.arange(1, T + 1)
         sw = np.sqrt(self.weight * self.dt)
-        r = np.empty((T, 2))
-        Jx = np.zeros((T, 2, self.plant.nx)) if derivatives else None
-        for i, t in enumerate(k):
-            q, v = X[t, :nv], X[t, nv:]
-            J6 = pin.computeFrameJacobian(model, data, q, self.frame, WORLD_ALIGNED)
-            r[i] = sw * (J6[[0, 2]] @ v)
-            if derivatives:
-                Jx[i, :, :nv] = sw * point_velocity_derivative(J6, v)[[0, 2]]
-                Jx[i, :, nv:] = sw * J6[[0, 2]]
+        _, J = self.kin(X)[self.frame]
+        V = X[k, nv:]
+        r = sw * np.einsum("kcj,kj->kc", J[k][:, PLANAR], V)
+        if not derivatives:
+            return Residual(k, r)
+        Jx = np.zeros((T, 2, self.kin.plant.nx))
+        Jx[:, :, :nv] = sw * point_velocity_derivative(J[k], V)[:, PLANAR]
+        Jx[:, :, nv:] = sw * J[k][:, PLANAR]
         return Residual(k, r, Jx, None)

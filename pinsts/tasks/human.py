@@ -46,7 +46,7 @@ import pinocchio as pin
 
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
 from ..primitives import basis
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, FrameInBox, FrameSpeed, StateTarget
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, FrameInBox, FrameKinematics, FrameSpeed, StateTarget
 
 SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
 
@@ -132,23 +132,24 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
     lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
     heel, toe = h.support
     shoulder, arm = robot_reach(h, task)
+    kin = FrameKinematics(plant, [h.tip])
     terms = (
         ControlRegularisation("effort", effort, task.dt),
         StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
         StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
         ComOverSupport("com", model, slice(0, nv), nx, heel, toe, task.w_com, knots=-1),
         BoxPenalty("limits", S_q, lower, upper, task.w_limits, task.dt),
-        FrameInAnnulus("reach", plant, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt),
+        FrameInAnnulus("reach", kin, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt),
         FrameInBox(
             "between",
-            plant,
+            kin,
             h.tip,
             np.array([-np.inf, 0.0]),
             np.array([task.base_distance - task.chest_clearance, shoulder[1]]),
             task.w_reach,
             task.dt,
         ),
-        FrameSpeed("hand_speed", plant, h.tip, task.w_hand_speed, task.dt),
+        FrameSpeed("hand_speed", kin, h.tip, task.w_hand_speed, task.dt),
     )
     if task.w_arm_speed > 0:
         arms = np.full(2, task.w_arm_speed * task.dt)

@@ -34,7 +34,7 @@ from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
 from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, coupled_plant, robot
 from ..primitives import basis
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameTracking, StateTarget
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameKinematics, FrameTracking, StateTarget
 from .human import HumanTask
 
 UPPER_BODY = (2, 3, 4)  # hip, shoulder, elbow
@@ -144,9 +144,10 @@ def robot_problem(
     upper = r.model.upperPositionLimit.copy()
     heel_h, toe_h = h.support
     heel_r, toe_r = r.anthro.heel_x, r.anthro.toe_x  # in the robot's own frame
+    kin = FrameKinematics(plant, [ee, hand])
     terms = (
-        FrameTracking("track", plant, ee, task.w_track, dt, target=hand_path),
-        FrameTracking("together", plant, ee, task.w_together, dt, other_frame=hand),
+        FrameTracking("track", kin, ee, task.w_track, dt, target=hand_path),
+        FrameTracking("together", kin, ee, task.w_together, dt, other_frame=hand),
         ControlRegularisation("effort", effort, dt, reference=F_ref),
         BoxPenalty("limits", S_qR, lower, upper, task.w_limits, dt),
         StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
@@ -179,6 +180,15 @@ def cold_start(ocp: OCP) -> np.ndarray:
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     W = np.zeros((nb, nc))
     W[:, -2:] = np.linalg.lstsq(ocp.Phi, force, rcond=None)[0]
+    return W.reshape(-1)
+
+
+def warm_start(ocp: OCP, demo_w: np.ndarray) -> np.ndarray:
+    """A demonstration's robot torque weights with this problem's own force: the cold start's F'
+    weights (F* projected) and the demonstration's weights on the torque channels."""
+    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
+    W = cold_start(ocp).reshape(nb, nc)
+    W[:, :-2] = np.asarray(demo_w).reshape(nb, nc)[:, :-2]
     return W.reshape(-1)
 
 
