@@ -3,6 +3,8 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the solver's matrices are small: BLAS threads only add contention
+export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: demo test test-all bench urdf clean
 
@@ -12,8 +14,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# a 75 kg, 1.75 m person with a weak knee and hip, planned with warm start + imitation (the shipped
+# Experiment 2 demonstrations), then the replay page
 demo: $(STAMP)
-	$(BIN)/python -m pinsts.reference_models out
+	mkdir -p out
+	$(BIN)/pinsts solve --mass 75 --height 1.75 --weights 3,1000,100 --method combined --output out/solution.npz
+	$(BIN)/pinsts replay out/solution.npz --html out/replay.html
+	@echo "open out/replay.html in a browser, or run: $(BIN)/pinsts replay out/solution.npz"
 
 test: $(STAMP)
 	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)

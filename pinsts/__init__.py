@@ -10,4 +10,4 @@ from .anthropometry import Anthropometry, Segment, anthropometry
 from .errors import PinstsError
 
 __version__ = "0.1.0"
-__all__ = ["Anthropometry", "PinstsError", "Segment", "anthropometry", "__version__"]
+__all__ = ["Anthropometry", "PinstsError", "Segment", "__version__", "anthropometry"]

@@ -10,13 +10,13 @@ import os
 # two-core machine they made a Gauss-Newton step ten times slower. Before numpy loads.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import sys  # noqa: E402
+import argparse
+import json
+import math
+import sys
 
-from .errors import PinstsError  # noqa: E402
-from .viz import add_replay_parser  # noqa: E402
+from .errors import PinstsError
+from .viz import add_replay_parser
 
 
 def _positive_float(text: str) -> float:
@@ -73,9 +73,9 @@ def _progress(enabled: bool):
 def cmd_solve(args) -> dict:
     import numpy as np
 
+    from .ilqr import Settings
     from .memory import default_library, load_library, settings_signature
     from .plan import Method, plan
-    from .ilqr import Settings
     from .solution import save
     from .tasks.human import HumanTask, Situation
     from .tasks.robot import RobotTask
@@ -108,7 +108,9 @@ def cmd_solve(args) -> dict:
         for name in ("human", "robot"):
             r = summary[name]
             state = "converged" if r["converged"] else f"NOT converged ({r['status']})"
-            print(f"{name:>5}: {state} in {r['iterations']} iterations, {r['time_s']:.2f} s, cost {r['cost']:.4g}")
+            print(
+                f"{name:>5}: {state} in {r['iterations']} iterations, {r['time_s']:.2f} s, cost {r['cost']:.4g}"
+            )
         f = summary["final"]
         print(
             f"  end: shank/thigh/trunk {', '.join(f'{a:.2f}' for a in f['human_segments_from_vertical_deg'])} deg "
@@ -176,8 +178,10 @@ def cmd_experiment(args) -> dict:
         from .experiments import table2_markdown
 
         print(table2_markdown(result, args.experiment))
-        print(f"wrote {args.output}/: table2.md, table2.csv, fig2.png, results.jsonl "
-              f"({summary['wall_time_s']:.0f} s)")
+        print(
+            f"wrote {args.output}/: table2.md, table2.csv, fig2.png, results.jsonl "
+            f"({summary['wall_time_s']:.0f} s)"
+        )
     return summary
 
 
@@ -243,7 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--method", choices=["std", "warm", "imitation", "combined"], default="std")
     p.add_argument("--library", help="demonstration library (.npz); default: the shipped one for the subject")
-    p.add_argument("--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]")
+    p.add_argument(
+        "--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]"
+    )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_solve)

@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict
 from multiprocessing import get_context
 
 import numpy as np
 
 from . import __version__
+from .atomic import write_atomic, write_text
 from .errors import PinstsError
 from .ilqr import Settings
 from .memory import Library, load_library, save_library, settings_signature
@@ -132,8 +131,13 @@ def build_library(
 def _bar(total: int, desc: str, enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="test" if "exp" in desc and "demos" not in desc else "demo",
-                disable=not enabled, leave=False)
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit="test" if "exp" in desc and "demos" not in desc else "demo",
+        disable=not enabled,
+        leave=False,
+    )
 
 
 def _record(r) -> dict:
@@ -150,8 +154,11 @@ def _record(r) -> dict:
 def _run_test(args) -> dict:
     index, situation, library, human_task, robot_task, settings, lambdas = args
     predictor = library.predictor()
-    record = {"test": index, "situation": {"mass": situation.mass, "height": situation.height,
-                                           "weights": list(situation.weights)}, "methods": {}}
+    record = {
+        "test": index,
+        "situation": {"mass": situation.mass, "height": situation.height, "weights": list(situation.weights)},
+        "methods": {},
+    }
     for name in METHODS:
         method = Method(name, *lambdas)
         p = plan(situation, method, predictor, human_task, robot_task, settings)
@@ -166,23 +173,13 @@ def _config(experiment, tests, seed, library: Library, human_task, robot_task, s
         "tests": tests,
         "seed": seed,
         "lambda": list(lambdas),
-        "library": {"experiment": library.meta.get("experiment"), "seed": library.meta.get("seed"),
-                    "count": len(library.demos)},
+        "library": {
+            "experiment": library.meta.get("experiment"),
+            "seed": library.meta.get("seed"),
+            "count": len(library.demos),
+        },
         **settings_signature(human_task, robot_task, settings),
     }
-
-
-def _write_atomic(path: str, text: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_results(folder: str) -> list[dict]:
@@ -246,7 +243,9 @@ def run_experiment(
             if library.meta.get("experiment") != experiment or len(library.demos) != demos:
                 raise PinstsError(f"{demos_path} belongs to another experiment; use another output folder")
         else:
-            library = build_library(experiment, demos, seed, workers, human_task, robot_task, settings, progress)
+            library = build_library(
+                experiment, demos, seed, workers, human_task, robot_task, settings, progress
+            )
             save_library(demos_path, library)
     config = _config(experiment, tests, seed, library, human_task, robot_task, settings, lambdas)
     config_path = os.path.join(output, "config.json")
@@ -256,7 +255,7 @@ def run_experiment(
         if old != json.loads(json.dumps(config)):
             raise PinstsError(f"{output} holds an experiment with other settings; use another output folder")
     else:
-        _write_atomic(config_path, json.dumps(config, indent=1, sort_keys=True) + "\n")
+        write_text(config_path, json.dumps(config, indent=1, sort_keys=True) + "\n")
 
     situations = test_situations(experiment, tests, seed)
     results_path = os.path.join(output, "results.jsonl")
@@ -304,7 +303,9 @@ def statistics(records: list[dict]) -> dict:
                 continue
             it = np.array([r["iterations"] for r in rs], dtype=float)
             t = np.array([r["time_s"] for r in rs])
-            ratio = np.array([r["cost"] / rec["methods"]["std"][problem]["cost"] for r, rec in zip(rs, records)])
+            ratio = np.array(
+                [r["cost"] / rec["methods"]["std"][problem]["cost"] for r, rec in zip(rs, records)]
+            )
             out[problem][m] = {
                 "iterations": float(it.mean()),
                 "iterations_std": float(it.std()),
@@ -385,21 +386,15 @@ def draw_fig2(rows: list[tuple[int, list[dict]]], path: str) -> None:
             ax.grid(True, which="both", alpha=0.3)
         row[0].legend()
     fig.tight_layout()
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".fig-", suffix=".png", dir=folder)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), suffix=".png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def write_outputs(folder: str, records: list[dict], stats: dict, experiment: int) -> None:
     """table2.md, table2.csv, fig2.png and summary.json in ``folder``."""
-    _write_atomic(os.path.join(folder, "table2.md"), table2_markdown(stats, experiment))
-    _write_atomic(os.path.join(folder, "table2.csv"), table2_csv(stats))
-    _write_atomic(os.path.join(folder, "summary.json"), json.dumps(stats, indent=1, sort_keys=True) + "\n")
+    write_text(os.path.join(folder, "table2.md"), table2_markdown(stats, experiment))
+    write_text(os.path.join(folder, "table2.csv"), table2_csv(stats))
+    write_text(os.path.join(folder, "summary.json"), json.dumps(stats, indent=1, sort_keys=True) + "\n")
     draw_fig2([(experiment, records)], os.path.join(folder, "fig2.png"))

@@ -37,8 +37,9 @@ converged; so is reaching ``max_iter``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import Callable, Protocol, Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -246,7 +247,9 @@ class Solver:
     def _compensation_jacobian(self, q: np.ndarray) -> np.ndarray:
         """sign * (x, z) rows of the compensated force point's world-aligned Jacobian (2, nv)."""
         frame, sign = self.ocp.plant.force_points[self.ocp.compensate]
-        J = pin.computeFrameJacobian(self.ocp.plant.model, self.data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(
+            self.ocp.plant.model, self.data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
         return sign * J[[0, 2]]
 
     def evaluate(self, w: np.ndarray) -> _Eval:
@@ -281,7 +284,9 @@ class Solver:
                 Uw[t, :nv] += (mask[:, None] * dg) @ Su[t, :nv]
             if ocp.compensate is not None:  # through -sign J_c(q)^T F
                 frame, sign = plant.force_points[ocp.compensate]
-                J6 = pin.computeFrameJacobian(plant.model, self.data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+                J6 = pin.computeFrameJacobian(
+                    plant.model, self.data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+                )
                 F = U[t, nv:]
                 dtau_dq = -force_torque_derivative(J6[None], sign * F[None])
                 Uw[t, :nv] += dtau_dq @ Su[t, :nv] - sign * J6[[0, 2]].T @ Uw[t, nv:]
@@ -310,7 +315,9 @@ class Solver:
         r = np.concatenate([b[1] for b in blocks])
         return J.T @ r, J.T @ J, J, r
 
-    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M: np.ndarray, h: float = 0.1):
+    def _geodesic_acceleration(
+        self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M: np.ndarray, h: float = 0.1
+    ):
         """Second-order correction along the valley (Transtrum and Sethna's geodesic acceleration).
 
         r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) is the residuals' second directional derivative;

@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .atomic import write_atomic
 from .errors import PinstsError
 from .tasks.human import Situation
 
@@ -76,9 +76,11 @@ class NearestNeighbour:
         logR = np.log10(S[:, 2:5])
         return logR if self.metric == "log" else np.hstack([logR, S[:, 0:2]])
 
-    def fit(self, situations, demos) -> "NearestNeighbour":
+    def fit(self, situations, demos) -> NearestNeighbour:
         """situations: sequence of Situation (or (N, 5) array); demos: matching Demonstrations."""
-        S = np.array([situation_vector(s) if isinstance(s, Situation) else s for s in situations], dtype=float)
+        S = np.array(
+            [situation_vector(s) if isinstance(s, Situation) else s for s in situations], dtype=float
+        )
         if len(S) == 0 or len(S) != len(demos):
             raise PinstsError("a predictor needs at least one demonstration, one per situation")
         F = self._features(S)
@@ -144,18 +146,7 @@ def save_library(path, library: Library) -> str:
         "robot_qw": np.array([x.robot_qw for x in d]),
         "meta": np.array(json.dumps({"format": FORMAT, "version": VERSION, **library.meta})),
     }
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".demos-", suffix=".npz", dir=folder)
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
 
 
 def load_library(path, expect: dict | None = None) -> Library:

@@ -87,7 +87,9 @@ def human_plant(h: Agent, dt: float, damping=HUMAN_DAMPING) -> Plant:
     """The human alone, driven by its torques and the hand force F (world frame).
 
     ``damping`` [N m s/rad]: one value for every joint, or one per joint (nv,)."""
-    return Plant(h.model, ((h.tip, 1.0),), np.broadcast_to(np.asarray(damping, float), (h.model.nv,)).copy(), dt)
+    return Plant(
+        h.model, ((h.tip, 1.0),), np.broadcast_to(np.asarray(damping, float), (h.model.nv,)).copy(), dt
+    )
 
 
 def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
@@ -102,7 +104,9 @@ def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
     return model
 
 
-def coupled_plant(h: Agent, r: Agent, dt: float, human_damping=HUMAN_DAMPING, robot_damping=ROBOT_DAMPING) -> Plant:
+def coupled_plant(
+    h: Agent, r: Agent, dt: float, human_damping=HUMAN_DAMPING, robot_damping=ROBOT_DAMPING
+) -> Plant:
     """Both agents in one model: q = [q_H (5), q_R (5)], u = [tau_H, tau_R, F'].
 
     F' acts on the human's hand, -F' on the robot's end-effector (world frame).

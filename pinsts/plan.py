@@ -14,14 +14,13 @@ Each method runs the whole pipeline: its own human solution feeds its own robot 
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from .errors import PinstsError
 from .ilqr import OCP, ILQRResult, Settings, solve
-from .memory import Demonstration, Library, NearestNeighbour, load_library, settings_signature
+from .memory import Demonstration, NearestNeighbour
 from .models import human as make_human
 from .models import robot as make_robot
 from .primitives import basis, controls, project
@@ -98,8 +97,9 @@ class Plan:
 
     def to_solution(self) -> Solution:
         """The solution file's content (SPEC section 6)."""
-        from . import __version__
         import pinocchio
+
+        from . import __version__
 
         T, dt = self.human_ocp.T, self.human_ocp.plant.dt
         nh = 5
@@ -115,8 +115,9 @@ class Plan:
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
             "lambda": [self.method.lambda_human, self.method.lambda_robot],
-            "demo": None if self.demo is None else list(self.demo.situation.weights)
-            + [self.demo.situation.mass, self.demo.situation.height],
+            "demo": None
+            if self.demo is None
+            else list(self.demo.situation.weights) + [self.demo.situation.mass, self.demo.situation.height],
             "versions": {"pinsts": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__},
         }
         fields = dict(
@@ -187,7 +188,11 @@ def plan(
     w0 = demo.human_w if (demo is not None and method.warm) else human_task_module.cold_start(hocp)
     extra = ()
     if demo is not None and method.imitation:
-        extra = (_imitation(hocp, demo.human_qw, range(5), method.lambda_human, human_task.basis, human_task.n_basis),)
+        extra = (
+            _imitation(
+                hocp, demo.human_qw, range(5), method.lambda_human, human_task.basis, human_task.n_basis
+            ),
+        )
     cb = None if callback is None else (lambda i, s: callback("human", i, s))
     hres = solve(hocp, w0, extra, settings, cb)
 
@@ -200,7 +205,16 @@ def plan(
             w0 = robot_task_module.warm_start(rocp, demo.robot_w)
         extra = ()
         if demo is not None and method.imitation:
-            extra = (_imitation(rocp, demo.robot_qw, range(5, 10), method.lambda_robot, robot_task.basis, robot_task.n_basis),)
+            extra = (
+                _imitation(
+                    rocp,
+                    demo.robot_qw,
+                    range(5, 10),
+                    method.lambda_robot,
+                    robot_task.basis,
+                    robot_task.n_basis,
+                ),
+            )
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
         rres = solve(rocp, w0, extra, settings, cb)
     return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task)

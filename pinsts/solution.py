@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .atomic import write_atomic
 from .errors import PinstsError
 
 FORMAT = "pinsts-solution"
@@ -120,18 +120,7 @@ def save(path: str | os.PathLike, s: Solution) -> str:
         arrays.update({name: np.asarray(getattr(s, name)) for name in ROBOT_FIELDS})
     meta = {"format": FORMAT, "version": VERSION, **s.meta}
     arrays["meta"] = np.array(json.dumps(meta))
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".solution-", suffix=".npz", dir=folder)
-    os.close(fd)
-    try:
-        np.savez_compressed(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
 
 
 def load(path: str | os.PathLike) -> Solution:
@@ -154,11 +143,16 @@ def load(path: str | os.PathLike) -> Solution:
     if meta.get("format") != FORMAT:
         raise PinstsError(f"{path} is not a pinsts solution (format {meta.get('format')!r})")
     if meta.get("version", 0) > VERSION:
-        raise PinstsError(f"{path} has solution format version {meta['version']}; this pinsts reads {VERSION}")
+        raise PinstsError(
+            f"{path} has solution format version {meta['version']}; this pinsts reads {VERSION}"
+        )
     has_robot = all(k in data for k in ROBOT_FIELDS)
     try:
         s = Solution(
-            **{k: np.asarray(data[k], dtype=float) for k in ("time", "human_q", "human_v", "human_tau", "force")},
+            **{
+                k: np.asarray(data[k], dtype=float)
+                for k in ("time", "human_q", "human_v", "human_tau", "force")
+            },
             mass=float(data["mass"]),
             height=float(data["height"]),
             weights=np.asarray(data["weights"], dtype=float),

@@ -15,21 +15,21 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 
 import numpy as np
 import yourdfpy
 
 from .anthropometry import (
+    FOOT_COM_HEIGHT,
     HUMAN_EFFORT,
     JOINTS,
     MOVING_SEGMENTS,
     ROBOT_EFFORT,
     VELOCITY_LIMIT,
-    FOOT_COM_HEIGHT,
     Anthropometry,
     anthropometry,
 )
+from .atomic import write_text
 
 TIP_FRAME = {"human": "hand", "robot": "end_effector"}
 COLORS = {"human": (0.20, 0.40, 0.85, 1.0), "robot": (0.95, 0.55, 0.10, 1.0)}
@@ -95,7 +95,9 @@ def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
                     yourdfpy.Visual(
                         name=f"{seg_name}_body",
                         origin=_origin((0.0, 0.0, 0.5 * seg.length)),  # cylinders are centred
-                        geometry=yourdfpy.Geometry(cylinder=yourdfpy.Cylinder(radius=radius, length=seg.length)),
+                        geometry=yourdfpy.Geometry(
+                            cylinder=yourdfpy.Cylinder(radius=radius, length=seg.length)
+                        ),
                         material=material,
                     ),
                     yourdfpy.Visual(
@@ -128,9 +130,13 @@ def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
     tip = TIP_FRAME[agent]
     links.append(yourdfpy.Link(name=tip))
     joints.append(
-        yourdfpy.Joint(name=f"{tip}_joint", type="fixed", parent="forearm", child=tip, origin=_origin(joint_xyz))
+        yourdfpy.Joint(
+            name=f"{tip}_joint", type="fixed", parent="forearm", child=tip, origin=_origin(joint_xyz)
+        )
     )
-    robot = yourdfpy.Robot(name=f"pinsts_{agent}", links=links, joints=joints, materials=[material, com_material])
+    robot = yourdfpy.Robot(
+        name=f"pinsts_{agent}", links=links, joints=joints, materials=[material, com_material]
+    )
     urdf = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
     if not urdf.validate():
         raise ValueError(f"yourdfpy rejected the generated URDF: {urdf.errors}")
@@ -145,16 +151,4 @@ def urdf_string(agent: str, mass: float, height: float, **kwargs) -> str:
 
 def write_urdf(path: str | os.PathLike, agent: str, mass: float, height: float, **kwargs) -> str:
     """Write the URDF atomically (temporary file in the same folder, then rename). Returns the path."""
-    text = urdf_string(agent, mass, height, **kwargs)
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".urdf-", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_text(path, urdf_string(agent, mass, height, **kwargs))

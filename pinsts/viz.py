@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING, Self
 
 import numpy as np
 
+from .atomic import write_text
 from .errors import PinstsError
 from .solution import Solution, load
 
@@ -474,22 +475,7 @@ def write_html(solution: Solution | str | os.PathLike, path: str | os.PathLike, 
         raise PinstsError(f"cannot write {path}: folder {folder} does not exist")
     with Replay(solution, port=0) as replay:
         text = replay.html(loop)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=".replay-", suffix=".html", dir=folder)
-    except OSError as e:
-        raise PinstsError(f"cannot write {path}: {e.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except OSError as e:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise PinstsError(f"cannot write {path}: {e.strerror}") from None
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text(path, text)
     return path
 
 

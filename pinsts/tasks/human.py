@@ -36,17 +36,25 @@ divergence from the shooting problem while the cost still penalises the whole ap
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
-import pinocchio as pin
-
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
 from ..primitives import basis
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameInAnnulus, FrameInBox, FrameKinematics, FrameSpeed, StateTarget
+from .costs import (
+    BoxPenalty,
+    ComOverSupport,
+    ControlRegularisation,
+    FrameInAnnulus,
+    FrameInBox,
+    FrameKinematics,
+    FrameSpeed,
+    StateTarget,
+)
 
 SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
 
@@ -65,7 +73,9 @@ class Situation:
         check_subject(self.mass, self.height)
         R = tuple(float(r) for r in self.weights)
         if len(R) != 3 or not all(np.isfinite(r) and r > 0 for r in R):
-            raise PinstsError(f"weights must be three positive finite numbers (ankle, knee, hip), got {self.weights}")
+            raise PinstsError(
+                f"weights must be three positive finite numbers (ankle, knee, hip), got {self.weights}"
+            )
         object.__setattr__(self, "weights", R)
 
 
@@ -97,7 +107,7 @@ class HumanTask:
     sitting_deg: tuple[float, ...] = SITTING_DEG
 
 
-def robot_reach(h: Agent, task: "HumanTask") -> tuple[np.ndarray, float]:
+def robot_reach(h: Agent, task: HumanTask) -> tuple[np.ndarray, float]:
     """World (x, z) of the robot's shoulder [m] where it first holds the human's sitting hand, and
     the robot's arm length [m]."""
     from .robot import initial_robot_posture, robot_shoulder
@@ -139,7 +149,9 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
         StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
         ComOverSupport("com", model, slice(0, nv), nx, heel, toe, task.w_com, knots=-1),
         BoxPenalty("limits", S_q, lower, upper, task.w_limits, task.dt),
-        FrameInAnnulus("reach", kin, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt),
+        FrameInAnnulus(
+            "reach", kin, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt
+        ),
         FrameInBox(
             "between",
             kin,

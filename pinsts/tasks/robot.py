@@ -34,8 +34,14 @@ from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
 from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, coupled_plant, robot
 from ..primitives import basis
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameKinematics, FrameTracking, StateTarget
-from .human import HumanTask
+from .costs import (
+    BoxPenalty,
+    ComOverSupport,
+    ControlRegularisation,
+    FrameKinematics,
+    FrameTracking,
+    StateTarget,
+)
 
 UPPER_BODY = (2, 3, 4)  # hip, shoulder, elbow
 
