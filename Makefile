@@ -14,11 +14,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# a 75 kg, 1.75 m person with a weak knee and hip, planned with warm start + imitation (the shipped
+# a 75 kg, 1.75 m person with a weak knee (R = 10, 300, 30), planned with warm start + imitation (the shipped
 # Experiment 2 demonstrations), then the replay page
 demo: $(STAMP)
 	mkdir -p out
-	$(BIN)/pinsts solve --mass 75 --height 1.75 --weights 3,1000,100 --method combined --output out/solution.npz
+	$(BIN)/pinsts solve --mass 75 --height 1.75 --weights 10,300,30 --method combined --output out/solution.npz
 	$(BIN)/pinsts replay out/solution.npz --html out/replay.html
 	@echo "open out/replay.html in a browser, or run: $(BIN)/pinsts replay out/solution.npz"
 

@@ -18,7 +18,8 @@ from pinsts.experiments import (
     run_experiment,
     test_situations as draw_tests,
 )
-from pinsts.memory import NearestNeighbour
+from pinsts.ilqr import Settings
+from pinsts.memory import Demonstration, Library, NearestNeighbour
 from pinsts.plan import demonstration, plan
 from pinsts.tasks.human import Situation
 
@@ -75,19 +76,25 @@ def _csv_without_times(path):
 
 
 def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
-    kwargs = dict(tests=2, demos=1, seed=5, workers=2)
+    # any library and a low iteration cap keep this quick: resuming does not depend on convergence
+    demos = tuple(
+        Demonstration(Situation(80.0, 1.8, (r, r, r)), np.zeros(35), np.zeros(56), np.zeros(25), np.zeros(40))
+        for r in (1.0, 100.0)
+    )
+    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log"})
+    kwargs = dict(tests=3, demos=2, seed=5, workers=2, library=library, settings=Settings(max_iter=8))
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     run_experiment(1, str(whole), **kwargs)
     partial = run_experiment(1, str(cut), stop_after=1, **kwargs)
     assert partial["finished"] == 1 and not (cut / "table2.md").exists()
     with open(cut / "results.jsonl", "a") as f:
-        f.write('{"test": 1, "methods": {"std"')  # a line torn by the interruption
+        f.write('{"test": 2, "methods": {"std"')  # a line torn by the interruption
     final = run_experiment(1, str(cut), **kwargs)
-    assert final["finished"] == 2
+    assert final["finished"] == 3
     assert _strip_times(read_results(str(cut))) == _strip_times(read_results(str(whole)))
     assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
-    for name in ("table2.md", "fig2.png", "summary.json", "demos.npz", "config.json"):
+    for name in ("table2.md", "fig2.png", "summary.json", "config.json"):
         assert (cut / name).exists() and (whole / name).exists()
     # resuming with other settings into the same folder is refused
     with pytest.raises(PinstsError, match="other settings"):
-        run_experiment(1, str(cut), **{**kwargs, "tests": 3})
+        run_experiment(1, str(cut), **{**kwargs, "tests": 4})

@@ -1,0 +1,30 @@
+"""`pinsts demos` and `pinsts experiment`: bad input gives one line, a non-zero exit and no output."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+BAD = {
+    "demos, unknown experiment": ["demos", "--experiment", "3", "--output", "{tmp}/d.npz"],
+    "demos, zero count": ["demos", "--experiment", "1", "--count", "0", "--output", "{tmp}/d.npz"],
+    "demos, missing folder": ["demos", "--experiment", "1", "--output", "{tmp}/no/such/d.npz"],
+    "experiment, zero tests": ["experiment", "--experiment", "1", "--tests", "0", "--output", "{tmp}/e"],
+    "experiment, bad workers": ["experiment", "--experiment", "1", "--workers", "x", "--output", "{tmp}/e"],
+    "experiment, corrupted library": ["experiment", "--experiment", "1", "--library", "{tmp}/bad.npz", "--output", "{tmp}/e"],
+    "experiment, output is a file": ["experiment", "--experiment", "1", "--output", "{tmp}/bad.npz"],
+}
+
+
+@pytest.mark.parametrize("label", sorted(BAD))
+def test_bad_input_is_one_line(tmp_path, label):
+    (tmp_path / "bad.npz").write_bytes(b"garbage")
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    args = [a.format(tmp=tmp_path) for a in BAD[label]]
+    run = subprocess.run([sys.executable, "-m", "pinsts.cli", *args], capture_output=True, text=True, timeout=120)
+    assert run.returncode != 0, label
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in run.stderr, (label, run.stderr)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before, label
