@@ -71,7 +71,7 @@ import numpy as np
 import pinocchio as pin
 from croco_models import ActuationDataForce, ActuationModelForce, com_bounds_for_crocoddyl, free_fwd_dynamics
 
-from pinsts.dynamics import frame_jacobian, frame_position, step
+from pinsts.dynamics import frame_jacobian, frame_position, point_velocity_derivative, step
 from pinsts.ilqr import OCP
 from pinsts.tasks.costs import (
     BoxPenalty,
@@ -79,6 +79,7 @@ from pinsts.tasks.costs import (
     ControlRegularisation,
     FrameInAnnulus,
     FrameInBox,
+    FrameSpeed,
     StateTarget,
     _knots,
 )
@@ -218,6 +219,30 @@ class ResidualModelFrameDistance(crocoddyl.ResidualModelAbstract):
         Rx.reshape(-1)[: self.nv] = (d / np.hypot(d[0], d[1])) @ J
 
 
+class ResidualModelFrameVelocityPlanar(crocoddyl.ResidualModelAbstract):
+    """``r = (J(q) v)`` (2,), the world (x, z) velocity of a frame [m/s]; ``Rx = [d(Jv)/dq, J]``."""
+
+    def __init__(self, state: crocoddyl.StateMultibody, nu: int, frame: int):
+        crocoddyl.ResidualModelAbstract.__init__(self, state, 2, nu, True, True, False)
+        self.pin_model, self.frame, self.nv = state.pinocchio, frame, state.nv
+
+    def createData(self, collector):
+        return _ResidualDataPin(self, collector)
+
+    def _jacobian(self, data, q):
+        return pin.computeFrameJacobian(self.pin_model, data.pinocchio, q, self.frame, pin.LOCAL_WORLD_ALIGNED)
+
+    def calc(self, data, x, u=None):
+        q, v = x[: self.nv], x[self.nv :]
+        data.r[:] = self._jacobian(data, q)[[0, 2]] @ v
+
+    def calcDiff(self, data, x, u=None):
+        q, v = x[: self.nv], x[self.nv :]
+        J6 = self._jacobian(data, q)
+        data.Rx[:, : self.nv] = point_velocity_derivative(J6, v)[[0, 2]]
+        data.Rx[:, self.nv :] = J6[[0, 2]]
+
+
 # --- translation of the pinsts terms -------------------------------------------------------------------
 
 
@@ -234,7 +259,7 @@ def _term_knots(term, T: int) -> np.ndarray:
     """Knots (0..T) where a pinsts term has residuals."""
     if isinstance(term, ControlRegularisation):
         return np.arange(T)
-    if isinstance(term, (BoxPenalty, FrameInAnnulus, FrameInBox)):
+    if isinstance(term, (BoxPenalty, FrameInAnnulus, FrameInBox, FrameSpeed)):
         return np.arange(1, T + 1)
     if isinstance(term, (StateTarget, ComOverSupport)):
         return np.unique(np.atleast_1d(_knots(term.knots, T) % (T + 1)))
@@ -287,15 +312,18 @@ def _term_cost(term, state, nu: int, ocp: OCP):
         )
     if isinstance(term, FrameInAnnulus):
         bounds = crocoddyl.ActivationBounds(np.array([term.inner]), np.array([term.outer]), 1.0)
-        res = ResidualModelFrameDistance(state, nu, term.plant, term.frame, term.centre)
+        res = ResidualModelFrameDistance(state, nu, term.kin.plant, term.frame, term.centre)
         return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuadraticBarrier(bounds), res), (
             term.weight * term.dt
         )
     if isinstance(term, FrameInBox):
         bounds = crocoddyl.ActivationBounds(np.asarray(term.lower, float), np.asarray(term.upper, float), 1.0)
         act = crocoddyl.ActivationModelQuadraticBarrier(bounds)
-        res = ResidualModelFramePlanar(state, nu, term.plant, term.frame)
+        res = ResidualModelFramePlanar(state, nu, term.kin.plant, term.frame)
         return crocoddyl.CostModelResidual(state, act, res), term.weight * term.dt
+    if isinstance(term, FrameSpeed):
+        res = ResidualModelFrameVelocityPlanar(state, nu, term.frame)
+        return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuad(2), res), term.weight * term.dt
     raise NotImplementedError(f"no Crocoddyl translation for the pinsts term {type(term).__name__}")
 
 

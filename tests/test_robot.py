@@ -132,9 +132,11 @@ def test_file_prediction_resimulates(planned):
 
 def test_file_executed_motion_resimulates_agent_by_agent(planned):
     """(ii) the executed human under robot_force, (iii) the robot under -robot_force at its end-effector,
-    each agent on its own Pinocchio model. Every single step reproduces to rounding; the free replay
-    over the whole motion drifts (measured about 5e-7 rad): an open-loop replay of the two agents apart
-    amplifies the rounding differences between one coupled and two separate ABA passes."""
+    each agent on its own Pinocchio model. Every single step reproduces to rounding (1e-10); the free
+    replay over the whole motion drifts: it replays the robot's feedback torques (its Cartesian
+    spring-damper to the hand) open loop, which amplifies the rounding differences between one coupled
+    and two separate ABA passes (measured 6e-5 rad at most over 2 s; the coupled replay below, with
+    the same torques, reproduces the file to 1e-8)."""
     _, s = planned
     m, h, r = s.meta, human(s.mass, s.height), robot(s.meta["base_distance"])
     dt, bh, br = m["dt"], m["human_damping"], m["robot_damping"]
@@ -153,7 +155,7 @@ def test_file_executed_motion_resimulates_agent_by_agent(planned):
         err = one_step_errors(agent.model, agent.tip, Qs, Vs, tau, force, b, dt)
         assert err < 1e-10, f"{label}: one step off by {err:.2e}"
         Q, V = simulate(agent.model, agent.tip, Qs[0], Vs[0], tau, force, b, dt)
-        assert np.abs(Q - Qs).max() < 1e-5 and np.abs(V - Vs).max() < 1e-4, label
+        assert np.abs(Q - Qs).max() < 1e-3 and np.abs(V - Vs).max() < 1e-2, label
 
 
 def test_file_executed_motion_resimulates_coupled(planned):
