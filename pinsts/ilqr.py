@@ -269,30 +269,64 @@ class Solver:
         return self.evaluate(w).cost
 
     # --- linearisation ---------------------------------------------------------------------------
+    def control_law_jacobians(self, X: np.ndarray, U: np.ndarray):
+        """How the control law's bias moves the torques: Kx (T, nv, nx) = dtau/dx and KF (T, nv, 2) =
+        dtau/dF (through the force compensation), for all steps at once (zeros without a bias)."""
+        ocp, plant, data = self.ocp, self.ocp.plant, self.data
+        model, nv, T = plant.model, plant.nv, ocp.T
+        Kx = np.zeros((T, nv, plant.nx))
+        KF = np.zeros((T, nv, 2))
+        if ocp.gravity_mask is not None:  # g(q)
+            for t in range(T):
+                Kx[t, :, :nv] = ocp.gravity_mask[:, None] * pin.computeGeneralizedGravityDerivatives(
+                    model, data, X[t, :nv]
+                )
+        frames = []
+        if ocp.compensate is not None:
+            frames.append(plant.force_points[ocp.compensate][0])
+        if ocp.tracking is not None:
+            frames += [ocp.tracking[0], ocp.tracking[1]]
+        if not frames:
+            return Kx, KF
+        J = np.empty((len(frames), T, 6, nv))
+        P = np.empty((len(frames), T, 2))
+        for t in range(T):
+            pin.computeJointJacobians(model, data, X[t, :nv])
+            for i, f in enumerate(frames):
+                P[i, t] = pin.updateFramePlacement(model, data, f).translation[[0, 2]]
+                J[i, t] = pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        F = U[:, nv:]
+        if ocp.compensate is not None:  # -sign J_c(q)^T F
+            sign = plant.force_points[ocp.compensate][1]
+            Kx[:, :, :nv] -= force_torque_derivative(J[0][:, None], sign * F[:, None])
+            KF -= sign * np.swapaxes(J[0][:, [0, 2]], 1, 2)
+        if ocp.tracking is not None:  # J_f^T (Kp gap + Kd gap_dot), masked
+            _, _, Kp, Kd, mask = ocp.tracking
+            Jf6, Jt6 = J[-2], J[-1]
+            Jf, Jt = Jf6[:, [0, 2]], Jt6[:, [0, 2]]
+            V = X[:T, nv:]
+            force = Kp * (P[-1] - P[-2]) + Kd * np.einsum("tcj,tj->tc", Jt - Jf, V)
+            dvf = point_velocity_derivative(Jf6, V)[:, [0, 2]]
+            dvt = point_velocity_derivative(Jt6, V)[:, [0, 2]]
+            JfT = np.swapaxes(Jf, 1, 2)
+            dtau_dq = force_torque_derivative(Jf6[:, None], force[:, None]) + JfT @ (Kp * (Jt - Jf) + Kd * (dvt - dvf))
+            dtau_dv = JfT @ (Kd * (Jt - Jf))
+            Kx[:, :, :nv] += mask[:, None] * dtau_dq
+            Kx[:, :, nv:] += mask[:, None] * dtau_dv
+        return Kx, KF
+
     def sensitivities(self, X: np.ndarray, U: np.ndarray):
         """Su (T+1, nx, nw) = dx_t/dw and Uw (T, nu, nw) = du_t/dw by forward recursion (eqs. 2-3)."""
         ocp, plant = self.ocp, self.ocp.plant
         nv, T = plant.nv, ocp.T
         A, B = trajectory_derivatives(plant, self.data, X, U)
+        Kx, KF = self.control_law_jacobians(X, U)
+        has_bias = ocp.gravity_mask is not None or ocp.compensate is not None or ocp.tracking is not None
         Su = np.zeros((T + 1, plant.nx, self.ocp.nw))
         Uw = self.EPhi.copy()
-        mask = ocp.gravity_mask
         for t in range(T):
-            q = X[t, :nv]
-            if mask is not None:  # du/dx through g(q): K_t Su_t
-                dg = pin.computeGeneralizedGravityDerivatives(plant.model, self.data, q)
-                Uw[t, :nv] += (mask[:, None] * dg) @ Su[t, :nv]
-            if ocp.compensate is not None:  # through -sign J_c(q)^T F
-                frame, sign = plant.force_points[ocp.compensate]
-                J6 = pin.computeFrameJacobian(
-                    plant.model, self.data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-                )
-                F = U[t, nv:]
-                dtau_dq = -force_torque_derivative(J6[None], sign * F[None])
-                Uw[t, :nv] += dtau_dq @ Su[t, :nv] - sign * J6[[0, 2]].T @ Uw[t, nv:]
-            if ocp.tracking is not None:  # through the Cartesian spring-damper
-                _, dtau_dx = self._tracking(X[t], derivatives=True)
-                Uw[t, :nv] += dtau_dx @ Su[t]
+            if has_bias:  # du/dw through the control law's bias: K_t Su_t (+ its force dependence)
+                Uw[t, :nv] += Kx[t] @ Su[t] + KF[t] @ Uw[t, nv:]
             Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
         return Su, Uw
 
