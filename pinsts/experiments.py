@@ -141,14 +141,7 @@ def _bar(total: int, desc: str, enabled: bool):
 
 
 def _record(r) -> dict:
-    return {
-        "iterations": r.iterations,
-        "converged": r.converged,
-        "status": r.status,
-        "time_s": r.time_s,
-        "cost": r.cost,
-        "costs": [float(c) for c in r.costs],
-    }
+    return {**r.summary(), "costs": [float(c) for c in r.costs]}
 
 
 def _run_test(args) -> dict:

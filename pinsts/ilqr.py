@@ -172,6 +172,16 @@ class ILQRResult:
     costs: np.ndarray
     total_cost: float
 
+    def summary(self) -> dict:
+        """JSON-able: iterations, converged, status, time_s and the final emulation cost."""
+        return {
+            "iterations": self.iterations,
+            "converged": self.converged,
+            "status": self.status,
+            "time_s": self.time_s,
+            "cost": self.cost,
+        }
+
 
 @dataclass
 class _Eval:

@@ -82,18 +82,8 @@ class Plan:
     def summary(self) -> dict:
         """JSON-able summary of both problems."""
 
-        def one(r: ILQRResult | None):
-            if r is None:
-                return None
-            return {
-                "iterations": r.iterations,
-                "converged": r.converged,
-                "status": r.status,
-                "time_s": r.time_s,
-                "cost": r.cost,
-            }
-
-        return {"method": self.method.name, "human": one(self.human), "robot": one(self.robot)}
+        robot = None if self.robot is None else self.robot.summary()
+        return {"method": self.method.name, "human": self.human.summary(), "robot": robot}
 
     def to_solution(self) -> Solution:
         """The solution file's content (SPEC section 6)."""
