@@ -221,7 +221,7 @@ def main(argv=None) -> dict:
             for cm in CROCO_METHODS:
                 target, tp, tc = equal_cost(runs[("pinsts", m)], runs[("crocoddyl", cm)])
                 eq[f"{m}/{cm}"] = {"cost": target, "pinsts_s": tp, "croco_s": tc}
-                print(f"| {m} | {cm} | {target:.4g} | {fmt_time(tp)} | {fmt_time(tc)} | {tp / tc:.3f} |")
+                print(f"| {m} | {cm} | {target:.4g} | {fmt_time(tp)} | {fmt_time(tc)} | {(tp / tc if tc > 0 else float('inf')):.3f} |")
         # the target: pinsts combined reaches Crocoddyl-cold's final cost within 1% in <= 1/10 of its time
         cc = med[("crocoddyl", "cold")]
         t_comb = float(np.median([r.time_to(1.01 * cc.cost) for r in runs[("pinsts", "combined")]]))

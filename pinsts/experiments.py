@@ -35,6 +35,7 @@ MASS_LEVELS = (60.0, 70.0, 80.0, 90.0, 100.0)
 HEIGHT_LEVELS = (1.6, 1.7, 1.8, 1.9, 2.0)
 FIG2_ITERATION = 60  # Fig. 2 normalises by the lowest cost any method reached at this iteration
 PROBLEMS = ("human", "robot")
+CLIP = 1e5  # Fig. 2's y-axis ends there
 
 
 def _check_experiment(experiment: int) -> None:
@@ -377,6 +378,11 @@ def draw_fig2(rows: list[tuple[int, list[dict]]], path: str) -> None:
             ax.set_xlabel("iteration")
             ax.set_ylabel(f"mean normalised cost (÷ lowest at it. {FIG2_ITERATION})")
             ax.grid(True, which="both", alpha=0.3)
+            top = max(float(np.max(c)) for c in curves.values())
+            if top > CLIP:  # a diverged warm start would flatten every other curve
+                ax.set_ylim(top=CLIP)
+                ax.text(0.98, 0.95, f"clipped at {CLIP:.0e} (max {top:.0e})", transform=ax.transAxes,
+                        ha="right", va="top", fontsize=8)
         row[0].legend()
     fig.tight_layout()
     try:
