@@ -100,7 +100,7 @@ def build_library(
     workers = workers or os.cpu_count() or 1
     candidates = demo_situations(experiment, 3 * count, seed)
     demos, tried, failed = [], 0, 0
-    bar = _bar(count, f"demos exp{experiment}", progress)
+    bar = _bar(count, f"demos exp{experiment}", "demo", progress)
     with _pool(workers) as pool:
         while len(demos) < count and tried < len(candidates):
             batch = candidates[tried : tried + max(count - len(demos), 1)]
@@ -129,16 +129,10 @@ def build_library(
     return Library(tuple(demos), meta)
 
 
-def _bar(total: int, desc: str, enabled: bool):
+def _bar(total: int, desc: str, unit: str, enabled: bool):
     from tqdm import tqdm
 
-    return tqdm(
-        total=total,
-        desc=desc,
-        unit="test" if "exp" in desc and "demos" not in desc else "demo",
-        disable=not enabled,
-        leave=False,
-    )
+    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, leave=False)
 
 
 def _record(r) -> dict:
@@ -256,7 +250,7 @@ def run_experiment(
     _drop_torn_tail(results_path)
     done = {r["test"] for r in read_results(output)}
     todo = [i for i in range(tests) if i not in done]
-    bar = _bar(tests, f"exp{experiment}", progress)
+    bar = _bar(tests, f"exp{experiment}", "test", progress)
     bar.update(len(done))
     new = 0
     if todo and (stop_after is None or stop_after > 0):

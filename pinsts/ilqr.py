@@ -207,7 +207,6 @@ class Solver:
         self.EPhi = np.zeros((T, nu, nb * nc))
         for c, channel in enumerate(ocp.channels):
             self.EPhi[:, channel, c::nc] = ocp.Phi
-        self.u_open = None
 
     # --- rollout and cost ----------------------------------------------------------------------
     def rollout(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -225,13 +224,13 @@ class Solver:
             if ocp.compensate is not None:
                 U[t, :nv] -= self._compensation_jacobian(q).T @ U[t, nv:]
             if ocp.tracking is not None:
-                U[t, :nv] += self._tracking(X[t], derivatives=False)
+                U[t, :nv] += self._tracking(X[t])
             X[t + 1] = step(plant, data, X[t], U[t])
         return X, U
 
-    def _tracking(self, x: np.ndarray, derivatives: bool):
-        """Torque (nv,) of the Cartesian spring-damper of ``ocp.tracking`` at state x, and with
-        ``derivatives`` its Jacobian (nv, nx)."""
+    def _tracking(self, x: np.ndarray) -> np.ndarray:
+        """Torque (nv,) of the Cartesian spring-damper of ``ocp.tracking`` at state x (its Jacobian is
+        in ``control_law_jacobians``)."""
         model, data = self.ocp.plant.model, self.data
         follower, target, Kp, Kd, mask = self.ocp.tracking
         nv = model.nv
@@ -239,20 +238,10 @@ class Solver:
         LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        Jf6 = pin.getFrameJacobian(model, data, follower, LWA)
-        Jt6 = pin.getFrameJacobian(model, data, target, LWA)
-        Jf, Jt = Jf6[[0, 2]], Jt6[[0, 2]]
+        Jf = pin.getFrameJacobian(model, data, follower, LWA)[[0, 2]]
+        Jt = pin.getFrameJacobian(model, data, target, LWA)[[0, 2]]
         gap = data.oMf[target].translation[[0, 2]] - data.oMf[follower].translation[[0, 2]]
-        force = Kp * gap + Kd * (Jt @ v - Jf @ v)
-        tau = mask * (Jf.T @ force)
-        if not derivatives:
-            return tau
-        dvf_dq = point_velocity_derivative(Jf6, v)[[0, 2]]
-        dvt_dq = point_velocity_derivative(Jt6, v)[[0, 2]]
-        dforce_dq = Kp * (Jt - Jf) + Kd * (dvt_dq - dvf_dq)
-        dforce_dv = Kd * (Jt - Jf)
-        dtau_dq = force_torque_derivative(Jf6[None], force[None]) + Jf.T @ dforce_dq
-        return tau, mask[:, None] * np.hstack([dtau_dq, Jf.T @ dforce_dv])
+        return mask * (Jf.T @ (Kp * gap + Kd * (Jt @ v - Jf @ v)))
 
     def _compensation_jacobian(self, q: np.ndarray) -> np.ndarray:
         """sign * (x, z) rows of the compensated force point's world-aligned Jacobian (2, nv)."""
