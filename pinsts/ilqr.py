@@ -128,6 +128,8 @@ class Settings:
     max_iter : maximum number of iterations
     tol : convergence tolerance on the predicted relative decrease of the Gauss-Newton step
     mu0 : initial Levenberg-Marquardt damping (relative to diag(Hw))
+    mu_min : smallest damping; far below the conditioning of Hw, or the steps crawl along its sloppy
+        directions (a floor of 1e-9 made 6% of cold starts crawl to max_iter at 0.001% per iteration)
     alpha_min : smallest line-search step before the damping is raised
     max_damping_raises : how many times the damping may be raised in one iteration before a stall
     armijo : sufficient-decrease constant of the line search
@@ -138,6 +140,7 @@ class Settings:
     max_iter: int = 1000
     tol: float = 1e-4
     mu0: float = 1e-6
+    mu_min: float = 1e-15
     alpha_min: float = 1.0 / 64
     max_damping_raises: int = 8
     armijo: float = 1e-4
@@ -407,7 +410,7 @@ class Solver:
                 status = "stalled"
                 break
             mu = mu / 3.0 if alpha == 1.0 else mu * 2.0
-            mu = min(max(mu, 1e-9), 1e9)
+            mu = min(max(mu, s.mu_min), 1e9)
             w, cur = accepted.w, accepted
             iterations += 1
             costs.append(cur.cost)
