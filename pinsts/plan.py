@@ -175,7 +175,10 @@ def plan(
 
     h = make_human(situation.mass, situation.height)
     hocp = human_problem(situation, human_task, agent=h)
-    w0 = demo.human_w if (demo is not None and method.warm) else human_task_module.cold_start(hocp)
+    if demo is not None and method.warm:
+        w0 = human_task_module.warm_start(hocp, demo, h, human_task)
+    else:
+        w0 = human_task_module.cold_start(hocp)
     extra = ()
     if demo is not None and method.imitation:
         extra = (

@@ -72,3 +72,60 @@ GRID = [(80.0, 1.8, R) for R in R_SET] + [
 def test_grid_stands_from_the_cold_start(mass, height, weights):
     agent, _, result = _solve(mass, height, weights)
     _check(agent, result, f"{mass:g} kg, {height:g} m, R = {weights}")
+
+
+# --- the warm start across bodies (Experiment 2) ---------------------------------------------------
+
+
+def test_inertial_torques_reproduce_the_motion_they_were_computed_for():
+    """tau = g(q) + b v + inertial_torques(Q) applied step by step, with the force F, moves the body
+    along Q itself: the finite differences of Q are what semi-implicit Euler integrates."""
+    from pinsts.dynamics import step
+    from pinsts.models import human_plant
+    from pinsts.tasks.human import inertial_torques
+
+    h = human(70.0, 1.7)
+    plant = human_plant(h, 0.02, 3.0)
+    data = plant.create_data()
+    s = np.linspace(0.0, 1.0, 41)[:, None]
+    Q = np.radians([0.0, -90.0, 90.0, 100.0, -20.0]) * (1 - s) + np.radians([5.0, -10.0, 20.0, 160.0, -60.0]) * s**2
+    F = np.column_stack([40.0 * np.sin(3 * s[:-1, 0]), 200.0 * s[:-1, 0]])
+    tau = inertial_torques(h, Q, 0.02, F)
+    import pinocchio as pin
+
+    x = np.concatenate([Q[0], np.zeros(5)])
+    for t in range(len(tau)):
+        g = pin.computeGeneralizedGravity(h.model, data, x[:5])
+        x = step(plant, data, x, np.concatenate([tau[t] + g + 3.0 * x[5:], F[t]]))
+        assert np.abs(x[:5] - Q[t + 1]).max() < 1e-9, f"step {t}"
+
+
+def test_warm_start_is_retargeted_to_another_body():
+    """A demonstration's torques on another body: copied, its motion is lost (a light arm spins);
+    retargeted (``warm_start``), the rollout stays near the demonstration's projected motion."""
+    from pinsts.ilqr import Solver
+    from pinsts.memory import Demonstration
+    from pinsts.plan import joint_angle_weights
+    from pinsts.primitives import basis
+    from pinsts.tasks.human import HumanTask, human_problem, warm_start
+
+    task = HumanTask()
+    demo_situation = Situation(100.0, 2.0, (10.0, 10.0, 10.0))
+    demo_ocp, demo_result = solve_human(demo_situation)
+    qw = joint_angle_weights(basis(task.basis, task.T + 1, task.n_basis), demo_result.X[:, :5])
+    demo = Demonstration(demo_situation, demo_result.w, np.zeros(1), qw, np.zeros(1))
+    Q = demo_result.X[:, :5]
+
+    same = warm_start(demo_ocp, demo, human(100.0, 2.0), task)
+    assert np.array_equal(same, demo_result.w), "the demonstration's own body gets its own weights"
+
+    other = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
+    ocp = human_problem(other, task)
+    solver = Solver(ocp)
+    w_retargeted = warm_start(ocp, demo, human(80.0, 1.8), task)
+    copied = solver.rollout(demo_result.w)[0][:, :5]
+    retargeted = solver.rollout(w_retargeted)[0][:, :5]
+    err_copied = np.degrees(np.abs(copied - Q).max())
+    err_retargeted = np.degrees(np.abs(retargeted - Q).max())
+    assert err_retargeted < 0.2 * err_copied, f"{err_retargeted:.1f} deg vs {err_copied:.1f} deg copied"
+    assert solver.emulation_cost(w_retargeted) < 0.1 * solver.emulation_cost(demo_result.w)

@@ -44,7 +44,7 @@ import pinocchio as pin
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
-from ..primitives import basis
+from ..primitives import basis, controls
 from .costs import (
     BoxPenalty,
     ComOverSupport,
@@ -97,6 +97,7 @@ class HumanTask:
     w_still: float = 1e3  # final joint speeds [1/(rad/s)^2]
     w_com: float = 1e4  # final CoM outside the support [1/m^2]
     w_limits: float = 1e4  # joint ranges [1/(rad^2 s)]
+    limit_margin_deg: float = 2.0  # the joint-range penalty starts this far inside each range [deg]
     w_reach: float = 1e3  # hand outside the robot's reach [1/(m^2 s)]
     reach: float = 0.9  # farthest hand from the robot's shoulder, fraction of its arm length
     reach_min: float = 0.0  # nearest
@@ -139,7 +140,10 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
     S_still = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
     S_q = np.hstack([np.eye(nv), np.zeros((nv, nv))])
     model = h.model
-    lower, upper = model.lowerPositionLimit.copy(), model.upperPositionLimit.copy()
+    # the penalty starts a margin inside each range, so that the optimum's small trade-off violations
+    # stay inside the true range
+    margin = np.radians(task.limit_margin_deg)
+    lower, upper = model.lowerPositionLimit + margin, model.upperPositionLimit - margin
     heel, toe = h.support
     shoulder, arm = robot_reach(h, task)
     kin = FrameKinematics(plant, [h.tip])
@@ -197,6 +201,45 @@ def cold_start(ocp: OCP) -> np.ndarray:
         if ch < nv:
             target[:, c] = g[ch]
     W, *_ = np.linalg.lstsq(ocp.Phi, target, rcond=None)
+    return W.reshape(-1)
+
+
+def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> np.ndarray:
+    """Torques (T, 5) beyond gravity and damping that move ``agent`` along the joint angles Q (T+1, 5)
+    under the hand force F (T, 2): ``M(q) a + C(q, v) v - J(q)^T F``, with v and a the finite
+    differences of Q that the semi-implicit Euler step integrates exactly."""
+    model, data = agent.model, agent.model.createData()
+    V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])  # v_t, v_0 = 0 (at rest)
+    A = np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
+    tau = np.empty((len(A), model.nv))
+    for t in range(len(A)):
+        q, v = Q[t], V[t]
+        J = pin.computeFrameJacobian(model, data, q, agent.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        tau[t] = pin.rnea(model, data, q, v, A[t]) - pin.computeGeneralizedGravity(model, data, q)
+        tau[t] -= J[[0, 2]].T @ F[t]
+    return tau
+
+
+def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> np.ndarray:
+    """A demonstration's weights as a warm start for this body (our choice; the paper copies them).
+
+    For the demonstration's own body these are its weights. For another body (Experiment 2) the
+    same torques would not make the same motion: a light forearm spins where a heavy one was held
+    (measured: joints turning several times over, initial costs 1e6). So we keep the demonstration's
+    force and motion and correct its torques by the difference of the two bodies' inertial torques
+    along its projected joint angles (eq. 12): ``w += Psi^+ (tau_this - tau_demo)``, with
+    ``tau = M a + C v - J^T F`` (``inertial_torques``; gravity is the control law's own).
+    """
+    w = np.array(demo.human_w, dtype=float)
+    s = demo.situation
+    if (s.mass, s.height) == (agent.anthro.mass, agent.anthro.height):
+        return w
+    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
+    W = w.reshape(nb, nc)
+    Q = controls(basis(task.basis, ocp.T + 1, task.n_basis), demo.human_qw)  # (T+1, 5)
+    F = ocp.Phi @ W[:, 5:7]
+    dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(human(s.mass, s.height), Q, ocp.plant.dt, F)
+    W[:, :5] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
     return W.reshape(-1)
 
 
