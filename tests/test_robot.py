@@ -195,6 +195,19 @@ def test_file_executed_motion_resimulates_coupled(planned):
     assert np.abs(V - np.hstack([s.executed_human_v, s.robot_v])).max() < 1e-8
 
 
+def test_cold_start_gives_the_planned_force_and_the_human_executes_its_prediction(planned):
+    """F' = F* + Psi w_F: at zero weights the robot gives exactly F*, so the simulated human, driven by
+    its predicted torques, moves exactly as predicted (no projection error for it to amplify)."""
+    from pinsts.ilqr import Solver
+    from pinsts.tasks.robot import cold_start
+
+    p, _ = planned
+    X, U = Solver(p.robot_ocp).rollout(cold_start(p.robot_ocp))
+    assert np.abs(U[:, 10:] - p.human.U[:, 5:]).max() < 1e-12
+    assert np.abs(X[:, :5] - p.human.X[:, :5]).max() < 1e-9
+    assert np.abs(X[:, 10:15] - p.human.X[:, 5:]).max() < 1e-9
+
+
 # --- subjects across the experiment ranges (slow) --------------------------------------------------
 
 

@@ -9,7 +9,10 @@ end-effector and applies::
 
 its controller compensates its gravity and the interaction force, holds its end-effector on the
 human's hand with a Cartesian spring-damper (as an impedance controller holding a hand would), and the
-primitives (8 RBFs per channel) shape the rest. Decision: the robot's torques and ``F'``. The cost ``c_R``::
+primitives (8 RBFs per channel) shape the rest. Decision: the robot's torques and ``F'``, the latter
+as a correction of the planned force, ``F' = F* + Psi w_F`` (ours: projecting F* on the robot's basis
+instead leaves a small error that the open-loop human, light arms first, amplifies into a fall or a
+spinning arm). The cost ``c_R``::
 
     c_R = sum_t dt ( w_track ||p_ee - p_hand*||^2        end-effector on the planned hand path
                    + w_together ||p_ee - p_hand||^2     ... and on the simulated human's hand
@@ -64,6 +67,26 @@ class RobotTask:
     w_limits: float = 1e4
     kp: float = 4000.0  # the controller's Cartesian stiffness to the human's hand [N/m]
     kd: float = 40.0  # and damping [N s/m]
+    feedforward: bool = True  # computed torques along the planned hand path in the control law
+
+
+def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -> np.ndarray:
+    """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad]."""
+    model, data = r.model, r.model.createData()
+    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
+    joints = list(UPPER_BODY)
+    q = np.array(q, dtype=float)
+    for _ in range(iterations):
+        pin.framesForwardKinematics(model, data, q)
+        err = data.oMf[r.tip].translation[[0, 2]] - target_local
+        if np.linalg.norm(err) < 1e-10:
+            break
+        J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = J[[0, 2]][:, joints]
+        J_pinv = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(2), np.eye(2))
+        upright = np.array([-q[2], 0.0, 0.0])  # null-space task: hip back to 0
+        q[joints] += -J_pinv @ err + 0.1 * (np.eye(3) - J_pinv @ J) @ upright
+    return q
 
 
 def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
@@ -75,21 +98,10 @@ def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 1
     Raises PinstsError if the point is out of reach within the joint ranges.
     """
     model, data = r.model, r.model.createData()
-    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
-    joints = list(UPPER_BODY)
-    q = np.radians(np.array(guess_deg, dtype=float))
-    for _ in range(500):
-        pin.framesForwardKinematics(model, data, q)
-        err = data.oMf[r.tip].translation[[0, 2]] - target_local
-        if np.linalg.norm(err) < 1e-10:
-            break
-        J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        J = J[[0, 2]][:, joints]
-        J_pinv = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(2), np.eye(2))
-        upright = np.array([-q[2], 0.0, 0.0])  # null-space task: hip back to 0
-        q[joints] += -J_pinv @ err + 0.1 * (np.eye(3) - J_pinv @ J) @ upright
+    q = _ik(r, target_xz, np.radians(np.array(guess_deg, dtype=float)))
     q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
     pin.framesForwardKinematics(model, data, q)
+    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
     miss = np.linalg.norm(data.oMf[r.tip].translation[[0, 2]] - target_local)
     outside = np.any(q < model.lowerPositionLimit) or np.any(q > model.upperPositionLimit)
     if miss > 1e-6 or outside:
@@ -98,6 +110,30 @@ def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 1
             f"within its joint ranges (misses by {miss * 100:.1f} cm)"
         )
     return q
+
+
+def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.ndarray:
+    """Robot joint angles Q (K, 5) [rad] that keep the end-effector on the planned hand path (K, 2)
+    [m]: the IK of each knot started from the previous knot's answer (a continuous motion from q0).
+    Where the path leaves the robot's reach the IK stops at its nearest point."""
+    Q = [np.array(q0, dtype=float)]
+    for target in hand_path[1:]:
+        Q.append(_ik(r, target, Q[-1], iterations=50))
+    return np.array(Q)
+
+
+def feedforward_torques(r: Agent, Q: np.ndarray, dt: float, damping: float) -> np.ndarray:
+    """Torques (T, 5) beyond gravity that move the robot along Q (T+1, 5) [rad] in semi-implicit Euler:
+    ``M(q) a + C(q, v) v + b v`` with v, a the finite differences of Q (computed-torque feed-forward)."""
+    model, data = r.model, r.model.createData()
+    V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])
+    A = np.diff(V, axis=0) / dt
+    return np.array(
+        [
+            pin.rnea(model, data, Q[t], V[t], A[t]) - pin.computeGeneralizedGravity(model, data, Q[t]) + damping * V[t]
+            for t in range(len(A))
+        ]
+    )
 
 
 def robot_shoulder(r: Agent, q: np.ndarray) -> np.ndarray:
@@ -131,9 +167,14 @@ def robot_problem(
 
     q_R0 = initial_robot_posture(r, hand_path[0])
     x0 = np.concatenate([X_H[0, :nh], q_R0, np.zeros(nv)])
-    # fixed part of the controls: the human's primitive torques (its g(q) is in the control law)
+    # fixed part of the controls: the human's primitive torques (its g(q) is in the control law) and
+    # the planned force F*, which the robot's force primitives correct: F' = F* + Psi w_F
     u0 = np.zeros((T, nu))
     u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
+    u0[:, nv:] = F_star
+    if task.feedforward:  # the torques that carry the end-effector along the planned hand path
+        Q_R = planned_robot_motion(r, hand_path, q_R0)
+        u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt, task.damping)
     channels = tuple(range(nh, nh + nr)) + (nv, nv + 1)
 
     effort = np.zeros(nu)
@@ -180,21 +221,17 @@ def _frame_xz(model, data, q, frame_id) -> np.ndarray:
 
 
 def cold_start(ocp: OCP) -> np.ndarray:
-    """The robot's cold start, the same for every method: the robot only compensates its gravity
-    (zero torque weights) and gives the planned force, ``F'`` = ``F*`` projected on its basis."""
-    force = next(t for t in ocp.terms if t.name == "effort").reference[:, -2:]
-    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-    W = np.zeros((nb, nc))
-    W[:, -2:] = np.linalg.lstsq(ocp.Phi, force, rcond=None)[0]
-    return W.reshape(-1)
+    """The robot's cold start, the same for every method: zero weights. The robot compensates its
+    gravity, holds the hand with its spring-damper and gives exactly the planned force ``F*``."""
+    return np.zeros(ocp.nw)
 
 
 def warm_start(ocp: OCP, demo_w: np.ndarray) -> np.ndarray:
-    """A demonstration's robot torque weights with this problem's own force: the cold start's F'
-    weights (F* projected) and the demonstration's weights on the torque channels."""
+    """A demonstration's robot torque weights, with no correction of this problem's own ``F*`` (the
+    demonstration's correction belongs to another human's force)."""
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-    W = cold_start(ocp).reshape(nb, nc)
-    W[:, :-2] = np.asarray(demo_w).reshape(nb, nc)[:, :-2]
+    W = np.asarray(demo_w, dtype=float).reshape(nb, nc).copy()
+    W[:, -2:] = 0.0
     return W.reshape(-1)
 
 
