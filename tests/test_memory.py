@@ -117,3 +117,17 @@ def test_library_errors_are_one_line(tmp_path, rng):
     with pytest.raises(PinstsError, match="other human task settings"):
         load_library(good, expect={"human_task": {"T": 50}})
     assert zipfile.is_zipfile(good)
+
+
+@pytest.mark.parametrize("experiment", [1, 2])
+def test_shipped_libraries_match_the_default_settings(experiment):
+    """`pinsts solve` and `make demo` load these with the default settings' signature: a change of any
+    default (task or solver) must come with rebuilt libraries (`pinsts demos --experiment E`)."""
+    from pinsts.ilqr import Settings
+    from pinsts.memory import SHIPPED, settings_signature
+    from pinsts.tasks.human import HumanTask
+    from pinsts.tasks.robot import RobotTask
+
+    library = load_library(SHIPPED[experiment], expect=settings_signature(HumanTask(), RobotTask(), Settings()))
+    assert len(library.demos) == 15
+    assert library.metric == ("log" if experiment == 1 else "normalised")
