@@ -5,11 +5,15 @@ Both agents in one plant (``models.coupled_plant``): state ``x = [q_H, q_R, v_H,
 ``tau_H = g_H(q_H) + (Psi_H w_H*)``, and feels ``F'`` at its hand; the robot feels ``-F'`` at its
 end-effector and applies::
 
-    tau_R = g_R(q_R) + J_ee^T F' + J_ee^T (Kp (p_hand - p_ee) + Kd (pdot_hand - pdot_ee)) + (Psi_R w)
+    tau_R = g_R(q_R) + J_ee^T F' + J_ee^T (Kp (p_hand - p_ee) + Kd (pdot_hand - pdot_ee))
+            + tau_ff + (Psi_R w)
 
 its controller compensates its gravity and the interaction force, holds its end-effector on the
-human's hand with a Cartesian spring-damper (as an impedance controller holding a hand would), and the
-primitives (8 RBFs per channel) shape the rest. Decision: the robot's torques and ``F'``, the latter
+human's hand with a Cartesian spring-damper (as an impedance controller holding a hand would), feeds
+forward the computed torques ``tau_ff = M a + C v + b v`` of the motion that keeps the end-effector on
+the planned hand path (inverse kinematics knot by knot, ``planned_robot_motion``; ours: without it the
+robot, at rest at t = 0, lags the hand's first pull by 1-2 cm), and the primitives (8 RBFs per
+channel) shape the rest. Decision: the robot's torques and ``F'``, the latter
 as a correction of the planned force, ``F' = F* + Psi w_F`` (ours: projecting F* on the robot's basis
 instead leaves a small error that the open-loop human, light arms first, amplifies into a fall or a
 spinning arm). The cost ``c_R``::
