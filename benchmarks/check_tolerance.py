@@ -1,6 +1,9 @@
 """Is the convergence rule honest? A `std` run stopped by it against the same run with a 10x tighter
 tolerance: the final emulation costs must agree within 0.1%, while the iteration counts move.
 
+The robot problem depends on the human solution; both robot runs here solve it for the same one (the
+human solved at the default tolerance), so that only the tolerance differs.
+
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/check_tolerance.py --experiment 1 --tests 10
 """
 
@@ -15,13 +18,19 @@ import numpy as np  # noqa: E402
 
 from pinsts.experiments import _pool, test_situations  # noqa: E402
 from pinsts.ilqr import Settings  # noqa: E402
+from pinsts.ilqr import solve  # noqa: E402
 from pinsts.plan import plan  # noqa: E402
+from pinsts.tasks.human import cold_start as human_cold_start  # noqa: E402
+from pinsts.tasks.robot import cold_start as robot_cold_start  # noqa: E402
 
 
 def run(args):
     situation, tol = args
-    p = plan(situation, "std", settings=Settings(tol=tol, max_iter=3000))
-    return [(r.iterations, r.converged, r.cost) for r in (p.human, p.robot)]
+    p = plan(situation, "std", settings=Settings(max_iter=3000))  # the default tolerance
+    tight = Settings(tol=tol, max_iter=3000)
+    human = solve(p.human_ocp, human_cold_start(p.human_ocp), settings=tight) if tol != Settings().tol else p.human
+    robot = solve(p.robot_ocp, robot_cold_start(p.robot_ocp), settings=tight) if tol != Settings().tol else p.robot
+    return [(r.iterations, r.converged, r.cost) for r in (human, robot)]
 
 
 def main() -> None:

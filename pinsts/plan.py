@@ -32,8 +32,8 @@ from .tasks.human import HumanTask, Situation, human_problem
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
-LAMBDA_HUMAN = 1.0  # imitation weight of the human problem [1/(rad^2 s)] (see benchmarks/sweep_lambda.py)
-LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)]
+LAMBDA_HUMAN = 3.0  # imitation weight of the human problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py; README)
+LAMBDA_ROBOT = 0.3  # imitation weight of the robot problem [1/(rad^2 s)]
 
 
 @dataclass(frozen=True)
