@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .errors import PinstsError
-from .ilqr import OCP, ILQRResult, Settings, solve
+from .ilqr import OCP, ILQRResult, Settings, Solver, solve
 from .memory import Demonstration, NearestNeighbour
 from .models import human as make_human
 from .models import robot as make_robot
@@ -151,6 +151,15 @@ def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis
     return Imitation("imitation", q_desired, np.asarray(q_index), lam, ocp.plant.dt, ocp.plant.nx)
 
 
+def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray:
+    """The warm start, unless its emulation cost is higher than the cold start's (ours: a warm start
+    is a guess, and one rollout tells whether it is a better one; the neighbour's weights put some
+    Experiment 2 humans 3 to 6 times above the cold start's cost, and those solves ended in far worse
+    optima)."""
+    solver = Solver(ocp)
+    return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
+
+
 def plan(
     situation: Situation,
     method: Method | str = "std",
@@ -175,10 +184,9 @@ def plan(
 
     h = make_human(situation.mass, situation.height)
     hocp = human_problem(situation, human_task, agent=h)
+    w0 = human_task_module.cold_start(hocp)
     if demo is not None and method.warm:
-        w0 = human_task_module.warm_start(hocp, demo, h, human_task)
-    else:
-        w0 = human_task_module.cold_start(hocp)
+        w0 = better_start(hocp, human_task_module.warm_start(hocp, demo, h, human_task), w0)
     extra = ()
     if demo is not None and method.imitation:
         extra = (
@@ -195,7 +203,7 @@ def plan(
         rocp = robot_problem(h, hocp, hres, robot_task, r=r)
         w0 = robot_task_module.cold_start(rocp)
         if demo is not None and method.warm:
-            w0 = robot_task_module.warm_start(rocp, demo.robot_w)
+            w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), w0)
         extra = ()
         if demo is not None and method.imitation:
             extra = (

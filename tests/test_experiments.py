@@ -98,3 +98,16 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
     # resuming with other settings into the same folder is refused
     with pytest.raises(PinstsError, match="other settings"):
         run_experiment(1, str(cut), **{**kwargs, "tests": 4})
+
+
+def test_a_warm_start_is_used_only_when_it_costs_less_than_the_cold_start():
+    from pinsts.ilqr import Settings, solve
+    from pinsts.plan import better_start
+    from pinsts.tasks.human import Situation, cold_start, human_problem
+
+    ocp = human_problem(Situation(80.0, 1.8, (10.0, 10.0, 10.0)))
+    cold = cold_start(ocp)
+    better = solve(ocp, cold, settings=Settings(max_iter=5)).w
+    worse = cold + 50.0 * np.random.default_rng(0).normal(size=ocp.nw)
+    assert better_start(ocp, better, cold) is better
+    assert better_start(ocp, worse, cold) is cold
