@@ -25,11 +25,11 @@ from pinsts.tasks.robot import cold_start as robot_cold_start  # noqa: E402
 
 
 def run(args):
-    situation, tol = args
-    p = plan(situation, "std", settings=Settings(max_iter=3000))  # the default tolerance
+    situation, base, tol = args
+    p = plan(situation, "std", settings=Settings(tol=base, max_iter=3000))
     tight = Settings(tol=tol, max_iter=3000)
-    human = solve(p.human_ocp, human_cold_start(p.human_ocp), settings=tight) if tol != Settings().tol else p.human
-    robot = solve(p.robot_ocp, robot_cold_start(p.robot_ocp), settings=tight) if tol != Settings().tol else p.robot
+    human = solve(p.human_ocp, human_cold_start(p.human_ocp), settings=tight) if tol != base else p.human
+    robot = solve(p.robot_ocp, robot_cold_start(p.robot_ocp), settings=tight) if tol != base else p.robot
     return [(r.iterations, r.converged, r.cost) for r in (human, robot)]
 
 
@@ -39,12 +39,13 @@ def main() -> None:
     parser.add_argument("--tests", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0, help="the experiments' seed: their first tests")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--tol", type=float, default=Settings().tol, help="the tolerance to check")
     args = parser.parse_args()
-    tol = Settings().tol
+    tol = args.tol
     situations = test_situations(args.experiment, args.tests, args.seed)
     with _pool(args.workers) as pool:
-        loose = list(pool.map(run, [(s, tol) for s in situations]))
-        tight = list(pool.map(run, [(s, tol / 10) for s in situations]))
+        loose = list(pool.map(run, [(s, tol, tol) for s in situations]))
+        tight = list(pool.map(run, [(s, tol, tol / 10) for s in situations]))
     print(f"experiment {args.experiment}, first {args.tests} tests, std, tol {tol:g} vs {tol / 10:g}")
     print("test | human: iters (tight)  cost gap | robot: iters (tight)  cost gap")
     gaps = {0: [], 1: []}

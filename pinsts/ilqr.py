@@ -126,7 +126,9 @@ class Settings:
     Attributes
     ----------
     max_iter : maximum number of iterations
-    tol : convergence tolerance on the predicted relative decrease of the Gauss-Newton step
+    tol : convergence tolerance on the predicted relative decrease of the Gauss-Newton step; 1e-5
+        (benchmarks/check_tolerance.py: at 1e-4 5 of 16 sampled human solves stopped on a plateau
+        0.9-4.7% above the cost at 1e-5; at 1e-5, 14 of 16 within 0.003% of the cost at 1e-6)
     mu0 : initial Levenberg-Marquardt damping (relative to diag(Hw))
     mu_min : smallest damping; far below the conditioning of Hw, or the steps crawl along its sloppy
         directions (a floor of 1e-9 made 6% of cold starts crawl to max_iter at 0.001% per iteration)
@@ -138,7 +140,7 @@ class Settings:
     """
 
     max_iter: int = 1000
-    tol: float = 1e-4
+    tol: float = 1e-5
     mu0: float = 1e-6
     mu_min: float = 1e-15
     alpha_min: float = 1.0 / 64
