@@ -265,6 +265,19 @@ def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray)
 # --- kinematics: Pinocchio's own functions -------------------------------------------------------
 
 
+def motion_torques(model: pin.Model, Q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``M(q) a + C(q, v) v`` (T, nv) along joint angles Q (T+1, nv), gravity excluded, with v_t (T+1, nv)
+    and a_t the finite differences of Q that the semi-implicit Euler step integrates exactly
+    (v_0 = 0: at rest). Returns the torques and V."""
+    data = model.createData()
+    V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])
+    A = np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
+    tau = np.array(
+        [pin.rnea(model, data, Q[t], V[t], A[t]) - pin.computeGeneralizedGravity(model, data, Q[t]) for t in range(len(A))]
+    )
+    return tau, V
+
+
 def frame_position(plant: Plant, data: pin.Data, q: np.ndarray, frame_id: int) -> np.ndarray:
     """World (x, z) position (2,) [m] of a frame."""
     pin.forwardKinematics(plant.model, data, q)

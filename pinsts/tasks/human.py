@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
@@ -208,14 +209,10 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
     """Torques (T, 5) beyond gravity and damping that move ``agent`` along the joint angles Q (T+1, 5)
     under the hand force F (T, 2): ``M(q) a + C(q, v) v - J(q)^T F``, with v and a the finite
     differences of Q that the semi-implicit Euler step integrates exactly."""
-    model, data = agent.model, agent.model.createData()
-    V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])  # v_t, v_0 = 0 (at rest)
-    A = np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
-    tau = np.empty((len(A), model.nv))
-    for t in range(len(A)):
-        q, v = Q[t], V[t]
-        J = pin.computeFrameJacobian(model, data, q, agent.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        tau[t] = pin.rnea(model, data, q, v, A[t]) - pin.computeGeneralizedGravity(model, data, q)
+    tau, _ = motion_torques(agent.model, Q, dt)
+    data = agent.model.createData()
+    for t in range(len(tau)):
+        J = pin.computeFrameJacobian(agent.model, data, Q[t], agent.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         tau[t] -= J[[0, 2]].T @ F[t]
     return tau
 

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
 from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, coupled_plant, robot
@@ -129,15 +130,8 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
 def feedforward_torques(r: Agent, Q: np.ndarray, dt: float, damping: float) -> np.ndarray:
     """Torques (T, 5) beyond gravity that move the robot along Q (T+1, 5) [rad] in semi-implicit Euler:
     ``M(q) a + C(q, v) v + b v`` with v, a the finite differences of Q (computed-torque feed-forward)."""
-    model, data = r.model, r.model.createData()
-    V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])
-    A = np.diff(V, axis=0) / dt
-    return np.array(
-        [
-            pin.rnea(model, data, Q[t], V[t], A[t]) - pin.computeGeneralizedGravity(model, data, Q[t]) + damping * V[t]
-            for t in range(len(A))
-        ]
-    )
+    tau, V = motion_torques(r.model, Q, dt)
+    return tau + damping * V[:-1]
 
 
 def robot_shoulder(r: Agent, q: np.ndarray) -> np.ndarray:
