@@ -46,3 +46,27 @@ def assert_numdiff(
         f"(|FD| = {np.linalg.norm(fd):.3e}, relative {relative_error(analytic, fd):.3e}, "
         f"worst entry {np.unravel_index(np.argmax(np.abs(analytic - fd)), fd.shape)})"
     )
+
+
+def run_cli_cases(command: str, cases: dict, root, prepare, output_of, timeout: float) -> dict:
+    """Run ``pinsts <command> ARGS --output OUT`` for every case at once, each in its own folder.
+
+    ``cases``: {name: (args, rel)}; ``prepare(folder)`` creates the folder and its fixtures;
+    ``output_of(folder, rel)`` gives the --output value. Returns {name: (folder, output, returncode,
+    stdout, stderr)}.
+    """
+    import subprocess
+    import sys
+
+    procs = {}
+    for i, (name, (args, rel)) in enumerate(cases.items()):
+        folder = root / f"case{i}"
+        prepare(folder)
+        output = output_of(folder, rel)
+        cmd = [sys.executable, "-m", "pinsts.cli", command, *args, "--output", output]
+        procs[name] = (folder, output, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    results = {}
+    for name, (folder, output, proc) in procs.items():
+        stdout, stderr = proc.communicate(timeout=timeout)
+        results[name] = (folder, output, proc.returncode, stdout, stderr)
+    return results

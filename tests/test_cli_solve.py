@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from helpers import run_cli_cases
 
 from pinsts.solution import load
 
@@ -53,22 +52,9 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("solve")
     cases = {"good": ([*SUBJECT, "--method", "std", "--json"], "solution.npz")}
     cases.update({name: (args, rel) for name, (args, rel, _) in BAD.items()})
-    procs = {}
-    for i, (name, (args, rel)) in enumerate(cases.items()):
-        folder = root / f"case{i}"
-        _prepare(folder)
-        output = str(folder / rel)
-        cmd = [sys.executable, "-m", "pinsts.cli", "solve", *args, "--output", output]
-        procs[name] = (
-            folder,
-            output,
-            subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
-        )
-    results = {}
-    for name, (folder, output, proc) in procs.items():
-        stdout, stderr = proc.communicate(timeout=300)
-        results[name] = (folder, output, proc.returncode, stdout, stderr)
-    return results
+    return run_cli_cases(
+        "solve", cases, root, _prepare, lambda folder, rel: str(folder / rel), timeout=300
+    )
 
 
 SPEC_FIELDS = (

@@ -6,12 +6,11 @@ Every case runs in its own process; the processes are started together to keep t
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pinocchio as pin
 import pytest
+from helpers import run_cli_cases
 
 GOOD = {
     "human": ["--agent", "human", "--mass", "70", "--height", "1.7"],
@@ -51,22 +50,9 @@ def runs(tmp_path_factory):
         cases[name] = (["--agent", "human", "--mass", mass, "--height", height], "out.urdf")
     for name, rel in BAD_PATHS.items():
         cases[name] = (["--agent", "human", "--mass", "80", "--height", "1.8"], rel)
-    procs = {}
-    for i, (name, (args, rel)) in enumerate(cases.items()):
-        folder = root / f"case{i}"
-        _prepare(folder)
-        output = PROC_PATH if rel is None else str(folder / rel)
-        cmd = [sys.executable, "-m", "pinsts.cli", "urdf", *args, "--output", output]
-        procs[name] = (
-            folder,
-            output,
-            subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
-        )
-    results = {}
-    for name, (folder, output, proc) in procs.items():
-        stdout, stderr = proc.communicate(timeout=120)
-        results[name] = (folder, output, proc.returncode, stdout, stderr)
-    return results
+    return run_cli_cases(
+        "urdf", cases, root, _prepare, lambda folder, rel: PROC_PATH if rel is None else str(folder / rel), timeout=120
+    )
 
 
 @pytest.mark.parametrize("case", sorted(GOOD))
