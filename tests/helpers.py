@@ -48,12 +48,22 @@ def assert_numdiff(
     )
 
 
-def run_cli_cases(command: str, cases: dict, root, prepare, output_of, timeout: float) -> dict:
-    """Run ``pinsts <command> ARGS --output OUT`` for every case at once, each in its own folder.
+PREPARED = ["afile", "existing_folder"]  # what every case folder holds before the run
 
-    ``cases``: {name: (args, rel)}; ``prepare(folder)`` creates the folder and its fixtures;
-    ``output_of(folder, rel)`` gives the --output value. Returns {name: (folder, output, returncode,
-    stdout, stderr)}.
+
+def prepare_case_folder(folder) -> None:
+    """A case folder with a regular file and an empty folder, for the bad-output-path cases."""
+    folder.mkdir()
+    (folder / "afile").write_text("a regular file\n")
+    (folder / "existing_folder").mkdir()
+
+
+def run_cli_cases(command: str, cases: dict, root, output_of, timeout: float) -> dict:
+    """Run ``pinsts <command> ARGS --output OUT`` for every case at once, each in its own folder
+    (``prepare_case_folder``).
+
+    ``cases``: {name: (args, rel)}; ``output_of(folder, rel)`` gives the --output value. Returns
+    {name: (folder, output, returncode, stdout, stderr)}.
     """
     import subprocess
     import sys
@@ -61,10 +71,11 @@ def run_cli_cases(command: str, cases: dict, root, prepare, output_of, timeout: 
     procs = {}
     for i, (name, (args, rel)) in enumerate(cases.items()):
         folder = root / f"case{i}"
-        prepare(folder)
+        prepare_case_folder(folder)
         output = output_of(folder, rel)
         cmd = [sys.executable, "-m", "pinsts.cli", command, *args, "--output", output]
-        procs[name] = (folder, output, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs[name] = (folder, output, proc)
     results = {}
     for name, (folder, output, proc) in procs.items():
         stdout, stderr = proc.communicate(timeout=timeout)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from helpers import run_cli_cases
+from helpers import PREPARED, run_cli_cases
 
 from pinsts.solution import load
 
@@ -37,13 +37,6 @@ BAD = {  # case: (arguments replacing SUBJECT and the method, output relative to
     "folder is a file": (SUBJECT, "afile/out.npz", "cannot write"),
     "output is a folder": (SUBJECT, "existing_folder", "cannot write"),
 }
-PREPARED = ["afile", "existing_folder"]
-
-
-def _prepare(folder):
-    folder.mkdir()
-    (folder / "afile").write_text("a regular file\n")
-    (folder / "existing_folder").mkdir()
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +46,7 @@ def runs(tmp_path_factory):
     cases = {"good": ([*SUBJECT, "--method", "std", "--json"], "solution.npz")}
     cases.update({name: (args, rel) for name, (args, rel, _) in BAD.items()})
     return run_cli_cases(
-        "solve", cases, root, _prepare, lambda folder, rel: str(folder / rel), timeout=300
+        "solve", cases, root, lambda folder, rel: str(folder / rel), timeout=300
     )
 
 

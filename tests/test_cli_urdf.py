@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pinocchio as pin
 import pytest
-from helpers import run_cli_cases
+from helpers import PREPARED, run_cli_cases
 
 GOOD = {
     "human": ["--agent", "human", "--mass", "70", "--height", "1.7"],
@@ -33,12 +33,6 @@ BAD_PATHS = {  # output path relative to the case's folder (None: an absolute pa
 PROC_PATH = "/proc/pinsts-test-should-not-exist.urdf"
 
 
-def _prepare(folder: Path) -> None:
-    folder.mkdir()
-    (folder / "afile").write_text("a regular file\n")
-    (folder / "existing_folder").mkdir()
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """{case: (folder, output, CompletedProcess-like (returncode, stdout, stderr))}, run in parallel."""
@@ -51,7 +45,7 @@ def runs(tmp_path_factory):
     for name, rel in BAD_PATHS.items():
         cases[name] = (["--agent", "human", "--mass", "80", "--height", "1.8"], rel)
     return run_cli_cases(
-        "urdf", cases, root, _prepare, lambda folder, rel: PROC_PATH if rel is None else str(folder / rel), timeout=120
+        "urdf", cases, root, lambda folder, rel: PROC_PATH if rel is None else str(folder / rel), timeout=120
     )
 
 
@@ -82,7 +76,7 @@ def test_bad_input_fails_with_one_line_and_writes_nothing(runs, case):
     assert "Traceback" not in stderr
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "error" in lines[0], stderr
-    assert sorted(p.name for p in folder.iterdir()) == ["afile", "existing_folder"], "something was written"
+    assert sorted(p.name for p in folder.iterdir()) == PREPARED, "something was written"
     assert list((folder / "existing_folder").iterdir()) == []
     assert not Path(PROC_PATH).exists()
     if case in BAD_SUBJECTS:
