@@ -75,10 +75,15 @@ class RobotTask:
     feedforward: bool = True  # computed torques along the planned hand path in the control law
 
 
+def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
+    """A world (x, z) point [m] in the robot's own (base) frame, (x, z)."""
+    return r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
+
+
 def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -> np.ndarray:
     """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad]."""
     model, data = r.model, r.model.createData()
-    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
+    target_local = _in_robot_frame(r, target_xz)
     joints = list(UPPER_BODY)
     q = np.array(q, dtype=float)
     for _ in range(iterations):
@@ -106,8 +111,7 @@ def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 1
     q = _ik(r, target_xz, np.radians(np.array(guess_deg, dtype=float)))
     q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
     pin.framesForwardKinematics(model, data, q)
-    target_local = r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
-    miss = np.linalg.norm(data.oMf[r.tip].translation[[0, 2]] - target_local)
+    miss = np.linalg.norm(data.oMf[r.tip].translation[[0, 2]] - _in_robot_frame(r, target_xz))
     outside = np.any(q < model.lowerPositionLimit) or np.any(q > model.upperPositionLimit)
     if miss > 1e-6 or outside:
         raise PinstsError(
