@@ -22,8 +22,8 @@ from pinsts.plan import Method, plan  # noqa: E402
 
 
 def run(args):
-    situation, library, name, lam = args
-    p = plan(situation, Method(name, lam, lam), library.predictor())
+    situation, library, name, lam, lam_human = args
+    p = plan(situation, Method(name, lam if lam_human is None else lam_human, lam), library.predictor())
     return name, lam, [(r.iterations, r.converged, r.cost) for r in (p.human, p.robot)]
 
 
@@ -32,20 +32,35 @@ def main() -> None:
     parser.add_argument("--experiment", type=int, default=1)
     parser.add_argument("--tests", type=int, default=8)
     parser.add_argument("--lambdas", default="0.1,1,10,100")
+    parser.add_argument(
+        "--human-lambda",
+        type=float,
+        default=None,
+        help="hold the human's lambda at this value and sweep the robot's only",
+    )
     parser.add_argument("--seed", type=int, default=123, help="seed of the sweep (not the experiments' 0)")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
     args = parser.parse_args()
     lambdas = [float(x) for x in args.lambdas.split(",")]
     library = build_library(args.experiment, 15, args.seed, args.workers)
     situations = test_situations(args.experiment, args.tests, args.seed)
-    jobs = [(s, library, "std", 0.0) for s in situations]
-    jobs += [(s, library, m, lam) for lam in lambdas for m in ("imitation", "combined") for s in situations]
+    jobs = [(s, library, "std", 0.0, None) for s in situations]
+    jobs += [
+        (s, library, m, lam, args.human_lambda)
+        for lam in lambdas
+        for m in ("imitation", "combined")
+        for s in situations
+    ]
     with _pool(args.workers) as pool:
         results = list(pool.map(run, jobs))
     n = len(situations)
     std = [r[2] for r in results[:n]]
-    print(f"experiment {args.experiment}, {n} tests; std iterations human {np.mean([s[0][0] for s in std]):.1f}, "
-          f"robot {np.mean([s[1][0] for s in std]):.1f}")
+    print(
+        f"experiment {args.experiment}, {n} tests; std iterations human {np.mean([s[0][0] for s in std]):.1f}, "
+        f"robot {np.mean([s[1][0] for s in std]):.1f}"
+    )
+    if args.human_lambda is not None:
+        print(f"human lambda held at {args.human_lambda:g}; the lambda column is the robot's")
     print("lambda  method     | human: iters conv cost/std | robot: iters conv cost/std")
     for k in range(len(lambdas) * 2):
         block = results[n + k * n : n + (k + 1) * n]

@@ -6,7 +6,8 @@
   torque weights, with the force channels taken from this problem's own planned force F* (the
   neighbour's F' matched another human's F*, and would throw this human off its path);
 - ``imitation``: cold start, cost plus ``lambda ||q - q_d||^2`` with ``q_d`` the nearest demonstration's
-  projected joint angles (eq. 9, Section III-D);
+  projected joint angles (eq. 9, Section III-D); for the robot, moved onto this human's hand path
+  (``tasks.robot.imitation_target``);
 - ``combined``: both.
 
 Each method runs the whole pipeline: its own human solution feeds its own robot problem.
@@ -32,8 +33,8 @@ from .tasks.human import HumanTask, Situation, human_problem
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
-LAMBDA_HUMAN = 3.0  # imitation weight of the human problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py; README)
-LAMBDA_ROBOT = 0.3  # imitation weight of the robot problem [1/(rad^2 s)]
+LAMBDA_HUMAN = 10.0  # imitation weight of the human problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
+LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)]
 
 
 @dataclass(frozen=True)
@@ -206,16 +207,13 @@ def plan(
             w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), w0)
         extra = ()
         if demo is not None and method.imitation:
-            extra = (
-                _imitation(
-                    rocp,
-                    demo.robot_qw,
-                    range(5, 10),
-                    method.lambda_robot,
-                    robot_task.basis,
-                    robot_task.n_basis,
-                ),
+            demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
+            demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), demo.robot_qw)
+            q_desired = robot_task_module.imitation_target(
+                r, h, hres.X[:, :5], demo_h, demo_X[:, :5], demo_Q_R
             )
+            lam, dt = method.lambda_robot, rocp.plant.dt
+            extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
         rres = solve(rocp, w0, extra, settings, cb)
     return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task)

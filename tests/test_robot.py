@@ -208,6 +208,34 @@ def test_cold_start_gives_the_planned_force_and_the_human_executes_its_predictio
     assert np.abs(X[:, 10:15] - p.human.X[:, 5:]).max() < 1e-9
 
 
+def test_imitation_target_moves_another_bodys_robot_motion_onto_this_hand(planned):
+    """A demonstration made with a taller, heavier human: its robot angles, imitated as they are, would
+    hold the end-effector centimetres off this human's hand; the retargeted target keeps only the
+    demonstration's own deviation from its hand (here a known 0.01 rad wobble)."""
+    from pinsts.tasks.robot import hand_path, imitation_target, robot_motion_along
+
+    p, s = planned
+    h, r = human(s.mass, s.height), robot(s.meta["base_distance"])
+    demo_h = human(95.0, 1.95)
+    Q_H = s.human_q
+    wobble = 0.01 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(Q_H)))[:, None] * np.array([0, 0, 1, 1, 1])
+    demo_Q_R = robot_motion_along(r, demo_h, Q_H) + wobble
+
+    def miss(Q_R):  # world end-effector to this human's hand, every knot [m]
+        data = r.model.createData()
+        ee = []
+        for q in Q_R:
+            pin.framesForwardKinematics(r.model, data, q)
+            ee.append(r.base.act(data.oMf[r.tip].translation)[[0, 2]])
+        return np.linalg.norm(np.array(ee) - hand_path(h, Q_H), axis=1).max()
+
+    target = imitation_target(r, h, Q_H, demo_h, Q_H, demo_Q_R)
+    assert np.abs(target - robot_motion_along(r, h, Q_H) - wobble).max() < 1e-9
+    assert miss(demo_Q_R) > 0.05, "the two bodies' hands should be far apart for this test to mean anything"
+    assert miss(target) < 0.02  # the wobble alone: 0.01 rad on a ~1 m arm
+    assert miss(robot_motion_along(r, h, Q_H)) < 1e-6
+
+
 # --- subjects across the experiment ranges (slow) --------------------------------------------------
 
 

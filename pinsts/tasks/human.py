@@ -43,9 +43,9 @@ import pinocchio as pin
 
 from ..dynamics import motion_torques
 from ..errors import PinstsError
-from ..ilqr import OCP, ILQRResult, Settings, solve
+from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
-from ..primitives import basis, controls
+from ..primitives import basis
 from .costs import (
     BoxPenalty,
     ComOverSupport,
@@ -212,9 +212,16 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
     tau, _ = motion_torques(agent.model, Q, dt)
     data = agent.model.createData()
     for t in range(len(tau)):
-        J = pin.computeFrameJacobian(agent.model, data, Q[t], agent.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        J = pin.computeFrameJacobian(agent.model, data, Q[t], agent.tip, pin.LOCAL_WORLD_ALIGNED)
         tau[t] -= J[[0, 2]].T @ F[t]
     return tau
+
+
+def replay(demo, task: HumanTask = HumanTask()) -> tuple[Agent, np.ndarray, np.ndarray]:
+    """A demonstration's human motion re-simulated from its weights: its body, X (T+1, 10), U (T, 7)."""
+    body = human(demo.situation.mass, demo.situation.height)
+    X, U = Solver(human_problem(demo.situation, task, agent=body)).rollout(demo.human_w)
+    return body, X, U
 
 
 def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> np.ndarray:
@@ -224,8 +231,11 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> n
     same torques would not make the same motion: a light forearm spins where a heavy one was held
     (measured: joints turning several times over, initial costs 1e6). So we keep the demonstration's
     force and motion and correct its torques by the difference of the two bodies' inertial torques
-    along its projected joint angles (eq. 12): ``w += Psi^+ (tau_this - tau_demo)``, with
-    ``tau = M a + C v - J^T F`` (``inertial_torques``; gravity is the control law's own).
+    along its motion: ``w += Psi^+ (tau_this - tau_demo)``, with ``tau = M a + C v - J^T F``
+    (``inertial_torques``; gravity is the control law's own). The motion is the demonstration's own,
+    re-simulated from its weights: the projected joint angles of eq. (12) are smooth enough to imitate
+    but their finite-difference accelerations are not its accelerations (measured on Experiment 2 with
+    ``combined``: median initial cost 427 -> 298, mean iterations 77 -> 67).
     """
     w = np.array(demo.human_w, dtype=float)
     s = demo.situation
@@ -233,9 +243,9 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> n
         return w
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     W = w.reshape(nb, nc)
-    Q = controls(basis(task.basis, ocp.T + 1, task.n_basis), demo.human_qw)  # (T+1, 5)
-    F = ocp.Phi @ W[:, 5:7]
-    dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(human(s.mass, s.height), Q, ocp.plant.dt, F)
+    demo_body, X, U = replay(demo, task)
+    Q, F = X[:, :5], U[:, 5:7]
+    dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(demo_body, Q, ocp.plant.dt, F)
     W[:, :5] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
     return W.reshape(-1)
 

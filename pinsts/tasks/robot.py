@@ -131,6 +131,31 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
     return np.array(Q)
 
 
+def hand_path(h: Agent, Q_H: np.ndarray) -> np.ndarray:
+    """World (x, z) [m] of the human's hand (K, 2) along its joint angles Q_H (K, 5) [rad]."""
+    data = h.model.createData()
+    return np.array([_frame_xz(h.model, data, q, h.tip) for q in Q_H])
+
+
+def robot_motion_along(r: Agent, h: Agent, Q_H: np.ndarray) -> np.ndarray:
+    """The robot's planned motion (K, 5) [rad] for the human motion Q_H (K, 5): its initial posture on
+    the hand, then the end-effector kept on the hand path (``planned_robot_motion``)."""
+    path = hand_path(h, Q_H)
+    return planned_robot_motion(r, path, initial_robot_posture(r, path[0]))
+
+
+def imitation_target(
+    r: Agent, h: Agent, Q_H: np.ndarray, demo_h: Agent, demo_Q_H: np.ndarray, demo_Q_R: np.ndarray
+) -> np.ndarray:
+    """The robot joint angles (T+1, 5) [rad] to imitate (eq. 9): the demonstration's robot motion
+    ``demo_Q_R``, moved onto this human's hand path as its deviation from its own planned motion,
+    ``Q_plan(Q_H) + (demo_Q_R - Q_plan(demo_Q_H))``. Ours: the paper imitates the angles themselves,
+    but those followed another human's hand (Experiment 2: another body), and their pull raised the
+    robot's emulation cost; the robot's motion is set by the hand it holds, the demonstration by how
+    it deviated from that."""
+    return robot_motion_along(r, h, Q_H) + (demo_Q_R - robot_motion_along(r, demo_h, demo_Q_H))
+
+
 def feedforward_torques(r: Agent, Q: np.ndarray, dt: float, damping: float) -> np.ndarray:
     """Torques (T, 5) beyond gravity that move the robot along Q (T+1, 5) [rad] in semi-implicit Euler:
     ``M(q) a + C(q, v) v + b v`` with v, a the finite differences of Q (computed-torque feed-forward)."""
@@ -163,11 +188,10 @@ def robot_problem(
 
     # the human's planned hand path and force
     X_H, U_H = human_result.X, human_result.U
-    hdata = hp.create_data()
-    hand_path = np.array([_frame_xz(hp.model, hdata, x[:nh], h.tip) for x in X_H])
+    path = hand_path(h, X_H[:, :nh])
     F_star = U_H[:, nh:]
 
-    q_R0 = initial_robot_posture(r, hand_path[0])
+    q_R0 = initial_robot_posture(r, path[0])
     x0 = np.concatenate([X_H[0, :nh], q_R0, np.zeros(nv)])
     # fixed part of the controls: the human's primitive torques (its g(q) is in the control law) and
     # the planned force F*, which the robot's force primitives correct: F' = F* + Psi w_F
@@ -175,7 +199,7 @@ def robot_problem(
     u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
     u0[:, nv:] = F_star
     if task.feedforward:  # the torques that carry the end-effector along the planned hand path
-        Q_R = planned_robot_motion(r, hand_path, q_R0)
+        Q_R = planned_robot_motion(r, path, q_R0)
         u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt, task.damping)
     channels = tuple(range(nh, nh + nr)) + (nv, nv + 1)
 
@@ -195,7 +219,7 @@ def robot_problem(
     heel_r, toe_r = r.anthro.heel_x, r.anthro.toe_x  # in the robot's own frame
     kin = FrameKinematics(plant, [ee, hand])
     terms = (
-        FrameTracking("track", kin, ee, task.w_track, dt, target=hand_path),
+        FrameTracking("track", kin, ee, task.w_track, dt, target=path),
         FrameTracking("together", kin, ee, task.w_together, dt, other_frame=hand),
         ControlRegularisation("effort", effort, dt, reference=F_ref),
         BoxPenalty("limits", S_qR, lower, upper, task.w_limits, dt),
