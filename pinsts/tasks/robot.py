@@ -84,19 +84,25 @@ def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -
     """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad]."""
     model, data = r.model, r.model.createData()
     target_local = _in_robot_frame(r, target_xz)
-    joints = list(UPPER_BODY)
     q = np.array(q, dtype=float)
     for _ in range(iterations):
-        pin.framesForwardKinematics(model, data, q)
-        err = data.oMf[r.tip].translation[[0, 2]] - target_local
-        if np.linalg.norm(err) < 1e-10:
-            break
         J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        J = J[[0, 2]][:, joints]
-        J_pinv = J.T @ np.linalg.solve(J @ J.T + 1e-8 * np.eye(2), np.eye(2))
-        upright = np.array([-q[2], 0.0, 0.0])  # null-space task: hip back to 0
-        q[joints] += -J_pinv @ err + 0.1 * (np.eye(3) - J_pinv @ J) @ upright
+        p = data.oMf[r.tip].translation  # computeFrameJacobian has placed the frame at q
+        err = np.array([p[0] - target_local[0], p[2] - target_local[1]])
+        if err @ err < 1e-20:
+            break
+        J = J[0:3:2, 2:5]  # rows x, z; columns hip, shoulder, elbow (UPPER_BODY)
+        upright = np.array([-0.1 * q[2], 0.0, 0.0])  # null-space task: hip back to 0 (gain 0.1)
+        # q += -J^+ err + (I - J^+ J) upright, with J^+ = J^T (J J^T + 1e-8 I)^-1
+        q[2:5] += upright - J.T @ _solve_2x2(J @ J.T + 1e-8 * np.eye(2), err + J @ upright)
     return q
+
+
+def _solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A^-1 b for a 2x2 A by Cramer's rule (np.linalg.solve costs 8 us of call overhead here, and the
+    IK solves 5000 of these per planned motion)."""
+    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    return np.array([A[1, 1] * b[0] - A[0, 1] * b[1], A[0, 0] * b[1] - A[1, 0] * b[0]]) / det
 
 
 def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
