@@ -102,7 +102,8 @@ def test_inertial_torques_reproduce_the_motion_they_were_computed_for():
 
 def test_warm_start_is_retargeted_to_another_body():
     """A demonstration's torques on another body: copied, its motion is lost (a light arm spins);
-    retargeted (``warm_start``), the rollout stays near the demonstration's projected motion."""
+    retargeted (``warm_start``), the rollout stays near the demonstration's motion (along the projected
+    angles of eq. 12 instead of the replayed motion it strayed by 10 deg)."""
     from pinsts.ilqr import Solver
     from pinsts.memory import Demonstration
     from pinsts.plan import joint_angle_weights
@@ -128,4 +129,5 @@ def test_warm_start_is_retargeted_to_another_body():
     err_copied = np.degrees(np.abs(copied - Q).max())
     err_retargeted = np.degrees(np.abs(retargeted - Q).max())
     assert err_retargeted < 0.2 * err_copied, f"{err_retargeted:.1f} deg vs {err_copied:.1f} deg copied"
+    assert err_retargeted < 5.0, f"retargeted, the motion strays by {err_retargeted:.1f} deg"
     assert solver.emulation_cost(w_retargeted) < 0.1 * solver.emulation_cost(demo_result.w)
