@@ -221,7 +221,9 @@ def main(argv=None) -> dict:
             for cm in CROCO_METHODS:
                 target, tp, tc = equal_cost(runs[("pinsts", m)], runs[("crocoddyl", cm)])
                 eq[f"{m}/{cm}"] = {"cost": target, "pinsts_s": tp, "croco_s": tc}
-                print(f"| {m} | {cm} | {target:.4g} | {fmt_time(tp)} | {fmt_time(tc)} | {(tp / tc if tc > 0 else float('inf')):.3f} |")
+                print(
+                    f"| {m} | {cm} | {target:.4g} | {fmt_time(tp)} | {fmt_time(tc)} | {(tp / tc if tc > 0 else float('inf')):.3f} |"
+                )
         # the target: pinsts combined reaches Crocoddyl-cold's final cost within 1% in <= 1/10 of its time
         cc = med[("crocoddyl", "cold")]
         t_comb = float(np.median([r.time_to(1.01 * cc.cost) for r in runs[("pinsts", "combined")]]))
@@ -264,12 +266,16 @@ def main(argv=None) -> dict:
                     r["runs"][f"crocoddyl/{cm}"]["time_s"] / r["runs"][f"pinsts/{m}"]["time_s"]
                     for r in results
                 ]
-                at = [
-                    r["equal_cost"][f"{m}/{cm}"]["pinsts_s"] / r["equal_cost"][f"{m}/{cm}"]["croco_s"]
+                pairs = [
+                    (r["equal_cost"][f"{m}/{cm}"]["pinsts_s"], r["equal_cost"][f"{m}/{cm}"]["croco_s"])
                     for r in results
                 ]
-                g = lambda v: float(np.exp(np.mean(np.log(v))))
-                print(f"| {m} | {cm} | {g(own):.2f} | {g(at):.3f} |")
+                # a Crocoddyl start already at the equal cost takes 0 s: no ratio for that situation
+                at = [tp / tc for tp, tc in pairs if tc > 0]
+                g = lambda v: float(np.exp(np.mean(np.log(v)))) if v else float("nan")
+                skipped = len(pairs) - len(at)
+                note = f" (without {skipped} where Crocoddyl starts there)" if skipped else ""
+                print(f"| {m} | {cm} | {g(own):.2f} | {g(at):.3f}{note} |")
     out = {
         "task": {"T": task.T, "dt": task.dt, "n_basis": task.n_basis},
         "reps": reps,
