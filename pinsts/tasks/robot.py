@@ -51,7 +51,7 @@ from .costs import (
     StateTarget,
 )
 
-UPPER_BODY = (2, 3, 4)  # hip, shoulder, elbow
+UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves
 
 
 @dataclass(frozen=True)
@@ -91,10 +91,10 @@ def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -
         err = np.array([p[0] - target_local[0], p[2] - target_local[1]])
         if err @ err < 1e-20:
             break
-        J = J[0:3:2, 2:5]  # rows x, z; columns hip, shoulder, elbow (UPPER_BODY)
+        J = J[0:3:2, UPPER_BODY]  # rows x, z
         upright = np.array([-0.1 * q[2], 0.0, 0.0])  # null-space task: hip back to 0 (gain 0.1)
         # q += -J^+ err + (I - J^+ J) upright, with J^+ = J^T (J J^T + 1e-8 I)^-1
-        q[2:5] += upright - J.T @ _solve_2x2(J @ J.T + 1e-8 * np.eye(2), err + J @ upright)
+        q[UPPER_BODY] += upright - J.T @ _solve_2x2(J @ J.T + 1e-8 * np.eye(2), err + J @ upright)
     return q
 
 
