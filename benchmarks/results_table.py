@@ -49,9 +49,18 @@ def main() -> None:
             med_c = np.median([r["methods"]["combined"][p]["iterations"] for r in records])
             med_s = np.median([r["methods"]["std"][p]["iterations"] for r in records])
             paper = 1 - PAPER[(p, "combined")][e - 1][0] / PAPER[(p, "std")][e - 1][0]
-            print(f"\n{p}: combined needs {100 * mean:.0f}% fewer iterations than std (mean; "
-                  f"{100 * (1 - med_c / med_s):.0f}% by the median); the paper: {100 * paper:.0f}%.", end="")
+            median = 1 - med_c / med_s
+            print(
+                f"\n{p}: combined needs {_fewer(mean)} iterations than std by the mean, "
+                f"{_fewer(median)} by the median; the paper: {_fewer(paper)} by the mean.",
+                end="",
+            )
         print()
+
+
+def _fewer(reduction: float) -> str:
+    """0.83 -> '83% fewer', -0.17 -> '17% more'."""
+    return f"{100 * reduction:.0f}% fewer" if reduction >= 0 else f"{-100 * reduction:.0f}% more"
 
 
 if __name__ == "__main__":
