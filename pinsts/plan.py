@@ -201,7 +201,8 @@ def plan(
     rocp = rres = None
     if with_robot:
         r = make_robot(robot_task.base_distance)
-        rocp = robot_problem(h, hocp, hres, robot_task, r=r)
+        Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
+        rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
         w0 = robot_task_module.cold_start(rocp)
         if demo is not None and method.warm:
             w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), w0)
@@ -209,9 +210,7 @@ def plan(
         if demo is not None and method.imitation:
             demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
             demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), demo.robot_qw)
-            q_desired = robot_task_module.imitation_target(
-                r, h, hres.X[:, :5], demo_h, demo_X[:, :5], demo_Q_R
-            )
+            q_desired = robot_task_module.imitation_target(r, Q_plan, demo_h, demo_X[:, :5], demo_Q_R)
             lam, dt = method.lambda_robot, rocp.plant.dt
             extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))

@@ -229,7 +229,7 @@ def test_imitation_target_moves_another_bodys_robot_motion_onto_this_hand(planne
             ee.append(r.base.act(data.oMf[r.tip].translation)[[0, 2]])
         return np.linalg.norm(np.array(ee) - hand_path(h, Q_H), axis=1).max()
 
-    target = imitation_target(r, h, Q_H, demo_h, Q_H, demo_Q_R)
+    target = imitation_target(r, robot_motion_along(r, h, Q_H), demo_h, Q_H, demo_Q_R)
     assert np.abs(target - robot_motion_along(r, h, Q_H) - wobble).max() < 1e-9
     assert miss(demo_Q_R) > 0.05, "the two bodies' hands should be far apart for this test to mean anything"
     assert miss(target) < 0.02  # the wobble alone: 0.01 rad on a ~1 m arm

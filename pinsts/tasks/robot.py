@@ -151,15 +151,16 @@ def robot_motion_along(r: Agent, h: Agent, Q_H: np.ndarray) -> np.ndarray:
 
 
 def imitation_target(
-    r: Agent, h: Agent, Q_H: np.ndarray, demo_h: Agent, demo_Q_H: np.ndarray, demo_Q_R: np.ndarray
+    r: Agent, Q_plan: np.ndarray, demo_h: Agent, demo_Q_H: np.ndarray, demo_Q_R: np.ndarray
 ) -> np.ndarray:
     """The robot joint angles (T+1, 5) [rad] to imitate (eq. 9): the demonstration's robot motion
     ``demo_Q_R``, moved onto this human's hand path as its deviation from its own planned motion,
-    ``Q_plan(Q_H) + (demo_Q_R - Q_plan(demo_Q_H))``. Ours: the paper imitates the angles themselves,
-    but those followed another human's hand (Experiment 2: another body), and their pull raised the
-    robot's emulation cost; the robot's motion is set by the hand it holds, the demonstration by how
-    it deviated from that."""
-    return robot_motion_along(r, h, Q_H) + (demo_Q_R - robot_motion_along(r, demo_h, demo_Q_H))
+    ``Q_plan + (demo_Q_R - Q_plan(demo_Q_H))``, with ``Q_plan`` this problem's planned robot motion
+    (``robot_motion_along``) and ``demo_Q_H`` the demonstration's human motion. Ours: the paper
+    imitates the angles themselves, but those followed another human's hand (Experiment 2: another
+    body), and their pull raised the robot's emulation cost; the robot's motion is set by the hand it
+    holds, the demonstration by how it deviated from that."""
+    return Q_plan + (demo_Q_R - robot_motion_along(r, demo_h, demo_Q_H))
 
 
 def feedforward_torques(r: Agent, Q: np.ndarray, dt: float, damping: float) -> np.ndarray:
@@ -182,8 +183,13 @@ def robot_problem(
     human_result: ILQRResult,
     task: RobotTask = RobotTask(),
     r: Agent | None = None,
+    robot_motion: np.ndarray | None = None,
 ) -> OCP:
-    """The OCP of eq. (8), given the human agent and its predicted solution (eq. 7)."""
+    """The OCP of eq. (8), given the human agent and its predicted solution (eq. 7).
+
+    ``robot_motion`` (T+1, 5) [rad]: the robot's planned motion along the predicted hand path
+    (``robot_motion_along``), if the caller has it already; computed here otherwise.
+    """
     r = r or robot(task.base_distance)
     hp = human_ocp.plant
     dt, T = hp.dt, human_ocp.T
@@ -196,8 +202,9 @@ def robot_problem(
     X_H, U_H = human_result.X, human_result.U
     path = hand_path(h, X_H[:, :nh])
     F_star = U_H[:, nh:]
+    Q_R = robot_motion_along(r, h, X_H[:, :nh]) if robot_motion is None else robot_motion
 
-    q_R0 = initial_robot_posture(r, path[0])
+    q_R0 = Q_R[0]
     x0 = np.concatenate([X_H[0, :nh], q_R0, np.zeros(nv)])
     # fixed part of the controls: the human's primitive torques (its g(q) is in the control law) and
     # the planned force F*, which the robot's force primitives correct: F' = F* + Psi w_F
@@ -205,7 +212,6 @@ def robot_problem(
     u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
     u0[:, nv:] = F_star
     if task.feedforward:  # the torques that carry the end-effector along the planned hand path
-        Q_R = planned_robot_motion(r, path, q_R0)
         u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt, task.damping)
     channels = tuple(range(nh, nh + nr)) + (nv, nv + 1)
 
