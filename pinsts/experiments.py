@@ -44,16 +44,23 @@ def _check_experiment(experiment: int) -> None:
 
 
 def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
-    """The candidate demonstration situations, in order (discrete levels, Section IV)."""
+    """The candidate demonstration situations, in order (discrete levels, Section IV), all distinct: a
+    draw that repeats an earlier one is skipped (the solve is deterministic, so a repeat would be a copy
+    of a demonstration; seed 0 of Experiment 1 drew two repeats among its first 15)."""
     _check_experiment(experiment)
+    levels = 5 ** (3 if experiment == 1 else 5)
+    if count > levels:
+        raise PinstsError(f"experiment {experiment} has only {levels} distinct demonstration situations")
     rng = np.random.default_rng([seed, experiment, 0])
     out = []
-    for _ in range(count):
+    while len(out) < count:
         R = tuple(float(r) for r in rng.choice(R_LEVELS, size=3))
         if experiment == 1:
-            out.append(Situation(80.0, 1.8, R))
+            s = Situation(80.0, 1.8, R)
         else:
-            out.append(Situation(float(rng.choice(MASS_LEVELS)), float(rng.choice(HEIGHT_LEVELS)), R))
+            s = Situation(float(rng.choice(MASS_LEVELS)), float(rng.choice(HEIGHT_LEVELS)), R)
+        if s not in out:
+            out.append(s)
     return out
 
 

@@ -29,6 +29,11 @@ def test_situations_follow_section_iv():
     demos1, demos2 = demo_situations(1, 30, 0), demo_situations(2, 30, 0)
     assert all(s.mass == 80 and s.height == 1.8 and set(s.weights) <= set(R_LEVELS) for s in demos1)
     assert all(s.mass in MASS_LEVELS and s.height in HEIGHT_LEVELS for s in demos2)
+    # distinct: 30 draws from 125 levels would repeat one with probability 0.98 if drawn independently
+    assert len(set(demos1)) == 30 and len(set(demos2)) == 30
+    assert len(set(demo_situations(1, 125, 0))) == 125  # every level, once
+    with pytest.raises(PinstsError, match="only 125 distinct"):
+        demo_situations(1, 126, 0)
     tests2 = draw_tests(2, 200, 0)
     W = np.log10([s.weights for s in tests2])
     assert W.min() >= 0 and W.max() <= 4 and W.std() > 0.8  # log-uniform on [1, 1e4]
