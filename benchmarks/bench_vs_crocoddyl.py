@@ -14,7 +14,7 @@ else a library built here (solved std problems, R_j drawn from {1, 10, 100, 1000
 
 Stopping rules differ, so the solvers are compared at equal cost as well as at their own stops:
 
-- pinsts: stop when the Gauss-Newton step predicts a relative decrease <= tol = 1e-4 (``pinsts.ilqr``);
+- pinsts: stop when the Gauss-Newton step predicts a relative decrease <= tol = 1e-5 (``pinsts.ilqr``);
 - FDDP: stop when ``|d1 + d2/2| < th_stop = 1e-9``, the absolute decrease expected from a full step
   (crocoddyl ``SolverDDP::stoppingCriteria``), or at ``--maxiter``.
 
