@@ -43,12 +43,17 @@ def _check_experiment(experiment: int) -> None:
         raise PinstsError(f"experiment must be 1 or 2, got {experiment}")
 
 
+def distinct_situations(experiment: int) -> int:
+    """How many distinct demonstration situations the experiment's levels allow (5 per variable)."""
+    _check_experiment(experiment)
+    return 5 ** (3 if experiment == 1 else 5)
+
+
 def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
     """The candidate demonstration situations, in order (discrete levels, Section IV), all distinct: a
     draw that repeats an earlier one is skipped (the solve is deterministic, so a repeat would be a copy
     of a demonstration; seed 0 of Experiment 1 drew two repeats among its first 15)."""
-    _check_experiment(experiment)
-    levels = 5 ** (3 if experiment == 1 else 5)
+    levels = distinct_situations(experiment)
     if count > levels:
         raise PinstsError(f"experiment {experiment} has only {levels} distinct demonstration situations")
     rng = np.random.default_rng([seed, experiment, 0])
@@ -104,8 +109,13 @@ def build_library(
     """
     if count < 1:
         raise PinstsError(f"a library needs at least one demonstration, got count={count}")
+    if count > distinct_situations(experiment):
+        raise PinstsError(
+            f"experiment {experiment} has only {distinct_situations(experiment)} distinct demonstration "
+            f"situations, got count={count}"
+        )
     workers = workers or os.cpu_count() or 1
-    candidates = demo_situations(experiment, 3 * count, seed)
+    candidates = demo_situations(experiment, min(3 * count, distinct_situations(experiment)), seed)
     demos, tried, failed = [], 0, 0
     bar = _bar(count, f"demos exp{experiment}", "demo", progress)
     with _pool(workers) as pool:
@@ -227,6 +237,11 @@ def run_experiment(
     _check_experiment(experiment)
     if tests < 1:
         raise PinstsError(f"an experiment needs at least one test, got {tests}")
+    if not 1 <= demos <= distinct_situations(experiment):
+        raise PinstsError(
+            f"experiment {experiment} takes 1 to {distinct_situations(experiment)} distinct "
+            f"demonstrations, got {demos}"
+        )
     lambdas = lambdas or (LAMBDA_HUMAN, LAMBDA_ROBOT)
     workers = workers or os.cpu_count() or 1
     os.makedirs(output, exist_ok=True)

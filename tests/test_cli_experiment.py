@@ -10,7 +10,9 @@ import pytest
 BAD = {
     "demos, unknown experiment": ["demos", "--experiment", "3", "--output", "{tmp}/d.npz"],
     "demos, zero count": ["demos", "--experiment", "1", "--count", "0", "--output", "{tmp}/d.npz"],
+    "demos, more than the levels allow": ["demos", "--experiment", "1", "--count", "126", "--output", "{tmp}/d.npz"],
     "demos, missing folder": ["demos", "--experiment", "1", "--output", "{tmp}/no/such/d.npz"],
+    "experiment, too many demos": ["experiment", "--experiment", "1", "--demos", "126", "--output", "{tmp}/e"],
     "experiment, zero tests": ["experiment", "--experiment", "1", "--tests", "0", "--output", "{tmp}/e"],
     "experiment, bad workers": ["experiment", "--experiment", "1", "--workers", "x", "--output", "{tmp}/e"],
     "experiment, corrupted library": ["experiment", "--experiment", "1", "--library", "{tmp}/bad.npz", "--output", "{tmp}/e"],

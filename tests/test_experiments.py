@@ -16,13 +16,12 @@ from pinsts.experiments import (
     demo_situations,
     read_results,
     run_experiment,
-    test_situations as draw_tests,
 )
+from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
 from pinsts.memory import Demonstration, Library, NearestNeighbour
 from pinsts.plan import demonstration, plan
 from pinsts.tasks.human import Situation
-
 
 
 def test_situations_follow_section_iv():
