@@ -57,14 +57,15 @@ def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
     if count > levels:
         raise PinstsError(f"experiment {experiment} has only {levels} distinct demonstration situations")
     rng = np.random.default_rng([seed, experiment, 0])
-    out = []
+    out, seen = [], set()
     while len(out) < count:
         R = tuple(float(r) for r in rng.choice(R_LEVELS, size=3))
         if experiment == 1:
             s = Situation(80.0, 1.8, R)
         else:
             s = Situation(float(rng.choice(MASS_LEVELS)), float(rng.choice(HEIGHT_LEVELS)), R)
-        if s not in out:
+        if s not in seen:
+            seen.add(s)
             out.append(s)
     return out
 
