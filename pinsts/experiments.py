@@ -49,6 +49,17 @@ def distinct_situations(experiment: int) -> int:
     return 5 ** (3 if experiment == 1 else 5)
 
 
+def _check_demo_count(experiment: int, count: int) -> None:
+    """A library of ``count`` demonstrations must be possible: at least one, at most the levels allow."""
+    if count < 1:
+        raise PinstsError(f"a library needs at least one demonstration, got count={count}")
+    levels = distinct_situations(experiment)
+    if count > levels:
+        raise PinstsError(
+            f"experiment {experiment} has only {levels} distinct demonstration situations, got count={count}"
+        )
+
+
 def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
     """The candidate demonstration situations, in order (discrete levels, Section IV), all distinct: a
     draw that repeats an earlier one is skipped (the solve is deterministic, so a repeat would be a copy
@@ -108,13 +119,7 @@ def build_library(
 
     Candidates that do not converge are replaced by the next ones of the same seeded stream.
     """
-    if count < 1:
-        raise PinstsError(f"a library needs at least one demonstration, got count={count}")
-    if count > distinct_situations(experiment):
-        raise PinstsError(
-            f"experiment {experiment} has only {distinct_situations(experiment)} distinct demonstration "
-            f"situations, got count={count}"
-        )
+    _check_demo_count(experiment, count)
     workers = workers or os.cpu_count() or 1
     candidates = demo_situations(experiment, min(3 * count, distinct_situations(experiment)), seed)
     demos, tried, failed = [], 0, 0
@@ -238,11 +243,7 @@ def run_experiment(
     _check_experiment(experiment)
     if tests < 1:
         raise PinstsError(f"an experiment needs at least one test, got {tests}")
-    if not 1 <= demos <= distinct_situations(experiment):
-        raise PinstsError(
-            f"experiment {experiment} takes 1 to {distinct_situations(experiment)} distinct "
-            f"demonstrations, got {demos}"
-        )
+    _check_demo_count(experiment, demos)
     lambdas = lambdas or (LAMBDA_HUMAN, LAMBDA_ROBOT)
     workers = workers or os.cpu_count() or 1
     os.makedirs(output, exist_ok=True)
