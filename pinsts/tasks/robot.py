@@ -81,28 +81,33 @@ def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
 
 
 def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -> np.ndarray:
-    """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad]."""
+    """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad].
+
+    Each iteration: q += -J^+ e + (I - J^+ J) u, with J^+ = J^T (J J^T + 1e-8 I)^-1, e the (x, z) error
+    and u the null-space pull of the hip back to 0 (gain 0.1). The 2x2 solve is Cramer's rule in
+    scalars: a planned motion runs 5000 of these, and NumPy's per-call overhead was most of their time.
+    """
     model, data = r.model, r.model.createData()
-    target_local = _in_robot_frame(r, target_xz)
+    tx, tz = _in_robot_frame(r, target_xz)
     q = np.array(q, dtype=float)
     for _ in range(iterations):
         J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         p = data.oMf[r.tip].translation  # computeFrameJacobian has placed the frame at q
-        err = np.array([p[0] - target_local[0], p[2] - target_local[1]])
-        if err @ err < 1e-20:
+        ex, ez = p[0] - tx, p[2] - tz
+        if ex * ex + ez * ez < 1e-20:
             break
         J = J[0:3:2, UPPER_BODY]  # rows x, z
-        upright = np.array([-0.1 * q[2], 0.0, 0.0])  # null-space task: hip back to 0 (gain 0.1)
-        # q += -J^+ err + (I - J^+ J) upright, with J^+ = J^T (J J^T + 1e-8 I)^-1
-        q[UPPER_BODY] += upright - J.T @ _solve_2x2(J @ J.T + 1e-8 * np.eye(2), err + J @ upright)
+        upright = np.array([-0.1 * q[2], 0.0, 0.0])
+        A = J @ J.T + _DAMPING_2X2
+        b = J @ upright
+        b0, b1 = ex + b[0], ez + b[1]
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        y = np.array([A[1, 1] * b0 - A[0, 1] * b1, A[0, 0] * b1 - A[1, 0] * b0]) / det
+        q[UPPER_BODY] += upright - J.T @ y
     return q
 
 
-def _solve_2x2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A^-1 b for a 2x2 A by Cramer's rule (np.linalg.solve costs 8 us of call overhead here, and the
-    IK solves 5000 of these per planned motion)."""
-    det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    return np.array([A[1, 1] * b[0] - A[0, 1] * b[1], A[0, 0] * b[1] - A[1, 0] * b[0]]) / det
+_DAMPING_2X2 = 1e-8 * np.eye(2)
 
 
 def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
