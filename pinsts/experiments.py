@@ -163,7 +163,7 @@ def _record(r) -> dict:
 
 
 def _run_test(args) -> dict:
-    index, situation, library, human_task, robot_task, settings, lambdas = args
+    index, situation, library, human_task, robot_task, settings, weights = args
     predictor = library.predictor()
     record = {
         "test": index,
@@ -171,19 +171,19 @@ def _run_test(args) -> dict:
         "methods": {},
     }
     for name in METHODS:
-        method = Method(name, *lambdas)
+        method = Method(name, *weights)
         p = plan(situation, method, predictor, human_task, robot_task, settings)
         record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
     record["neighbour"] = predictor.predict_index(situation)
     return record
 
 
-def _config(experiment, tests, seed, library: Library, human_task, robot_task, settings, lambdas) -> dict:
+def _config(experiment, tests, seed, library: Library, human_task, robot_task, settings, weights) -> dict:
     return {
         "experiment": experiment,
         "tests": tests,
         "seed": seed,
-        "lambda": list(lambdas),
+        "imitation": {"kappa_human": weights[0], "lambda_robot": weights[1]},
         "library": {
             "experiment": library.meta.get("experiment"),
             "seed": library.meta.get("seed"),
@@ -230,21 +230,22 @@ def run_experiment(
     human_task: HumanTask = HumanTask(),
     robot_task: RobotTask = RobotTask(),
     settings: Settings = Settings(),
-    lambdas: tuple[float, float] | None = None,
+    imitation_weights: tuple[float, float] | None = None,
     progress: bool = False,
     stop_after: int | None = None,
 ) -> dict:
     """Run (or resume) an experiment into the folder ``output``; returns the summary statistics.
 
+    ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its defaults if None.
     ``stop_after`` stops after that many newly finished tests (to test resuming).
     """
-    from .plan import LAMBDA_HUMAN, LAMBDA_ROBOT
+    from .plan import KAPPA_HUMAN, LAMBDA_ROBOT
 
     _check_experiment(experiment)
     if tests < 1:
         raise PinstsError(f"an experiment needs at least one test, got {tests}")
     _check_demo_count(experiment, demos)
-    lambdas = lambdas or (LAMBDA_HUMAN, LAMBDA_ROBOT)
+    weights = imitation_weights or (KAPPA_HUMAN, LAMBDA_ROBOT)
     workers = workers or os.cpu_count() or 1
     os.makedirs(output, exist_ok=True)
     signature = settings_signature(human_task, robot_task, settings)
@@ -259,7 +260,7 @@ def run_experiment(
                 experiment, demos, seed, workers, human_task, robot_task, settings, progress
             )
             save_library(demos_path, library)
-    config = _config(experiment, tests, seed, library, human_task, robot_task, settings, lambdas)
+    config = _config(experiment, tests, seed, library, human_task, robot_task, settings, weights)
     config_path = os.path.join(output, "config.json")
     if os.path.exists(config_path):
         with open(config_path) as f:
@@ -280,7 +281,7 @@ def run_experiment(
     if todo and (stop_after is None or stop_after > 0):
         with _pool(workers) as pool, open(results_path, "a") as out:
             futures = [
-                pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, lambdas))
+                pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, weights))
                 for i in todo
             ]
             for future in as_completed(futures):

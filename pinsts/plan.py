@@ -33,21 +33,36 @@ from .tasks.human import HumanTask, Situation, human_problem
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
-LAMBDA_HUMAN = 10.0  # imitation weight of the human problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
-LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)]
+KAPPA_HUMAN = 0.4  # human imitation weight per unit of the neighbour's emulation cost [1/(rad^2 s)]
+LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
 
 
 @dataclass(frozen=True)
 class Method:
-    """How the demonstrations are used: ``warm`` start and/or ``imitation`` term with weights lambda."""
+    """How the demonstrations are used: ``warm`` start and/or ``imitation`` term (eq. 9).
+
+    The human's imitation weight is ``lambda_H = kappa_human * c_d``, with ``c_d`` the neighbour's own
+    emulation cost (ours: the paper keeps lambda "small as compared to other values in c", and c spans
+    a factor of 10 over the disabilities; relative to it, the imitation pulls alike in every situation;
+    the same as a constant lambda = kappa_human on the cost c / c_d). ``lambda_human`` given instead
+    fixes it, the paper's constant. The robot's ``lambda_robot`` is a constant.
+    """
 
     name: str = "std"
-    lambda_human: float = LAMBDA_HUMAN
+    kappa_human: float = KAPPA_HUMAN
     lambda_robot: float = LAMBDA_ROBOT
+    lambda_human: float | None = None
 
     def __post_init__(self):
         if self.name not in METHODS:
             raise PinstsError(f"unknown method {self.name!r}; choose one of {', '.join(METHODS)}")
+        weights = (self.kappa_human, self.lambda_robot, self.lambda_human or 0.0)
+        if not all(np.isfinite(weights)) or min(weights) < 0:
+            raise PinstsError(f"imitation weights must be finite and non-negative, got {weights}")
+
+    def human_lambda(self, demo_cost: float) -> float:
+        """lambda_H [1/(rad^2 s)] for a neighbour of emulation cost ``demo_cost``."""
+        return self.kappa_human * demo_cost if self.lambda_human is None else self.lambda_human
 
     @property
     def warm(self) -> bool:
@@ -75,6 +90,7 @@ class Plan:
     demo: Demonstration | None
     human_task: HumanTask
     robot_task: RobotTask
+    lambda_human: float | None = None  # the human's imitation weight used [1/(rad^2 s)], None without
 
     @property
     def converged(self) -> bool:
@@ -105,7 +121,8 @@ class Plan:
             "human_damping": self.human_ocp.plant.damping.tolist(),
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
-            "lambda": [self.method.lambda_human, self.method.lambda_robot],
+            "lambda": [self.lambda_human, self.method.lambda_robot if self.method.imitation else None],
+            "kappa_human": self.method.kappa_human,
             "demo": None
             if self.demo is None
             else list(self.demo.situation.weights) + [self.demo.situation.mass, self.demo.situation.height],
@@ -152,6 +169,13 @@ def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis
     return Imitation("imitation", q_desired, np.asarray(q_index), lam, ocp.plant.dt, ocp.plant.nx)
 
 
+def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask()) -> float:
+    """The neighbour's emulation cost c_d on its own human problem (eq. 7): its weights rolled out."""
+    s = demo.situation
+    ocp = human_problem(s, human_task, agent=make_human(s.mass, s.height))
+    return Solver(ocp).emulation_cost(demo.human_w)
+
+
 def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray:
     """The warm start, unless its emulation cost is higher than the cold start's (ours: a warm start
     is a guess, and one rollout tells whether it is a better one; the neighbour's weights put some
@@ -188,13 +212,11 @@ def plan(
     w0 = human_task_module.cold_start(hocp)
     if demo is not None and method.warm:
         w0 = better_start(hocp, human_task_module.warm_start(hocp, demo, h, human_task), w0)
-    extra = ()
+    extra, lambda_human = (), None
     if demo is not None and method.imitation:
-        extra = (
-            _imitation(
-                hocp, demo.human_qw, range(5), method.lambda_human, human_task.basis, human_task.n_basis
-            ),
-        )
+        lambda_human = method.human_lambda(demonstration_cost(demo, human_task))
+        ht = human_task
+        extra = (_imitation(hocp, demo.human_qw, range(5), lambda_human, ht.basis, ht.n_basis),)
     cb = None if callback is None else (lambda i, s: callback("human", i, s))
     hres = solve(hocp, w0, extra, settings, cb)
 
@@ -215,7 +237,7 @@ def plan(
             extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
         rres = solve(rocp, w0, extra, settings, cb)
-    return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task)
+    return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task, lambda_human)
 
 
 def demonstration(p: Plan) -> Demonstration:

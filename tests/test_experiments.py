@@ -115,3 +115,26 @@ def test_a_warm_start_is_used_only_when_it_costs_less_than_the_cold_start():
     worse = cold + 50.0 * np.random.default_rng(0).normal(size=ocp.nw)
     assert better_start(ocp, better, cold) is better
     assert better_start(ocp, worse, cold) is cold
+
+
+def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():
+    from pinsts.plan import Method
+
+    situation = Situation(80.0, 1.8, (10.0, 100.0, 1.0))
+    p = plan(situation, "std", settings=Settings(max_iter=10))
+    predictor = NearestNeighbour("log").fit([situation], [demonstration(p)])
+    other = Situation(80.0, 1.8, (30.0, 100.0, 3.0))
+    one = Settings(max_iter=0)  # both stay at the cold start: the same motion, the same deviation
+    q = plan(other, Method("imitation", kappa_human=0.5), predictor, settings=one, with_robot=False)
+    # c_d is the demonstration's own emulation cost: its weights rolled out on its own problem
+    assert q.lambda_human == pytest.approx(0.5 * p.human.cost, rel=1e-12)
+    # the imitation term is what separates the total cost from the emulation cost
+    lam = q.lambda_human
+    fixed = plan(other, Method("imitation", lambda_human=2 * lam), predictor, settings=one, with_robot=False)
+    assert fixed.lambda_human == 2 * lam
+    extra, extra_fixed = q.human.total_cost - q.human.cost, fixed.human.total_cost - fixed.human.cost
+    assert extra > 0 and extra_fixed == pytest.approx(2 * extra, rel=1e-12)
+    assert plan(other, "std", settings=one, with_robot=False).lambda_human is None
+    for bad in (dict(kappa_human=-1.0), dict(lambda_robot=float("nan")), dict(lambda_human=-2.0)):
+        with pytest.raises(PinstsError, match="imitation weights"):
+            Method("combined", **bad)
