@@ -29,6 +29,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative finite number, got {text!r}")
+    return value
+
+
 def _check_writable(path: str) -> None:
     folder = os.path.dirname(os.path.abspath(path)) or "."
     if not os.path.isdir(folder):
@@ -81,7 +91,8 @@ def cmd_solve(args) -> dict:
     from .tasks.robot import RobotTask
 
     situation = Situation(args.mass, args.height, args.weights)
-    method = Method(args.method)
+    weights = {"kappa_human": args.kappa, "lambda_robot": args.robot_lambda}
+    method = Method(args.method, **{k: v for k, v in weights.items() if v is not None})
     _check_writable(args.output)
     human_task = HumanTask(base_distance=args.base_distance)
     robot_task, settings = RobotTask(base_distance=args.base_distance), Settings()
@@ -247,6 +258,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--method", choices=["std", "warm", "imitation", "combined"], default="std")
     p.add_argument("--library", help="demonstration library (.npz); default: the shipped one for the subject")
+    p.add_argument(
+        "--kappa",
+        type=_nonnegative_float,
+        help="human imitation weight relative to the neighbour's emulation cost c_d: lambda = kappa c_d "
+        "[1/(rad^2 s)] (imitation and combined; default 0.4, plan.KAPPA_HUMAN)",
+    )
+    p.add_argument(
+        "--robot-lambda",
+        type=_nonnegative_float,
+        help="robot imitation weight [1/(rad^2 s)] (default 1, plan.LAMBDA_ROBOT)",
+    )
     p.add_argument(
         "--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]"
     )

@@ -28,6 +28,8 @@ BAD = {  # case: (arguments replacing SUBJECT and the method, output relative to
     "weights two numbers": (["--mass", "80", "--height", "1.8", "--weights=1,1"], "out.npz", "weights"),
     "weights text": (["--mass", "80", "--height", "1.8", "--weights=weak,knee,hip"], "out.npz", "weights"),
     "unknown method": ([*SUBJECT, "--method", "magic"], "out.npz", "method"),
+    "kappa negative": ([*SUBJECT, "--method", "combined", "--kappa=-0.1"], "out.npz", "kappa"),
+    "robot lambda nan": ([*SUBJECT, "--method", "combined", "--robot-lambda", "nan"], "out.npz", "robot-lambda"),
     "missing library": (
         [*SUBJECT, "--method", "warm", "--library", "/nonexistent/demos.npz"],
         "out.npz",
@@ -44,6 +46,7 @@ def runs(tmp_path_factory):
     """{case: (folder, output, returncode, stdout, stderr)}; the good run and every bad one in parallel."""
     root = tmp_path_factory.mktemp("solve")
     cases = {"good": ([*SUBJECT, "--method", "std", "--json"], "solution.npz")}
+    cases["kappa"] = ([*SUBJECT, "--method", "imitation", "--kappa", "0.8", "--json"], "solution.npz")
     cases.update({name: (args, rel) for name, (args, rel, _) in BAD.items()})
     return run_cli_cases(
         "solve", cases, root, lambda folder, rel: str(folder / rel), timeout=300
@@ -92,6 +95,21 @@ def test_solve_json_summary_reports_both_problems(runs):
         assert r["time_s"] > 0 and math.isfinite(r["cost"]) and r["cost"] > 0
         assert r["iterations"] == s.meta[problem]["iterations"]
         assert r["cost"] == pytest.approx(s.meta[f"{problem}_costs"][-1], rel=1e-12)
+
+
+def test_kappa_sets_the_human_imitation_weight_relative_to_the_neighbours_cost(runs):
+    from pinsts.memory import default_library, load_library
+    from pinsts.plan import LAMBDA_ROBOT, demonstration_cost
+    from pinsts.tasks.human import Situation
+
+    _, output, code, stdout, stderr = runs["kappa"]
+    assert code == 0, stderr
+    meta = load(output).meta
+    subject = Situation(80.0, 1.8, (1.0, 1.0, 1.0))
+    demo = load_library(default_library(subject)).predictor().predict(subject)
+    assert meta["lambda"][0] == pytest.approx(0.8 * demonstration_cost(demo), rel=1e-9)
+    assert meta["lambda"][1] == LAMBDA_ROBOT and meta["kappa_human"] == 0.8
+    assert json.loads(stdout)["human"]["converged"] is True
 
 
 @pytest.mark.parametrize("case", list(BAD))
