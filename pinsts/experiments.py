@@ -171,7 +171,7 @@ def _run_test(args) -> dict:
         "methods": {},
     }
     for name in METHODS:
-        method = Method(name, *weights)
+        method = Method(name, kappa_human=weights[0], lambda_robot=weights[1])
         p = plan(situation, method, predictor, human_task, robot_task, settings)
         record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
     record["neighbour"] = predictor.predict_index(situation)

@@ -215,8 +215,9 @@ def plan(
     extra, lambda_human = (), None
     if demo is not None and method.imitation:
         lambda_human = method.human_lambda(demonstration_cost(demo, human_task))
-        ht = human_task
-        extra = (_imitation(hocp, demo.human_qw, range(5), lambda_human, ht.basis, ht.n_basis),)
+        extra = (
+            _imitation(hocp, demo.human_qw, range(5), lambda_human, human_task.basis, human_task.n_basis),
+        )
     cb = None if callback is None else (lambda i, s: callback("human", i, s))
     hres = solve(hocp, w0, extra, settings, cb)
 

@@ -80,6 +80,9 @@ def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
     return r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
 
 
+_DAMPING_2X2 = 1e-8 * np.eye(2)  # of J J^T in the IK's damped pseudo-inverse
+
+
 def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -> np.ndarray:
     """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad].
 
@@ -105,9 +108,6 @@ def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -
         y = np.array([A[1, 1] * b0 - A[0, 1] * b1, A[0, 0] * b1 - A[1, 0] * b0]) / det
         q[UPPER_BODY] += upright - J.T @ y
     return q
-
-
-_DAMPING_2X2 = 1e-8 * np.eye(2)
 
 
 def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
