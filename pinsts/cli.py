@@ -90,8 +90,7 @@ def cmd_solve(args) -> dict:
     from .tasks.robot import RobotTask
 
     situation = Situation(args.mass, args.height, args.weights)
-    weights = {"kappa_human": args.kappa, "lambda_robot": args.robot_lambda}
-    method = Method(args.method, **{k: v for k, v in weights.items() if v is not None})
+    method = Method(args.method, **_imitation_weights(args))
     _check_writable(args.output)
     human_task = HumanTask(base_distance=args.base_distance)
     robot_task, settings = RobotTask(base_distance=args.base_distance), Settings()
@@ -164,6 +163,7 @@ def cmd_experiment(args) -> dict:
 
     from .experiments import run_experiment
     from .memory import load_library
+    from .plan import Method
 
     folder = os.path.abspath(args.output)
     if os.path.exists(folder) and not os.path.isdir(folder):
@@ -171,6 +171,7 @@ def cmd_experiment(args) -> dict:
     if not os.path.isdir(folder):
         _check_writable(folder)
     library = load_library(args.library) if args.library else None
+    method = Method("combined", **_imitation_weights(args))
     start = time.perf_counter()
     result = run_experiment(
         args.experiment,
@@ -180,6 +181,7 @@ def cmd_experiment(args) -> dict:
         seed=args.seed,
         workers=args.workers,
         library=library,
+        imitation_weights=(method.kappa_human, method.lambda_robot),
         progress=not args.json,
     )
     summary = {key: result[key] for key in ("human", "robot")}
@@ -216,6 +218,26 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _add_imitation_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--kappa",
+        type=_nonnegative_float,
+        help="human imitation weight relative to the neighbour's emulation cost c_d: lambda = kappa c_d "
+        "[1/(rad^2 s)] (imitation and combined; default 0.4, plan.KAPPA_HUMAN)",
+    )
+    p.add_argument(
+        "--robot-lambda",
+        type=_nonnegative_float,
+        help="robot imitation weight [1/(rad^2 s)] (default 1, plan.LAMBDA_ROBOT)",
+    )
+
+
+def _imitation_weights(args) -> dict:
+    """The ``plan.Method`` keywords the command line set (the defaults stand for the others)."""
+    weights = {"kappa_human": args.kappa, "lambda_robot": args.robot_lambda}
+    return {k: v for k, v in weights.items() if v is not None}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -257,17 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--method", choices=["std", "warm", "imitation", "combined"], default="std")
     p.add_argument("--library", help="demonstration library (.npz); default: the shipped one for the subject")
-    p.add_argument(
-        "--kappa",
-        type=_nonnegative_float,
-        help="human imitation weight relative to the neighbour's emulation cost c_d: lambda = kappa c_d "
-        "[1/(rad^2 s)] (imitation and combined; default 0.4, plan.KAPPA_HUMAN)",
-    )
-    p.add_argument(
-        "--robot-lambda",
-        type=_nonnegative_float,
-        help="robot imitation weight [1/(rad^2 s)] (default 1, plan.LAMBDA_ROBOT)",
-    )
+    _add_imitation_arguments(p)
     p.add_argument(
         "--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]"
     )
@@ -302,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--workers", type=_workers, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--library", help="use this demonstration library instead of building DIR/demos.npz")
+    _add_imitation_arguments(p)
     p.add_argument("--output", required=True, metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_experiment)

@@ -17,6 +17,7 @@ BAD = {
     "experiment, bad workers": ["experiment", "--experiment", "1", "--workers", "x", "--output", "{tmp}/e"],
     "experiment, corrupted library": ["experiment", "--experiment", "1", "--library", "{tmp}/bad.npz", "--output", "{tmp}/e"],
     "experiment, output is a file": ["experiment", "--experiment", "1", "--output", "{tmp}/bad.npz"],
+    "experiment, negative kappa": ["experiment", "--experiment", "1", "--kappa=-1", "--output", "{tmp}/e"],
 }
 
 
@@ -30,3 +31,31 @@ def test_bad_input_is_one_line(tmp_path, label):
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in run.stderr, (label, run.stderr)
     assert sorted(p.name for p in tmp_path.rglob("*")) == before, label
+
+
+def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
+    import json
+
+    from pinsts.memory import SHIPPED
+
+    out = tmp_path / "e"
+    args = ["experiment", "--experiment", "1", "--tests", "1", "--library", SHIPPED[1], "--kappa", "0.2"]
+    run = subprocess.run(
+        [sys.executable, "-m", "pinsts.cli", *args, "--json", "--output", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)  # SPEC section 6: STATS per problem and method
+    for problem in ("human", "robot"):
+        assert set(summary[problem]) == {"std", "warm", "imitation", "combined"}
+        keys = {"iterations", "iterations_std", "time_s", "time_s_std", "converged", "cost_ratio"}
+        assert all(keys <= set(stats) for stats in summary[problem].values())
+        assert summary[problem]["std"]["cost_ratio"] == 1.0
+    for name in ("table2.md", "table2.csv", "fig2.png", "results.jsonl"):
+        assert (out / name).stat().st_size > 0, name
+    config = json.loads((out / "config.json").read_text())
+    assert config["imitation"] == {"kappa_human": 0.2, "lambda_robot": 1.0}
+    (record,) = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+    assert record["test"] == 0 and set(record["methods"]) == {"std", "warm", "imitation", "combined"}
