@@ -16,6 +16,7 @@ import math
 import sys
 
 from .errors import PinstsError
+from .ilqr import Settings
 from .viz import add_replay_parser
 
 
@@ -93,7 +94,7 @@ def cmd_solve(args) -> dict:
     method = Method(args.method, **_imitation_weights(args))
     _check_writable(args.output)
     human_task = HumanTask(base_distance=args.base_distance)
-    robot_task, settings = RobotTask(base_distance=args.base_distance), Settings()
+    robot_task, settings = RobotTask(base_distance=args.base_distance), Settings(max_iter=args.max_iter)
     predictor = None
     if method.needs_demos:
         path = args.library or default_library(situation)
@@ -106,11 +107,11 @@ def cmd_solve(args) -> dict:
         close()
     save(args.output, p.to_solution())
     summary = {**p.summary(), "output": args.output}
-    X, U = p.robot.X, p.robot.U
-    standing = np.degrees(np.abs(np.cumsum(X[-1, :3])))
+    U = p.robot.U
+    outcome = p.outcome.summary()
     summary["final"] = {
-        "human_segments_from_vertical_deg": standing.round(3).tolist(),
-        "max_joint_speed": float(np.abs(X[-1, 10:]).max()),
+        "human_segments_from_vertical_deg": outcome["human_segments_from_vertical_deg"],
+        "max_joint_speed": outcome["max_joint_speed"],
         "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, 10:] ** 2, axis=1)))),
     }
     if not args.json:
@@ -139,6 +140,17 @@ def _workers(text: str) -> int:
     return value
 
 
+def _seeds(text: str) -> list[int]:
+    """'0,1,2,3' -> [0, 1, 2, 3]: distinct non-negative whole numbers."""
+    try:
+        seeds = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
+    if min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise argparse.ArgumentTypeError(f"seeds must be distinct and non-negative, got {text!r}")
+    return seeds
+
+
 def cmd_demos(args) -> dict:
     from .experiments import build_library
     from .memory import save_library
@@ -161,7 +173,7 @@ def cmd_demos(args) -> dict:
 def cmd_experiment(args) -> dict:
     import time
 
-    from .experiments import run_experiment
+    from .experiments import run_experiment, run_seeds, seeds_markdown, table2_markdown
     from .memory import load_library
     from .plan import Method
 
@@ -173,27 +185,29 @@ def cmd_experiment(args) -> dict:
     library = load_library(args.library) if args.library else None
     method = Method("combined", **_imitation_weights(args))
     start = time.perf_counter()
-    result = run_experiment(
-        args.experiment,
-        folder,
+    common = dict(
         tests=args.tests,
         demos=args.demos,
-        seed=args.seed,
         workers=args.workers,
         library=library,
         imitation_weights=(method.kappa_human, method.lambda_robot),
         progress=not args.json,
     )
-    summary = {key: result[key] for key in ("human", "robot")}
+    if args.seeds is not None:
+        result = run_seeds(args.experiment, folder, args.seeds, **common)
+    else:
+        result = run_experiment(args.experiment, folder, seed=args.seed, **common)
+    summary = {key: result[key] for key in result if key in ("human", "robot", "shared_robot", "seeds")}
     summary["wall_time_s"] = time.perf_counter() - start
     if not args.json:
-        from .experiments import table2_markdown
-
-        print(table2_markdown(result, args.experiment))
-        print(
-            f"wrote {args.output}/: table2.md, table2.csv, fig2.png, results.jsonl "
-            f"({summary['wall_time_s']:.0f} s)"
-        )
+        if args.seeds is not None:
+            stats = {k: v for k, v in result.items() if k in ("human", "robot", "shared_robot")}
+            print(seeds_markdown(stats, args.experiment, args.seeds) if stats else "")
+            written = f"seed{{{','.join(map(str, args.seeds))}}}/ and table2.md"
+        else:
+            print(table2_markdown(result, args.experiment))
+            written = "table2.md, table2.csv, fig2.png, results.jsonl"
+        print(f"wrote {args.output}/: {written} ({summary['wall_time_s']:.0f} s)")
     return summary
 
 
@@ -283,6 +297,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]"
     )
+    p.add_argument(
+        "--max-iter",
+        type=_workers,
+        default=Settings.max_iter,
+        help=f"iteration cap of each problem (default {Settings.max_iter}); a plan that reaches it does not hold",
+    )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_solve)
@@ -311,7 +331,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--tests", type=_workers, default=100, help="number of test situations (default 100)")
     p.add_argument("--demos", type=_workers, default=15, help="number of demonstrations (default 15)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    seeds.add_argument(
+        "--seeds",
+        type=_seeds,
+        metavar="S,S,...",
+        help="several seeds, each into DIR/seed<S>/ (resumable), and Table II over them in DIR/table2.md",
+    )
     p.add_argument("--workers", type=_workers, default=None, help="parallel processes (default: all cores)")
     p.add_argument("--library", help="use this demonstration library instead of building DIR/demos.npz")
     _add_imitation_arguments(p)
@@ -335,6 +362,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     if getattr(args, "json", False):
         print(json.dumps(summary))
+    if summary.get("ok") is False:  # a plan was written but does not hold (exit status 3)
+        print(f"pinsts {args.command}: the plan does not hold: {'; '.join(summary['reasons'])}; "
+              f"wrote {summary['output']} anyway (its meta says so)", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -26,7 +26,8 @@ from .atomic import write_atomic, write_text
 from .errors import PinstsError
 from .ilqr import Settings
 from .memory import Library, load_library, save_library, settings_signature
-from .plan import METHODS, Method, demonstration, plan
+from .models import human as make_human
+from .plan import METHODS, Method, demonstration, plan, plan_robot
 from .tasks.human import HumanTask, Situation
 from .tasks.robot import RobotTask
 
@@ -35,6 +36,8 @@ MASS_LEVELS = (60.0, 70.0, 80.0, 90.0, 100.0)
 HEIGHT_LEVELS = (1.6, 1.7, 1.8, 1.9, 2.0)
 FIG2_ITERATION = 60  # Fig. 2 normalises by the lowest cost any method reached at this iteration
 PROBLEMS = ("human", "robot")
+# the robot's methods on one robot problem, the one that follows std's human solution (equal work)
+SHARED = "shared_robot"
 CLIP = 1e5  # Fig. 2's y-axis ends there
 
 
@@ -170,11 +173,20 @@ def _run_test(args) -> dict:
         "situation": {"mass": situation.mass, "height": situation.height, "weights": list(situation.weights)},
         "methods": {},
     }
+    plans = {}
     for name in METHODS:
         method = Method(name, kappa_human=weights[0], lambda_robot=weights[1])
-        p = plan(situation, method, predictor, human_task, robot_task, settings)
-        record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
+        p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings)
+        record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot), "ok": p.outcome.ok}
     record["neighbour"] = predictor.predict_index(situation)
+    # every robot method once more, on the robot problem that follows std's human solution
+    base, demo = plans["std"], predictor.predict(situation)
+    body = make_human(situation.mass, situation.height)
+    record[SHARED] = {"std": record["methods"]["std"]["robot"]}
+    for name in METHODS[1:]:
+        method = plans[name].method
+        _, rres = plan_robot(body, base.human_ocp, base.human, method, demo, human_task, robot_task, settings)
+        record[SHARED][name] = _record(rres)
     return record
 
 
@@ -302,23 +314,62 @@ def run_experiment(
     return {"finished": len(records), "tests": tests, **stats}
 
 
+def seed_folder(output: str, seed: int) -> str:
+    """Where ``run_seeds`` keeps one seed's experiment folder: ``output/seed<seed>``."""
+    return os.path.join(output, f"seed{seed}")
+
+
+def run_seeds(experiment: int, output: str, seeds, **kwargs) -> dict:
+    """Run (or resume) one experiment for each of ``seeds``, each into its own folder
+    (``seed_folder``; a whole ``run_experiment`` folder, resumable), then Table II over the seeds
+    (``seed_statistics``) into ``output/table2.md`` and ``output/summary.json``. ``kwargs`` go to
+    ``run_experiment`` (a ``library`` is used for every seed)."""
+    seeds = [int(s) for s in seeds]
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise PinstsError(f"seeds must be distinct non-negative whole numbers, got {seeds}")
+    finished = {}
+    for seed in seeds:
+        finished[seed] = run_experiment(experiment, seed_folder(output, seed), seed=seed, **kwargs)["finished"]
+    tests = kwargs.get("tests", 100)
+    out = {"seeds": seeds, "finished": finished, "tests": tests}
+    if all(n == tests for n in finished.values()):
+        runs = [read_results(seed_folder(output, seed)) for seed in seeds]
+        stats = seed_statistics(runs)
+        write_text(os.path.join(output, "table2.md"), seeds_markdown(stats, experiment, seeds))
+        write_text(os.path.join(output, "summary.json"), json.dumps(stats, indent=1, sort_keys=True) + "\n")
+        out.update(stats)
+    return out
+
+
 # --- statistics, Table II and Fig. 2 -------------------------------------------------------------
+
+
+def problem_record(record: dict, problem: str, method: str) -> dict:
+    """One solve of a test record: ``problem`` is 'human', 'robot' (each method's own pipeline) or
+    ``SHARED`` (each robot method on the robot problem that follows std's human solution)."""
+    if problem == SHARED:
+        return record[SHARED][method]
+    return record["methods"][method][problem]
+
+
+def problems_of(records: list[dict]) -> tuple[str, ...]:
+    """The problems the records hold: human and robot, and the shared robot problem when every record
+    has it (records written before it was added do not)."""
+    return PROBLEMS + ((SHARED,) if records and all(SHARED in r for r in records) else ())
 
 
 def statistics(records: list[dict]) -> dict:
     """``{problem: {method: STATS}}`` with STATS as SPEC section 6 says."""
     out = {}
-    for problem in PROBLEMS:
+    for problem in problems_of(records):
         out[problem] = {}
         for m in METHODS:
-            rs = [r["methods"][m][problem] for r in records]
+            rs = [problem_record(r, problem, m) for r in records]
             if not rs:
                 continue
             it = np.array([r["iterations"] for r in rs], dtype=float)
             t = np.array([r["time_s"] for r in rs])
-            ratio = np.array(
-                [r["cost"] / rec["methods"]["std"][problem]["cost"] for r, rec in zip(rs, records)]
-            )
+            ratio = np.array([r["cost"] / problem_record(rec, problem, "std")["cost"] for r, rec in zip(rs, records)])
             out[problem][m] = {
                 "iterations": float(it.mean()),
                 "iterations_std": float(it.std()),
@@ -330,6 +381,44 @@ def statistics(records: list[dict]) -> dict:
     return out
 
 
+def seed_statistics(runs: list[list[dict]]) -> dict:
+    """Table II over several seeds: ``runs`` holds each seed's records. Returns ``{problem: {method:
+    STATS}}`` where ``iterations``, ``time_s``, ``converged`` and ``cost_ratio`` are the means over seeds
+    of each seed's figure (``statistics``), ``*_spread`` their standard deviation between seeds, and
+    ``iterations_median``, ``iterations_p95``, ``iterations_p99``, ``iterations_max``, ``cost_ratio_p95``
+    and ``capped_or_stalled`` (a count) are over the tests of all seeds pooled."""
+    per_seed = [statistics(records) for records in runs]
+    pooled = [r for records in runs for r in records]
+    out = {}
+    for problem in problems_of(pooled):
+        out[problem] = {}
+        for m in METHODS:
+            seeds = [s[problem][m] for s in per_seed]
+            rs = [problem_record(r, problem, m) for r in pooled]
+            it = np.array([r["iterations"] for r in rs], dtype=float)
+            ratio = np.array([r["cost"] / problem_record(rec, problem, "std")["cost"] for r, rec in zip(rs, pooled)])
+            stats = {}
+            for key in ("iterations", "time_s", "converged", "cost_ratio"):
+                values = np.array([s[key] for s in seeds])
+                stats[key], stats[f"{key}_spread"] = float(values.mean()), float(values.std())
+            stats.update(
+                iterations_median=float(np.median(it)),
+                iterations_p95=float(np.percentile(it, 95)),
+                iterations_p99=float(np.percentile(it, 99)),
+                iterations_max=float(it.max()),
+                cost_ratio_p95=float(np.percentile(ratio, 95)),
+                capped_or_stalled=int(sum(r["status"] != "converged" for r in rs)),
+                tests=len(rs),
+            )
+            out[problem][m] = stats
+    return out
+
+
+TITLES = {
+    "human": "Human assistance prediction",
+    "robot": "The robot controller",
+    SHARED: "The robot controller on std's human solution",
+}
 LABELS = {"std": "STD", "warm": "Only warm start", "imitation": "Only imitation", "combined": "Combined"}
 
 
@@ -341,7 +430,8 @@ def table2_markdown(stats: dict, experiment: int) -> str:
         "| problem | method | # iterations | conv. time (s) | converged | cost / STD |",
         "|---|---|---|---|---|---|",
     ]
-    for problem, title in (("human", "Human assistance prediction"), ("robot", "The robot controller")):
+    for problem in stats:
+        title = TITLES[problem]
         for m in METHODS:
             s = stats[problem][m]
             lines.append(
@@ -351,9 +441,32 @@ def table2_markdown(stats: dict, experiment: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def seeds_markdown(stats: dict, experiment: int, seeds) -> str:
+    """Table II over seeds (``seed_statistics``) as markdown."""
+    lines = [
+        f"Experiment {experiment}, seeds {', '.join(str(s) for s in seeds)}: iterations and time are the mean "
+        "over seeds of each seed's mean, ± the spread (standard deviation) between seeds; median, 95th and "
+        "99th percentile and maximum over every test of every seed; cost / STD: the mean over seeds of the "
+        "median per-test ratio, and the 95th percentile of all tests' ratios.",
+        "",
+        "| problem | method | iterations | median | p95 | p99 | max | not converged | time [s] | cost / STD (p95) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for problem in stats:
+        for m in METHODS:
+            s = stats[problem][m]
+            lines.append(
+                f"| {TITLES[problem]} | {LABELS[m]} | {s['iterations']:.2f} ± {s['iterations_spread']:.2f} | "
+                f"{s['iterations_median']:.0f} | {s['iterations_p95']:.0f} | {s['iterations_p99']:.0f} | "
+                f"{s['iterations_max']:.0f} | {s['capped_or_stalled']} of {s['tests']} | "
+                f"{s['time_s']:.3f} ± {s['time_s_spread']:.3f} | {s['cost_ratio']:.4f} ({s['cost_ratio_p95']:.3f}) |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 def table2_csv(stats: dict) -> str:
     rows = ["problem,method,iterations,iterations_std,time_s,time_s_std,converged,cost_ratio"]
-    for problem in PROBLEMS:
+    for problem in stats:
         for m in METHODS:
             s = stats[problem][m]
             rows.append(

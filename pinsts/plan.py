@@ -22,8 +22,10 @@ import numpy as np
 from .errors import PinstsError
 from .ilqr import OCP, ILQRResult, Settings, Solver, solve
 from .memory import Demonstration, NearestNeighbour
+from .models import Agent
 from .models import human as make_human
 from .models import robot as make_robot
+from .outcome import Outcome, assess
 from .primitives import basis, controls, project
 from .solution import Solution
 from .tasks import human as human_task_module
@@ -96,11 +98,23 @@ class Plan:
     def converged(self) -> bool:
         return self.human.converged and (self.robot is None or self.robot.converged)
 
+    @property
+    def outcome(self) -> Outcome:
+        """Whether the plan holds (both problems converged, the person ends standing), and why not."""
+        return assess(self.human, self.robot)
+
     def summary(self) -> dict:
-        """JSON-able summary of both problems."""
+        """JSON-able summary of both problems, with ``ok`` and ``reasons`` (``outcome``)."""
 
         robot = None if self.robot is None else self.robot.summary()
-        return {"method": self.method.name, "human": self.human.summary(), "robot": robot}
+        outcome = self.outcome
+        return {
+            "method": self.method.name,
+            "ok": outcome.ok,
+            "reasons": list(outcome.reasons),
+            "human": self.human.summary(),
+            "robot": robot,
+        }
 
     def to_solution(self) -> Solution:
         """The solution file's content (SPEC section 6)."""
@@ -110,12 +124,15 @@ class Plan:
 
         T, dt = self.human_ocp.T, self.human_ocp.plant.dt
         nh = 5
+        summary = self.summary()
         meta = {
             "method": self.method.name,
+            "ok": summary["ok"],
+            "reasons": summary["reasons"],
             "dt": dt,
             "integrator": "semi-implicit Euler: v+ = v + dt a, q+ = q + dt v+",
-            "human": self.summary()["human"],
-            "robot": self.summary()["robot"],
+            "human": summary["human"],
+            "robot": summary["robot"],
             "human_costs": self.human.costs.tolist(),
             "robot_costs": None if self.robot is None else self.robot.costs.tolist(),
             "human_damping": self.human_ocp.plant.damping.tolist(),
@@ -223,22 +240,38 @@ def plan(
 
     rocp = rres = None
     if with_robot:
-        r = make_robot(robot_task.base_distance)
-        Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
-        rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
-        w0 = robot_task_module.cold_start(rocp)
-        if demo is not None and method.warm:
-            w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), w0)
-        extra = ()
-        if demo is not None and method.imitation:
-            demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
-            demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), demo.robot_qw)
-            q_desired = robot_task_module.imitation_target(r, Q_plan, demo_h, demo_X[:, :5], demo_Q_R)
-            lam, dt = method.lambda_robot, rocp.plant.dt
-            extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
-        rres = solve(rocp, w0, extra, settings, cb)
+        rocp, rres = plan_robot(h, hocp, hres, method, demo, human_task, robot_task, settings, cb)
     return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task, lambda_human)
+
+
+def plan_robot(
+    h: Agent,
+    hocp: OCP,
+    hres: ILQRResult,
+    method: Method,
+    demo: Demonstration | None,
+    human_task: HumanTask = HumanTask(),
+    robot_task: RobotTask = RobotTask(),
+    settings: Settings = Settings(),
+    callback=None,
+) -> tuple[OCP, ILQRResult]:
+    """The robot controller (eq. 8) that follows the human solution ``hres`` of ``hocp`` (body ``h``),
+    solved with ``method`` and the neighbour ``demo`` (None for ``std``); ``callback(iteration, state)``."""
+    r = make_robot(robot_task.base_distance)
+    Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
+    rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
+    w0 = robot_task_module.cold_start(rocp)
+    if demo is not None and method.warm:
+        w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), w0)
+    extra = ()
+    if demo is not None and method.imitation:
+        demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
+        demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), demo.robot_qw)
+        q_desired = robot_task_module.imitation_target(r, Q_plan, demo_h, demo_X[:, :5], demo_Q_R)
+        lam, dt = method.lambda_robot, rocp.plant.dt
+        extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
+    return rocp, solve(rocp, w0, extra, settings, callback)
 
 
 def demonstration(p: Plan) -> Demonstration:
