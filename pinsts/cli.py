@@ -15,6 +15,7 @@ import json
 import math
 import sys
 
+from .checks import check_writable
 from .errors import PinstsError
 from .viz import add_replay_parser
 
@@ -38,14 +39,14 @@ def _nonnegative_float(text: str) -> float:
     return _finite_float(text, zero_ok=True)
 
 
-def _check_writable(path: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path)) or "."
-    if not os.path.isdir(folder):
-        raise PinstsError(f"cannot write {path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise PinstsError(f"cannot write {path}: folder {folder} is not writable")
-    if os.path.isdir(path):
-        raise PinstsError(f"cannot write {path}: it is a folder")
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative whole number, got {value}")
+    return value
 
 
 def _weights(text: str) -> tuple[float, float, float]:
@@ -91,27 +92,60 @@ def cmd_solve(args) -> dict:
 
     situation = Situation(args.mass, args.height, args.weights)
     method = Method(args.method, **_imitation_weights(args))
-    _check_writable(args.output)
+    check_writable(args.output)
     human_task = HumanTask(base_distance=args.base_distance)
     robot_task, settings = RobotTask(base_distance=args.base_distance), Settings()
-    predictor = None
-    if method.needs_demos:
-        path = args.library or default_library(situation)
-        library = load_library(path, expect=settings_signature(human_task, robot_task, settings))
+    predictor, library_path = None, None
+    if method.needs_demos or args.library:  # a --library given with std is checked all the same
+        library_path = args.library or default_library(situation)
+        library = load_library(library_path, expect=settings_signature(human_task, robot_task, settings))
         predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
     try:
-        p = plan(situation, method, predictor, human_task, robot_task, settings, callback=callback)
+        p = plan(
+            situation,
+            method,
+            predictor if method.needs_demos else None,
+            human_task,
+            robot_task,
+            settings,
+            callback=callback,
+        )
     finally:
         close()
     save(args.output, p.to_solution())
-    summary = {**p.summary(), "output": args.output}
+    summary = {**p.summary(), "output": args.output, "library": library_path if method.needs_demos else None}
+    summary["neighbour"] = (
+        None
+        if p.demo is None
+        else {
+            "index": predictor.predict_index(situation),
+            "mass": p.demo.situation.mass,
+            "height": p.demo.situation.height,
+            "weights": list(p.demo.situation.weights),
+        }
+    )
+    summary["imitation"] = (
+        None
+        if not method.imitation
+        else {
+            "kappa_human": method.kappa_human,
+            "lambda_human": p.lambda_human,
+            "lambda_robot": method.lambda_robot,
+        }
+    )
     X, U = p.robot.X, p.robot.U
     standing = np.degrees(np.abs(np.cumsum(X[-1, :3])))
     summary["final"] = {
         "human_segments_from_vertical_deg": standing.round(3).tolist(),
         "max_joint_speed": float(np.abs(X[-1, 10:]).max()),
         "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, 10:] ** 2, axis=1)))),
+    }
+    peak, limit = np.abs(U[:, 5:10]).max(axis=0), p.robot_ocp.plant.model.effortLimit[5:10]
+    summary["robot_effort"] = {  # the plan's peak joint torques against the robot URDF's effort limits
+        "peak_N_m": peak.round(3).tolist(),
+        "limit_N_m": limit.tolist(),
+        "max_ratio": float(np.max(peak / limit)),
     }
     if not args.json:
         for name in ("human", "robot"):
@@ -120,11 +154,24 @@ def cmd_solve(args) -> dict:
             print(
                 f"{name:>5}: {state} in {r['iterations']} iterations, {r['time_s']:.2f} s, cost {r['cost']:.4g}"
             )
-        f = summary["final"]
+        f, e = summary["final"], summary["robot_effort"]
         print(
             f"  end: shank/thigh/trunk {', '.join(f'{a:.2f}' for a in f['human_segments_from_vertical_deg'])} deg "
             f"from vertical, fastest joint {f['max_joint_speed']:.3f} rad/s; robot force {f['force_rms_N']:.0f} N RMS"
         )
+        within = "within" if e["max_ratio"] <= 1 else "BEYOND"
+        print(f"  robot torques: peak {100 * e['max_ratio']:.0f}% of the URDF effort limits ({within} them)")
+        if p.demo is not None:
+            n = summary["neighbour"]
+            weights = (
+                f"; imitation lambda_H {p.lambda_human:.4g}, lambda_R {method.lambda_robot:g}"
+                if method.imitation
+                else ""
+            )
+            print(
+                f"  neighbour: demonstration {n['index']} of {library_path} "
+                f"({n['mass']:g} kg, {n['height']:g} m, R = {', '.join(f'{r:g}' for r in n['weights'])}){weights}"
+            )
         print(f"wrote {args.output}")
     return summary
 
@@ -143,7 +190,7 @@ def cmd_demos(args) -> dict:
     from .experiments import build_library
     from .memory import save_library
 
-    _check_writable(args.output)
+    check_writable(args.output)
     library = build_library(args.experiment, args.count, args.seed, args.workers, progress=not args.json)
     save_library(args.output, library)
     summary = {
@@ -165,11 +212,16 @@ def cmd_experiment(args) -> dict:
     from .memory import load_library
     from .plan import Method
 
+    if not args.output.strip():
+        raise PinstsError("the output folder is empty")
     folder = os.path.abspath(args.output)
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PinstsError(f"cannot write into {args.output}: it is a file")
-    if not os.path.isdir(folder):
-        _check_writable(folder)
+    if os.path.isdir(folder):
+        if not os.access(folder, os.W_OK):
+            raise PinstsError(f"cannot write into {args.output}: the folder is not writable")
+    else:
+        check_writable(folder)
     library = load_library(args.library) if args.library else None
     method = Method("combined", **_imitation_weights(args))
     start = time.perf_counter()
@@ -191,7 +243,7 @@ def cmd_experiment(args) -> dict:
 
         print(table2_markdown(result, args.experiment))
         print(
-            f"wrote {args.output}/: table2.md, table2.csv, fig2.png, results.jsonl "
+            f"wrote {folder}{os.sep}: table2.md, table2.csv, fig2.png, results.jsonl "
             f"({summary['wall_time_s']:.0f} s)"
         )
     return summary
@@ -202,7 +254,7 @@ def cmd_urdf(args) -> dict:
     from .urdf import write_urdf
 
     check_subject(args.mass, args.height)
-    _check_writable(args.output)
+    check_writable(args.output)
     try:
         write_urdf(args.output, args.agent, args.mass, args.height)
     except OSError as e:
@@ -213,8 +265,28 @@ def cmd_urdf(args) -> dict:
     return summary
 
 
+class _Help(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the help already says it."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (
+            "default" not in text
+            and action.default not in (None, False, argparse.SUPPRESS)
+            and action.option_strings
+        ):
+            text += " (default: %(default)s)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line: ``pinsts CMD: error: ...``, exit status 2."""
+    """argparse, but a usage error is one line: ``pinsts CMD: error: ...``, exit status 2; help shows
+    the defaults."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Help)
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -277,8 +349,17 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="A,K,H",
         help="disability: torque cost weights of ankle, knee, hip, each in (0, inf); 1 = healthy, 1e4 = severe",
     )
-    p.add_argument("--method", choices=["std", "warm", "imitation", "combined"], default="std")
-    p.add_argument("--library", help="demonstration library (.npz); default: the shipped one for the subject")
+    p.add_argument(
+        "--method",
+        choices=["std", "warm", "imitation", "combined"],
+        default="std",
+        help="how demonstrations are used",
+    )
+    p.add_argument(
+        "--library",
+        help="demonstration library (.npz), for warm, imitation and combined (checked with std too); "
+        "default: the shipped one, Experiment 1's for an 80 kg, 1.8 m subject, else Experiment 2's",
+    )
     _add_imitation_arguments(p)
     p.add_argument(
         "--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]"
@@ -295,8 +376,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--count", type=_workers, default=15, help="number of demonstrations (default 15)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--workers", type=_workers, default=None, help="parallel processes (default: all cores)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative whole number")
+    p.add_argument(
+        "--workers",
+        type=_workers,
+        default=None,
+        help="parallel processes (default: all cores, at most one per problem)",
+    )
     p.add_argument("--output", required=True, help="library file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_demos)
@@ -311,8 +397,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--tests", type=_workers, default=100, help="number of test situations (default 100)")
     p.add_argument("--demos", type=_workers, default=15, help="number of demonstrations (default 15)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--workers", type=_workers, default=None, help="parallel processes (default: all cores)")
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative whole number")
+    p.add_argument(
+        "--workers",
+        type=_workers,
+        default=None,
+        help="parallel processes (default: all cores, at most one per problem)",
+    )
     p.add_argument("--library", help="use this demonstration library instead of building DIR/demos.npz")
     _add_imitation_arguments(p)
     p.add_argument("--output", required=True, metavar="DIR", help="output folder")
@@ -322,16 +413,47 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+INTERRUPTED = {
+    "experiment": "interrupted; the finished tests are kept in the folder's results.jsonl: "
+    "rerun the same command to resume",
+    "replay": "interrupted",
+}
+
+
+def _join_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``--weights -1,10,10`` as ``--weights=-1,10,10``: argparse takes a value that starts with '-' and
+    is not a plain number for an option, and says "expected one argument"; joined, the value reaches
+    its own check and its one-line message."""
+    takes_value = {
+        option
+        for action in parser._subparsers._group_actions[0].choices.values()
+        for a in action._actions
+        if a.nargs is None and a.option_strings
+        for option in a.option_strings
+    }
+    out = []
+    for arg in argv:
+        if out and out[-1] in takes_value and arg[:1] == "-" and arg[1:2] in set("0123456789.,"):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(_join_negative_values(parser, argv))
     try:
         summary = args.func(args)
     except PinstsError as e:
         print(f"pinsts {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"pinsts {args.command}: interrupted", file=sys.stderr)
+        print(
+            f"pinsts {args.command}: {INTERRUPTED.get(args.command, 'interrupted; nothing was written')}",
+            file=sys.stderr,
+        )
         return 130
     if getattr(args, "json", False):
         print(json.dumps(summary))

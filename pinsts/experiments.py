@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 
@@ -23,9 +24,10 @@ import numpy as np
 
 from . import __version__
 from .atomic import write_atomic, write_text
+from .checks import check_fields, first_difference, is_int, is_number
 from .errors import PinstsError
 from .ilqr import Settings
-from .memory import Library, load_library, save_library, settings_signature
+from .memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from .plan import METHODS, Method, demonstration, plan
 from .tasks.human import HumanTask, Situation
 from .tasks.robot import RobotTask
@@ -49,6 +51,11 @@ def distinct_situations(experiment: int) -> int:
     return 5 ** (3 if experiment == 1 else 5)
 
 
+def _check_seed(seed) -> None:
+    if not is_int(seed) or seed < 0:
+        raise PinstsError(f"a seed must be a non-negative whole number, got {seed!r}")
+
+
 def _check_demo_count(experiment: int, count: int) -> None:
     """A library of ``count`` demonstrations must be possible: at least one, at most the levels allow."""
     if count < 1:
@@ -67,6 +74,7 @@ def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
     levels = distinct_situations(experiment)
     if count > levels:
         raise PinstsError(f"experiment {experiment} has only {levels} distinct demonstration situations")
+    _check_seed(seed)
     rng = np.random.default_rng([seed, experiment, 0])
     out, seen = [], set()
     while len(out) < count:
@@ -84,6 +92,7 @@ def demo_situations(experiment: int, count: int, seed: int) -> list[Situation]:
 def test_situations(experiment: int, count: int, seed: int) -> list[Situation]:
     """The test situations, in order (continuous ranges, Section IV)."""
     _check_experiment(experiment)
+    _check_seed(seed)
     rng = np.random.default_rng([seed, experiment, 1])
     out = []
     for _ in range(count):
@@ -120,7 +129,8 @@ def build_library(
     Candidates that do not converge are replaced by the next ones of the same seeded stream.
     """
     _check_demo_count(experiment, count)
-    workers = workers or os.cpu_count() or 1
+    _check_seed(seed)
+    workers = min(workers or os.cpu_count() or 1, count)  # never more processes than problems
     candidates = demo_situations(experiment, min(3 * count, distinct_situations(experiment)), seed)
     demos, tried, failed = [], 0, 0
     bar = _bar(count, f"demos exp{experiment}", "demo", progress)
@@ -128,8 +138,8 @@ def build_library(
         while len(demos) < count and tried < len(candidates):
             batch = candidates[tried : tried + max(count - len(demos), 1)]
             tried += len(batch)
-            results = list(pool.map(_solve_demo, [(s, human_task, robot_task, settings) for s in batch]))
-            for demo, _ in results:
+            # results in candidate order (the library does not depend on the timing), each as it comes
+            for demo, _ in pool.map(_solve_demo, [(s, human_task, robot_task, settings) for s in batch]):
                 if demo is not None and len(demos) < count:
                     demos.append(demo)
                     bar.update(1)
@@ -152,10 +162,11 @@ def build_library(
     return Library(tuple(demos), meta)
 
 
-def _bar(total: int, desc: str, unit: str, enabled: bool):
+def _bar(total: int, desc: str, unit: str, enabled: bool, done: int = 0):
+    """A tqdm bar on stderr; ``done`` items finished before (a resumed run) do not count in its rate."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit=unit, disable=not enabled, leave=False)
+    return tqdm(total=total, initial=done, desc=desc, unit=unit, disable=not enabled, leave=False)
 
 
 def _record(r) -> dict:
@@ -178,34 +189,88 @@ def _run_test(args) -> dict:
     return record
 
 
-def _config(experiment, tests, seed, library: Library, human_task, robot_task, settings, weights) -> dict:
+def _config(experiment, tests, seed, library_meta: dict, count: int, signature: dict, weights) -> dict:
     return {
         "experiment": experiment,
         "tests": tests,
         "seed": seed,
         "imitation": {"kappa_human": weights[0], "lambda_robot": weights[1]},
         "library": {
-            "experiment": library.meta.get("experiment"),
-            "seed": library.meta.get("seed"),
-            "count": len(library.demos),
+            "experiment": library_meta.get("experiment"),
+            "seed": library_meta.get("seed"),
+            "count": count,
         },
-        **settings_signature(human_task, robot_task, settings),
+        **signature,
     }
 
 
+def _check_library(library: Library, experiment: int, signature: dict, name: str) -> None:
+    """The one rule for libraries (``memory.check_settings``), and a library of this experiment."""
+    check_settings(library, signature, name)
+    if library.meta.get("experiment") not in (None, experiment):
+        raise PinstsError(
+            f"{name} is a library of experiment {library.meta['experiment']}, this is experiment {experiment}"
+        )
+
+
+def _cost(v) -> bool:
+    """A cost: a number, possibly infinite (a rollout that diverged), not NaN."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+
+
+def _problem_record(r) -> bool:
+    return isinstance(r, dict) and all(
+        (
+            is_int(r.get("iterations")) and r["iterations"] >= 0,
+            isinstance(r.get("converged"), bool),
+            is_number(r.get("time_s")),
+            _cost(r.get("cost")),
+            isinstance(r.get("costs"), list) and len(r["costs"]) > 0 and all(_cost(c) for c in r["costs"]),
+        )
+    )
+
+
+RECORD_TYPES = {
+    "test": lambda v: is_int(v) and v >= 0,
+    "situation": lambda v: (
+        isinstance(v, dict)
+        and is_number(v.get("mass"))
+        and is_number(v.get("height"))
+        and isinstance(v.get("weights"), list)
+        and len(v["weights"]) == 3
+        and all(is_number(r) for r in v["weights"])
+    ),
+    "methods": lambda v: (
+        isinstance(v, dict)
+        and all(
+            isinstance(v.get(m), dict) and all(_problem_record(v[m].get(p)) for p in PROBLEMS)
+            for m in METHODS
+        )
+    ),
+    "neighbour": lambda v: is_int(v) and v >= 0,
+}
+
+
 def read_results(folder: str) -> list[dict]:
-    """The finished tests of an experiment folder, sorted by test index (a torn last line is ignored)."""
+    """The finished tests of an experiment folder, sorted by test index. A last line without its newline
+    (torn by an interruption: that test runs again) is ignored; any other line that is not a complete
+    test record is a one-line PinstsError."""
     path = os.path.join(folder, "results.jsonl")
     if not os.path.exists(path):
         return []
+    try:
+        with open(path, encoding="utf-8") as f:
+            lines = f.read().split("\n")
+    except (OSError, UnicodeDecodeError) as e:
+        raise PinstsError(f"cannot read {path} ({type(e).__name__})") from None
     records = {}
-    with open(path) as f:
-        for line in f:
-            try:
-                r = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut short by an interruption: that test runs again
-            records[r["test"]] = r
+    for number, line in enumerate(lines[:-1], start=1):  # lines[-1]: after the last newline
+        try:
+            r = json.loads(line)
+        except (json.JSONDecodeError, RecursionError):
+            raise PinstsError(f"{path}: line {number} is not JSON") from None
+        check_fields(path, f"line {number}", r, RECORD_TYPES)
+        records[r["test"]] = r
     return [records[k] for k in sorted(records)]
 
 
@@ -217,6 +282,61 @@ def _drop_torn_tail(path: str) -> None:
         data = f.read()
         if data and not data.endswith(b"\n"):
             f.truncate(data.rfind(b"\n") + 1)
+
+
+def _read_config(path: str) -> dict:
+    try:
+        with open(path, encoding="utf-8") as f:
+            config = json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise PinstsError(f"{path} is not a readable experiment config ({type(e).__name__})") from None
+    check_fields(path, "the config", config, {"tests": lambda v: is_int(v) and v >= 1})
+    return config
+
+
+def _check_folder(output: str, config: dict, experiment: int, seed: int, situations) -> dict | None:
+    """Check an existing experiment folder against this run before anything is written: its
+    config (the same settings; at most as many tests as this run asks), its results (valid records of
+    these test situations). Returns the stored config, or None for a new folder."""
+    config_path = os.path.join(output, "config.json")
+    if not os.path.exists(config_path):
+        if os.path.exists(os.path.join(output, "results.jsonl")):
+            raise PinstsError(f"{output} holds results.jsonl but no config.json; use another output folder")
+        return None
+    old = _read_config(config_path)
+    diff = first_difference(
+        {k: v for k, v in old.items() if k != "tests"}, {k: v for k, v in config.items() if k != "tests"}
+    )
+    if diff is not None:
+        name, stored, wanted = diff
+        raise PinstsError(
+            f"{output} holds an experiment with {name} = {stored!r:.60}, this run has {wanted!r:.60}; "
+            "use another output folder or the same settings"
+        )
+    if config["tests"] < old["tests"]:
+        raise PinstsError(
+            f"{output} holds an experiment of {old['tests']} tests; run it with --tests {old['tests']} or more"
+        )
+    for r in read_results(output):
+        s = r["situation"]
+        if r["test"] >= old["tests"] or not np.allclose(
+            [s["mass"], s["height"], *s["weights"]],
+            [situations[r["test"]].mass, situations[r["test"]].height, *situations[r["test"]].weights],
+            rtol=1e-12,
+        ):
+            raise PinstsError(f"{output}/results.jsonl: test {r['test']} is not a test of this experiment")
+    return old
+
+
+def _shipped_library(experiment: int, count: int, seed: int, signature: dict) -> str | None:
+    """The shipped library's path if it is the one this run would build (same experiment, seed, count
+    and settings), else None."""
+    path = SHIPPED.get(experiment)
+    if path is None or not os.path.exists(path):
+        return None
+    meta = load_library(path).meta
+    same = (meta.get("experiment"), meta.get("seed"), meta.get("count")) == (experiment, seed, count)
+    return path if same and first_difference({k: meta.get(k) for k in signature}, signature) is None else None
 
 
 def run_experiment(
@@ -234,52 +354,83 @@ def run_experiment(
     progress: bool = False,
     stop_after: int | None = None,
 ) -> dict:
-    """Run (or resume) an experiment into the folder ``output``; returns the summary statistics.
+    """Run (or resume, or extend to more tests) an experiment into the folder ``output``; returns the
+    summary statistics.
 
-    ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its defaults if None.
-    ``stop_after`` stops after that many newly finished tests (to test resuming).
+    Everything is checked before anything is written: the arguments, the library (the settings of
+    this run, this experiment), and an existing folder's config (the same settings, at most ``tests``
+    tests), library and results; a refusal names the setting that differs. Without ``library``, the
+    folder's ``demos.npz`` is used, else the shipped library when it is the one this run would build,
+    else one is built. ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its
+    defaults if None. ``stop_after`` stops after that many newly finished tests (to test resuming).
     """
     from .plan import KAPPA_HUMAN, LAMBDA_ROBOT
 
     _check_experiment(experiment)
-    if tests < 1:
+    if not is_int(tests) or tests < 1:
         raise PinstsError(f"an experiment needs at least one test, got {tests}")
     _check_demo_count(experiment, demos)
+    _check_seed(seed)
     weights = imitation_weights or (KAPPA_HUMAN, LAMBDA_ROBOT)
-    workers = workers or os.cpu_count() or 1
-    os.makedirs(output, exist_ok=True)
+    Method("combined", kappa_human=weights[0], lambda_robot=weights[1])  # checks the weights
     signature = settings_signature(human_task, robot_task, settings)
     demos_path = os.path.join(output, "demos.npz")
-    if library is None:
-        if os.path.exists(demos_path):
-            library = load_library(demos_path, expect=signature)
-            if library.meta.get("experiment") != experiment or len(library.demos) != demos:
-                raise PinstsError(f"{demos_path} belongs to another experiment; use another output folder")
-        else:
+    if os.path.exists(output) and not os.path.isdir(output):
+        raise PinstsError(f"cannot write into {output}: it is a file")
+    if library is not None:
+        _check_library(library, experiment, signature, "the library")
+    elif os.path.exists(demos_path):
+        library = load_library(demos_path, expect=signature)
+        _check_library(library, experiment, signature, demos_path)
+        if len(library.demos) != demos or library.meta.get("seed") != seed:
+            raise PinstsError(
+                f"{demos_path} holds {len(library.demos)} demonstrations of seed {library.meta.get('seed')}, "
+                f"this run asks for {demos} of seed {seed}; use another output folder"
+            )
+    situations = test_situations(experiment, tests, seed)
+    shipped = None if library is not None else _shipped_library(experiment, demos, seed, signature)
+    if shipped is not None:
+        library = load_library(shipped, expect=signature)
+    lib_meta = library.meta if library is not None else {"experiment": experiment, "seed": seed}
+    config = _config(
+        experiment,
+        tests,
+        seed,
+        lib_meta,
+        demos if library is None else len(library.demos),
+        signature,
+        weights,
+    )
+    old = _check_folder(output, config, experiment, seed, situations) if os.path.isdir(output) else None
+
+    created = not os.path.isdir(output)
+    try:
+        os.makedirs(output, exist_ok=True)
+        if library is None:
             library = build_library(
                 experiment, demos, seed, workers, human_task, robot_task, settings, progress
             )
             save_library(demos_path, library)
-    config = _config(experiment, tests, seed, library, human_task, robot_task, settings, weights)
-    config_path = os.path.join(output, "config.json")
-    if os.path.exists(config_path):
-        with open(config_path) as f:
-            old = json.load(f)
-        if old != json.loads(json.dumps(config)):
-            raise PinstsError(f"{output} holds an experiment with other settings; use another output folder")
-    else:
-        write_text(config_path, json.dumps(config, indent=1, sort_keys=True) + "\n")
+        elif shipped is not None and not os.path.exists(demos_path):
+            write_atomic(demos_path, lambda tmp: shutil.copyfile(shipped, tmp), suffix=".npz")
+        if old is None or old["tests"] != tests:  # a new folder, or one extended to more tests
+            write_text(
+                os.path.join(output, "config.json"), json.dumps(config, indent=1, sort_keys=True) + "\n"
+            )
+    except BaseException:
+        if created and os.path.isdir(output):
+            shutil.rmtree(output)  # nothing of this run is worth keeping yet: leave no empty folder
+        raise
 
-    situations = test_situations(experiment, tests, seed)
     results_path = os.path.join(output, "results.jsonl")
     _drop_torn_tail(results_path)
     done = {r["test"] for r in read_results(output)}
     todo = [i for i in range(tests) if i not in done]
-    bar = _bar(tests, f"exp{experiment}", "test", progress)
-    bar.update(len(done))
+    bar = _bar(tests, f"exp{experiment}", "test", progress, done=len(done))
     new = 0
     if todo and (stop_after is None or stop_after > 0):
-        with _pool(workers) as pool, open(results_path, "a") as out:
+        n_workers = min(workers or os.cpu_count() or 1, len(todo))  # never more processes than tests
+        with _pool(n_workers) as pool, open(results_path, "a") as out:
             futures = [
                 pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, weights))
                 for i in todo
@@ -295,7 +446,7 @@ def run_experiment(
                         f.cancel()
                     break
     bar.close()
-    records = read_results(output)
+    records = [r for r in read_results(output) if r["test"] < tests]
     stats = statistics(records)
     if len(records) == tests:
         write_outputs(output, records, stats, experiment)
@@ -400,8 +551,15 @@ def draw_fig2(rows: list[tuple[int, list[dict]]], path: str) -> None:
             top = max(float(np.max(c)) for c in curves.values())
             if top > CLIP:  # a diverged warm start would flatten every other curve
                 ax.set_ylim(top=CLIP)
-                ax.text(0.98, 0.95, f"clipped at {CLIP:.0e} (max {top:.0e})", transform=ax.transAxes,
-                        ha="right", va="top", fontsize=8)
+                ax.text(
+                    0.98,
+                    0.95,
+                    f"clipped at {CLIP:.0e} (max {top:.0e})",
+                    transform=ax.transAxes,
+                    ha="right",
+                    va="top",
+                    fontsize=8,
+                )
         row[0].legend()
     fig.tight_layout()
     try:

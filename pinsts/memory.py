@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from .atomic import write_atomic
+from .checks import check_array, check_fields, check_format, first_difference, is_int, read_npz
 from .errors import PinstsError
 from .tasks.human import Situation
 
@@ -136,63 +136,98 @@ def settings_signature(human_task, robot_task, settings) -> dict:
 
 
 def save_library(path, library: Library) -> str:
-    """Write a library atomically. Returns the path."""
+    """Write a library atomically (its meta's ``count`` is the number of demonstrations). Returns the
+    path. A meta that ``load_library`` would refuse is refused here, before anything is written."""
     d = library.demos
+    meta = {"format": FORMAT, "version": VERSION, **library.meta, "count": len(d)}
+    check_fields("the library to write", "meta", meta, META_TYPES)
     arrays = {
         "situations": np.array([situation_vector(x.situation) for x in d]),
         "human_w": np.array([x.human_w for x in d]),
         "robot_w": np.array([x.robot_w for x in d]),
         "human_qw": np.array([x.human_qw for x in d]),
         "robot_qw": np.array([x.robot_qw for x in d]),
-        "meta": np.array(json.dumps({"format": FORMAT, "version": VERSION, **library.meta})),
+        "meta": np.array(json.dumps(meta)),
     }
     return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
 
 
+CHANNELS = 7  # decision channels of both problems: five joint torques and the two force components
+
+
+def library_shapes(meta: dict) -> dict:
+    """The shape (None: the demonstration count) of every array of a library made with ``meta``'s task
+    settings: the CP weights and the projected joint angles of its problems."""
+    nh, nr = meta["human_task"]["n_basis"], meta["robot_task"]["n_basis"]
+    return {
+        "situations": (None, 5),
+        "human_w": (None, nh * CHANNELS),
+        "robot_w": (None, nr * CHANNELS),
+        "human_qw": (None, nh * 5),
+        "robot_qw": (None, nr * 5),
+    }
+
+
+def _task_settings(value) -> bool:
+    return isinstance(value, dict) and is_int(value.get("n_basis")) and value["n_basis"] >= 1
+
+
+META_TYPES = {  # every meta field a library must hold, and what its value must be
+    "experiment": lambda v: v is None or v in (1, 2),
+    "seed": lambda v: v is None or (is_int(v) and v >= 0),
+    "count": lambda v: is_int(v) and v >= 1,
+    "failed_candidates": lambda v: is_int(v) and v >= 0,
+    "metric": lambda v: v in ("log", "normalised"),
+    "human_task": _task_settings,
+    "robot_task": _task_settings,
+    "solver": (dict,),
+    "versions": (dict,),
+}
+
+
+def check_settings(library: Library, expect: dict, path: str = "the library") -> None:
+    """The one rule for libraries: made with the same task and solver settings as the problem it is
+    used for (``expect`` from ``settings_signature``), else a one-line refusal naming the setting."""
+    diff = first_difference({k: library.meta.get(k) for k in expect}, expect)
+    if diff is not None:
+        name, stored, wanted = diff
+        raise PinstsError(
+            f"{path} was made with {name} = {stored!r:.60}, this problem has {wanted!r:.60}; "
+            "rebuild it with `pinsts demos` (or run without --library)"
+        )
+
+
 def load_library(path, expect: dict | None = None) -> Library:
-    """Read a library; ``expect`` (from ``settings_signature``) must match the stored settings.
+    """Read and check a library in full: its meta's fields and types, every array's shape against the
+    meta (count, bases) and the problems, finite values, valid situations; and ``expect`` (from
+    ``settings_signature``) must match the stored settings (``check_settings``).
 
     Raises PinstsError with a one-line reason for a missing, corrupted, foreign or mismatched file.
     """
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise PinstsError(f"no such demonstration library: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-        meta = json.loads(str(data.pop("meta")))
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError, json.JSONDecodeError) as e:
-        raise PinstsError(f"{path} is not a readable demonstration library ({type(e).__name__})") from None
-    if meta.get("format") != FORMAT:
-        raise PinstsError(f"{path} is not a pinsts demonstration library")
-    if meta.get("version") != VERSION:
-        raise PinstsError(f"{path} has library version {meta.get('version')}; this pinsts reads {VERSION}")
-    names = ("situations", "human_w", "robot_w", "human_qw", "robot_qw")
-    if any(k not in data for k in names):
-        raise PinstsError(f"{path} is incomplete: missing {[k for k in names if k not in data]}")
-    n = len(data["situations"])
-    if n == 0 or any(len(data[k]) != n for k in names) or data["situations"].shape[1:] != (5,):
-        raise PinstsError(f"{path} is corrupted: its arrays disagree in size")
-    if not all(np.all(np.isfinite(data[k])) for k in names):
-        raise PinstsError(f"{path} is corrupted: it holds NaN or infinite values")
+    data, meta = read_npz(path, "demonstration library")
+    check_format(path, meta, FORMAT, VERSION, "demonstration library")
+    check_fields(path, "meta", meta, META_TYPES)
+    shapes = library_shapes(meta)
+    missing = [k for k in shapes if k not in data]
+    if missing:
+        raise PinstsError(f"{path} is incomplete: missing {', '.join(missing)}")
+    for name, shape in shapes.items():
+        check_array(path, name, data[name], (meta["count"], *shape[1:]))
+    library = Library((), meta)
     if expect is not None:
-        for key, value in expect.items():
-            if meta.get(key) != json.loads(json.dumps(value)):
-                raise PinstsError(
-                    f"{path} was made with other {key.replace('_', ' ')} settings than this problem's; "
-                    "rebuild it with `pinsts demos`"
-                )
+        check_settings(library, expect, path)
     try:
         demos = tuple(
             Demonstration(
                 situation=Situation(float(s[0]), float(s[1]), tuple(float(r) for r in s[2:])),
-                human_w=data["human_w"][i],
-                robot_w=data["robot_w"][i],
-                human_qw=data["human_qw"][i],
-                robot_qw=data["robot_qw"][i],
+                human_w=data["human_w"][i].astype(float),
+                robot_w=data["robot_w"][i].astype(float),
+                human_qw=data["human_qw"][i].astype(float),
+                robot_qw=data["robot_qw"][i].astype(float),
             )
             for i, s in enumerate(data["situations"])
         )
     except PinstsError as e:
-        raise PinstsError(f"{path} is corrupted: {e}") from None
+        raise PinstsError(f"{path}: a situation is invalid: {e}") from None
     return Library(demos, meta)

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .atomic import write_atomic
+from .checks import check_array, check_fields, check_format, is_number, read_npz
 from .errors import PinstsError
 
 FORMAT = "pinsts-solution"
@@ -79,17 +79,19 @@ class Solution:
         return self.robot_q is not None
 
 
-def _shape_errors(s: Solution) -> list[str]:
-    T = s.human_tau.shape[0] if s.human_tau.ndim == 2 else -1
+def _shapes(T: int, has_robot: bool) -> dict:
+    """The shape of every array of a solution of T steps (see the module docstring)."""
     want = {
         "time": (T + 1,),
         "human_q": (T + 1, 5),
         "human_v": (T + 1, 5),
         "human_tau": (T, 5),
         "force": (T, 2),
+        "mass": (),
+        "height": (),
         "weights": (3,),
     }
-    if s.has_robot:
+    if has_robot:
         want.update(
             robot_q=(T + 1, 5),
             robot_v=(T + 1, 5),
@@ -100,11 +102,16 @@ def _shape_errors(s: Solution) -> list[str]:
             executed_human_v=(T + 1, 5),
             executed_human_tau=(T, 5),
         )
+    return want
+
+
+def _shape_errors(s: Solution) -> list[str]:
+    T = s.human_tau.shape[0] if s.human_tau.ndim == 2 else -1
     errors = []
-    for name, shape in want.items():
-        value = getattr(s, name)
-        if value is None or value.shape != shape:
-            errors.append(f"{name} has shape {None if value is None else value.shape}, expected {shape}")
+    for name, shape in _shapes(T, s.has_robot).items():
+        value = np.asarray(getattr(s, name))
+        if value.shape != shape:
+            errors.append(f"{name} has shape {value.shape}, expected {shape}")
         elif not np.all(np.isfinite(value)):
             errors.append(f"{name} holds NaN or infinite values")
     return errors
@@ -123,45 +130,59 @@ def save(path: str | os.PathLike, s: Solution) -> str:
     return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
 
 
+META_TYPES = {"dt": lambda v: is_number(v) and v > 0}  # what a reader needs: the knots' spacing [s]
+OPTIONAL_META_TYPES = {  # what pinsts writes besides; checked when present
+    "method": (str,),
+    "human_damping": lambda v: (
+        isinstance(v, list) and len(v) == 5 and all(is_number(b) and b >= 0 for b in v)
+    ),
+    "robot_damping": lambda v: is_number(v) and v >= 0,
+    "base_distance": lambda v: is_number(v) and v > 0,
+    "human": (dict, type(None)),
+    "robot": (dict, type(None)),
+    "human_costs": lambda v: isinstance(v, list) and all(is_number(c) for c in v),
+    "robot_costs": lambda v: v is None or (isinstance(v, list) and all(is_number(c) for c in v)),
+    "human_task": (dict,),
+    "robot_task": (dict,),
+    "versions": (dict,),
+}
+
+
 def load(path: str | os.PathLike) -> Solution:
-    """Read and check a solution file; raises ``PinstsError`` with a one-line reason if it is not one."""
+    """Read and check a solution file in full; raises ``PinstsError`` with a one-line reason if it is
+    not one: unreadable, foreign, a meta that is not a JSON object or lacks a field, a field of the
+    wrong type or shape (against the file's own step count and ``meta['dt']``), NaN, no steps, or a
+    subject outside the model's range."""
     path = os.fspath(path)
-    if not os.path.isfile(path):
-        raise PinstsError(f"no such solution file: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
-        raise PinstsError(f"{path} is not a readable .npz file ({type(e).__name__})") from None
-    missing = [k for k in (*HUMAN_FIELDS, "meta") if k not in data]
+    data, meta = read_npz(path, "solution file")
+    missing = [k for k in HUMAN_FIELDS if k not in data]
     if missing:
         raise PinstsError(f"{path} is not a pinsts solution: missing {', '.join(missing)}")
-    try:
-        meta = json.loads(str(data.pop("meta")))
-    except json.JSONDecodeError:
-        raise PinstsError(f"{path}: the meta field is not valid JSON") from None
-    if meta.get("format") != FORMAT:
-        raise PinstsError(f"{path} is not a pinsts solution (format {meta.get('format')!r})")
-    if meta.get("version", 0) > VERSION:
+    check_format(path, meta, FORMAT, VERSION, "solution")
+    check_fields(path, "meta", meta, META_TYPES)
+    check_fields(path, "meta", meta, {k: v for k, v in OPTIONAL_META_TYPES.items() if k in meta})
+    present = [k for k in ROBOT_FIELDS if k in data]
+    if present and len(present) != len(ROBOT_FIELDS):
         raise PinstsError(
-            f"{path} has solution format version {meta['version']}; this pinsts reads {VERSION}"
+            f"{path} has only some robot fields: missing {', '.join(sorted(set(ROBOT_FIELDS) - set(present)))}"
         )
-    has_robot = all(k in data for k in ROBOT_FIELDS)
+    has_robot = bool(present)
+    for name in ("human_tau", "mass", "height"):
+        check_array(path, name, data[name], (None, 5) if name == "human_tau" else ())
+    T = data["human_tau"].shape[0]
+    if T < 1:
+        raise PinstsError(f"{path} has no steps (human_tau has shape {data['human_tau'].shape})")
+    for name, shape in _shapes(T, has_robot).items():
+        check_array(path, name, data[name], shape)
+    time = data["time"].astype(float)
+    if not np.allclose(np.diff(time), meta["dt"], rtol=1e-9, atol=1e-12):
+        raise PinstsError(f"{path}: time is not spaced by meta dt = {meta['dt']} s")
+    fields = {k: data[k].astype(float) for k in (*HUMAN_FIELDS, *(ROBOT_FIELDS if has_robot else ()))}
+    s = Solution(**{**fields, "mass": float(fields["mass"]), "height": float(fields["height"])}, meta=meta)
     try:
-        s = Solution(
-            **{
-                k: np.asarray(data[k], dtype=float)
-                for k in ("time", "human_q", "human_v", "human_tau", "force")
-            },
-            mass=float(data["mass"]),
-            height=float(data["height"]),
-            weights=np.asarray(data["weights"], dtype=float),
-            meta=meta,
-            **({k: np.asarray(data[k], dtype=float) for k in ROBOT_FIELDS} if has_robot else {}),
-        )
-    except (TypeError, ValueError) as e:
-        raise PinstsError(f"{path}: a field has the wrong type ({e})") from None
-    errors = _shape_errors(s)
-    if errors:
-        raise PinstsError(f"{path}: {errors[0]}")
+        from .tasks.human import Situation
+
+        Situation(s.mass, s.height, tuple(s.weights))
+    except PinstsError as e:
+        raise PinstsError(f"{path}: {e}") from None
     return s

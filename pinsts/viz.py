@@ -57,6 +57,7 @@ from typing import TYPE_CHECKING, Self
 import numpy as np
 
 from .atomic import write_text
+from .checks import check_writable
 from .errors import PinstsError
 from .solution import Solution, load
 
@@ -469,10 +470,7 @@ def _translation(x: float, y: float, z: float) -> np.ndarray:
 def write_html(solution: Solution | str | os.PathLike, path: str | os.PathLike, loop: bool = True) -> str:
     """Write the animated scene of ``solution`` to ``path`` as a self-contained HTML page, atomically
     (temporary file in the same folder, then rename). Returns the path."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise PinstsError(f"cannot write {path}: folder {folder} does not exist")
+    path = check_writable(path)
     with Replay(solution, port=0) as replay:
         text = replay.html(loop)
     write_text(path, text)
@@ -572,13 +570,15 @@ def serve(
 
 def cmd_replay(args) -> dict:
     """``pinsts replay``: the live viewer, or ``--html`` to write the page and exit."""
+    if args.html is not None:
+        check_writable(args.html)  # before any work
     solution = load(args.file)
     summary = {
         "file": args.file,
         "frames": len(solution.time),
         "duration_s": float(solution.time[-1] - solution.time[0]),
     }
-    if args.html:
+    if args.html is not None:
         write_html(solution, args.html, loop=not args.no_loop)
         summary["html"] = args.html
         if not args.json:

@@ -58,6 +58,29 @@ def prepare_case_folder(folder) -> None:
     (folder / "existing_folder").mkdir()
 
 
+def run_parallel(commands: dict, timeout: float) -> dict:
+    """Run ``pinsts ARGS`` for every {name: (args, cwd)} at once, each in its own process.
+    Returns {name: (returncode, stdout, stderr)}."""
+    import subprocess
+    import sys
+
+    procs = {
+        name: subprocess.Popen(
+            [sys.executable, "-m", "pinsts.cli", *args],
+            cwd=cwd,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for name, (args, cwd) in commands.items()
+    }
+    results = {}
+    for name, proc in procs.items():
+        stdout, stderr = proc.communicate(timeout=timeout)
+        results[name] = (proc.returncode, stdout, stderr)
+    return results
+
+
 def run_cli_cases(command: str, cases: dict, root, output_of, timeout: float) -> dict:
     """Run ``pinsts <command> ARGS --output OUT`` for every case at once, each in its own folder
     (``prepare_case_folder``).
@@ -65,19 +88,11 @@ def run_cli_cases(command: str, cases: dict, root, output_of, timeout: float) ->
     ``cases``: {name: (args, rel)}; ``output_of(folder, rel)`` gives the --output value. Returns
     {name: (folder, output, returncode, stdout, stderr)}.
     """
-    import subprocess
-    import sys
-
-    procs = {}
+    commands, places = {}, {}
     for i, (name, (args, rel)) in enumerate(cases.items()):
         folder = root / f"case{i}"
         prepare_case_folder(folder)
         output = output_of(folder, rel)
-        cmd = [sys.executable, "-m", "pinsts.cli", command, *args, "--output", output]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs[name] = (folder, output, proc)
-    results = {}
-    for name, (folder, output, proc) in procs.items():
-        stdout, stderr = proc.communicate(timeout=timeout)
-        results[name] = (folder, output, proc.returncode, stdout, stderr)
-    return results
+        commands[name] = ([command, *args, "--output", output], None)
+        places[name] = (folder, output)
+    return {name: (*places[name], *run) for name, run in run_parallel(commands, timeout).items()}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -19,9 +20,10 @@ from pinsts.experiments import (
 )
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import Demonstration, Library, NearestNeighbour
+from pinsts.memory import Demonstration, Library, NearestNeighbour, settings_signature
 from pinsts.plan import demonstration, plan
-from pinsts.tasks.human import Situation
+from pinsts.tasks.human import HumanTask, Situation
+from pinsts.tasks.robot import RobotTask
 
 
 def test_situations_follow_section_iv():
@@ -85,8 +87,10 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
         Demonstration(Situation(80.0, 1.8, (r, r, r)), np.zeros(35), np.zeros(56), np.zeros(25), np.zeros(40))
         for r in (1.0, 100.0)
     )
-    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log"})
-    kwargs = dict(tests=3, demos=2, seed=5, workers=2, library=library, settings=Settings(max_iter=8))
+    settings = Settings(max_iter=8)
+    signature = settings_signature(HumanTask(), RobotTask(), settings)
+    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log", **signature})
+    kwargs = dict(tests=3, demos=2, seed=5, workers=2, library=library, settings=settings)
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     run_experiment(1, str(whole), **kwargs)
     partial = run_experiment(1, str(cut), stop_after=1, **kwargs)
@@ -99,9 +103,30 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
     assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
     for name in ("table2.md", "fig2.png", "summary.json", "config.json"):
         assert (cut / name).exists() and (whole / name).exists()
-    # resuming with other settings into the same folder is refused
-    with pytest.raises(PinstsError, match="other settings"):
-        run_experiment(1, str(cut), **{**kwargs, "tests": 4})
+    # the folder extends to more tests: the three kept, one more solved
+    kept = (cut / "results.jsonl").read_text()
+    assert run_experiment(1, str(cut), **{**kwargs, "tests": 4})["finished"] == 4
+    assert (cut / "results.jsonl").read_text().startswith(kept)
+    assert json.loads((cut / "config.json").read_text())["tests"] == 4
+    # other settings, or fewer tests, are refused with the setting named
+    with pytest.raises(PinstsError, match="seed = 5, this run has 6"):
+        run_experiment(1, str(cut), **{**kwargs, "seed": 6})
+    with pytest.raises(PinstsError, match="solver.max_iter = 8, this run has 9"):
+        run_experiment(
+            1,
+            str(cut),
+            **{
+                **kwargs,
+                "settings": Settings(max_iter=9),
+                "library": Library(demos, {**library.meta, "solver": asdict(Settings(max_iter=9))}),
+            },
+        )
+    with pytest.raises(PinstsError, match="--tests 4 or more"):
+        run_experiment(1, str(cut), **{**kwargs, "tests": 3})
+    # a library made with other settings is refused, naming the setting
+    with pytest.raises(PinstsError, match="solver.max_iter = 8, this problem has 9"):
+        run_experiment(1, str(tmp_path / "other"), **{**kwargs, "settings": Settings(max_iter=9)})
+    assert not (tmp_path / "other").exists()
 
 
 def test_a_warm_start_is_used_only_when_it_costs_less_than_the_cold_start():

@@ -17,12 +17,14 @@ from pinsts.memory import (
     save_library,
     situation_vector,
 )
-from pinsts.tasks.human import Situation
+from pinsts.tasks.human import HumanTask, Situation
 
 
 def _demos(rng, n=12):
     situations = [
-        Situation(float(rng.uniform(60, 100)), float(rng.uniform(1.6, 2.0)), tuple(10 ** rng.uniform(0, 4, 3)))
+        Situation(
+            float(rng.uniform(60, 100)), float(rng.uniform(1.6, 2.0)), tuple(10 ** rng.uniform(0, 4, 3))
+        )
         for _ in range(n)
     ]
     demos = [
@@ -30,6 +32,17 @@ def _demos(rng, n=12):
         for s in situations
     ]
     return situations, demos
+
+
+def _meta(**changes) -> dict:
+    """A complete library meta: the default settings' signature and the fields build_library writes."""
+    from pinsts.ilqr import Settings
+    from pinsts.memory import settings_signature
+    from pinsts.tasks.robot import RobotTask
+
+    signature = settings_signature(HumanTask(), RobotTask(), Settings())
+    base = {"experiment": 2, "seed": 0, "failed_candidates": 0, "metric": "normalised", "versions": {}}
+    return {**base, **signature, **changes}
 
 
 def _brute_force(situations, query, metric):
@@ -51,7 +64,9 @@ def test_predictor_returns_the_true_nearest_neighbour(rng, metric):
     situations, demos = _demos(rng)
     predictor = NearestNeighbour(metric).fit(situations, demos)
     for _ in range(50):
-        query = Situation(float(rng.uniform(60, 100)), float(rng.uniform(1.6, 2.0)), tuple(10 ** rng.uniform(0, 4, 3)))
+        query = Situation(
+            float(rng.uniform(60, 100)), float(rng.uniform(1.6, 2.0)), tuple(10 ** rng.uniform(0, 4, 3))
+        )
         expected = _brute_force(situations, query, metric)
         assert predictor.predict_index(query) == expected
         assert predictor.predict(query) is demos[expected]
@@ -77,9 +92,8 @@ def test_predictor_rejects_bad_input():
 
 def test_library_round_trip(tmp_path, rng):
     situations, demos = _demos(rng, 5)
-    meta = {"experiment": 2, "metric": "normalised", "human_task": {"T": 100}}
-    path = save_library(tmp_path / "demos.npz", Library(tuple(demos), meta))
-    back = load_library(path, expect={"human_task": {"T": 100}})
+    path = save_library(tmp_path / "demos.npz", Library(tuple(demos), _meta()))
+    back = load_library(path, expect={"human_task": _meta()["human_task"]})
     assert back.metric == "normalised" and len(back.demos) == 5
     for d0, d1 in zip(demos, back.demos):
         assert np.allclose(situation_vector(d0.situation), situation_vector(d1.situation))
@@ -88,7 +102,7 @@ def test_library_round_trip(tmp_path, rng):
 
 def test_library_errors_are_one_line(tmp_path, rng):
     situations, demos = _demos(rng, 3)
-    good = save_library(tmp_path / "good.npz", Library(tuple(demos), {"human_task": {"T": 100}}))
+    good = save_library(tmp_path / "good.npz", Library(tuple(demos), _meta()))
     cases = {}
     (tmp_path / "garbage.npz").write_bytes(b"not a zip at all")
     cases["garbage"] = tmp_path / "garbage.npz"
@@ -114,8 +128,8 @@ def test_library_errors_are_one_line(tmp_path, rng):
         with pytest.raises(PinstsError) as e:
             load_library(path)
         assert "\n" not in str(e.value), label
-    with pytest.raises(PinstsError, match="other human task settings"):
-        load_library(good, expect={"human_task": {"T": 50}})
+    with pytest.raises(PinstsError, match=r"made with human_task.T = 100, this problem has 50"):
+        load_library(good, expect={"human_task": {**_meta()["human_task"], "T": 50}})
     assert zipfile.is_zipfile(good)
 
 
@@ -128,6 +142,8 @@ def test_shipped_libraries_match_the_default_settings(experiment):
     from pinsts.tasks.human import HumanTask
     from pinsts.tasks.robot import RobotTask
 
-    library = load_library(SHIPPED[experiment], expect=settings_signature(HumanTask(), RobotTask(), Settings()))
+    library = load_library(
+        SHIPPED[experiment], expect=settings_signature(HumanTask(), RobotTask(), Settings())
+    )
     assert len(library.demos) == 15
     assert library.metric == ("log" if experiment == 1 else "normalised")
