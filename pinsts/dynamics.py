@@ -26,7 +26,7 @@ frame rotates in the local frame as q moves, which adds ``M^-1 J_i^T d(f_local)/
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 
 import numpy as np
@@ -45,14 +45,18 @@ class Plant:
     ----------
     model : pin.Model, revolute joints only (nq = nv)
     force_points : tuple of (frame_id, sign); the force ``sign * F`` acts at each frame's origin
-    damping : (nv,) passive viscous joint damping [N m s / rad]
     dt : float integration step [s]
+    damping : (nv,) passive viscous joint damping [N m s / rad], read from ``model.damping`` (the
+        URDF's ``<dynamics damping>``): the model is the one place it is set
     """
 
     model: pin.Model
     force_points: tuple[tuple[int, float], ...]
-    damping: np.ndarray
     dt: float
+    damping: np.ndarray = field(init=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "damping", np.array(self.model.damping, dtype=float))
 
     @property
     def signs(self) -> np.ndarray:

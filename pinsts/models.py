@@ -15,15 +15,21 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .anthropometry import REFERENCE_HEIGHT, REFERENCE_MASS, Anthropometry, anthropometry
+from .anthropometry import (  # noqa: F401  (the damping constants: re-exported, their old home)
+    HUMAN_DAMPING,
+    REFERENCE_HEIGHT,
+    REFERENCE_MASS,
+    ROBOT_DAMPING,
+    Anthropometry,
+    anthropometry,
+)
 from .dynamics import Plant
+from .errors import PinstsError
 from .urdf import TIP_FRAME, urdf_string
 
 ROBOT_MASS = REFERENCE_MASS  # kg
 ROBOT_HEIGHT = REFERENCE_HEIGHT  # m
 DEFAULT_BASE_DISTANCE = 0.5  # m, robot ankle in front of the human's ankle
-HUMAN_DAMPING = 3.0  # N m s / rad, passive joint viscosity (see tasks.human)
-ROBOT_DAMPING = 3.0  # N m s / rad
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,9 +60,13 @@ class Agent:
         return (min(ends), max(ends))
 
 
-def make_agent(kind: str, mass: float, height: float, base: pin.SE3 | None = None, **kwargs) -> Agent:
-    """Build an agent from its URDF, generated from (kind, mass [kg], height [m])."""
-    xml = urdf_string(kind, mass, height, **kwargs)
+def make_agent(
+    kind: str, mass: float, height: float, base: pin.SE3 | None = None, damping=None, **kwargs
+) -> Agent:
+    """Build an agent from its URDF, generated from (kind, mass [kg], height [m]) and its passive joint
+    ``damping`` [N m s/rad] (one value or one per joint; default ``HUMAN_DAMPING`` / ``ROBOT_DAMPING``),
+    which Pinocchio loads into ``model.damping``."""
+    xml = urdf_string(kind, mass, height, damping, **kwargs)
     model = pin.buildModelFromXML(xml)
     return Agent(
         kind=kind,
@@ -68,9 +78,18 @@ def make_agent(kind: str, mass: float, height: float, base: pin.SE3 | None = Non
     )
 
 
-def human(mass: float, height: float, **kwargs) -> Agent:
+def check_damping(agent: Agent, damping) -> None:
+    """An agent's model (its URDF) must have the damping a task asks for: the plant reads it there."""
+    if not np.array_equal(agent.model.damping, np.broadcast_to(damping, (agent.model.nv,))):
+        raise PinstsError(
+            f"the {agent.kind} model's joint damping {agent.model.damping.tolist()} differs from the "
+            f"task's {np.broadcast_to(damping, (agent.model.nv,)).tolist()} N m s/rad; build the agent with it"
+        )
+
+
+def human(mass: float, height: float, damping=None, **kwargs) -> Agent:
     """The human of ``mass`` [kg] and ``height`` [m], root at the world origin."""
-    return make_agent("human", mass, height, **kwargs)
+    return make_agent("human", mass, height, damping=damping, **kwargs)
 
 
 def robot_base(base_distance: float = DEFAULT_BASE_DISTANCE) -> pin.SE3:
@@ -78,18 +97,15 @@ def robot_base(base_distance: float = DEFAULT_BASE_DISTANCE) -> pin.SE3:
     return pin.SE3(pin.utils.rpyToMatrix(0.0, 0.0, np.pi), np.array([base_distance, 0.0, 0.0]))
 
 
-def robot(base_distance: float = DEFAULT_BASE_DISTANCE) -> Agent:
+def robot(base_distance: float = DEFAULT_BASE_DISTANCE, damping=None) -> Agent:
     """The 80 kg, 1.8 m robot, ``base_distance`` [m] in front of the human and facing it."""
-    return make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT, base=robot_base(base_distance))
+    return make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT, base=robot_base(base_distance), damping=damping)
 
 
-def human_plant(h: Agent, dt: float, damping=HUMAN_DAMPING) -> Plant:
-    """The human alone, driven by its torques and the hand force F (world frame).
-
-    ``damping`` [N m s/rad]: one value for every joint, or one per joint (nv,)."""
-    return Plant(
-        h.model, ((h.tip, 1.0),), np.broadcast_to(np.asarray(damping, float), (h.model.nv,)).copy(), dt
-    )
+def human_plant(h: Agent, dt: float) -> Plant:
+    """The human alone, driven by its torques and the hand force F (world frame); its joint damping is
+    the model's (the URDF's ``<dynamics damping>``)."""
+    return Plant(h.model, ((h.tip, 1.0),), dt)
 
 
 def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
@@ -104,12 +120,11 @@ def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
     return model
 
 
-def coupled_plant(
-    h: Agent, r: Agent, dt: float, human_damping=HUMAN_DAMPING, robot_damping=ROBOT_DAMPING
-) -> Plant:
+def coupled_plant(h: Agent, r: Agent, dt: float) -> Plant:
     """Both agents in one model: q = [q_H (5), q_R (5)], u = [tau_H, tau_R, F'].
 
-    F' acts on the human's hand, -F' on the robot's end-effector (world frame).
+    F' acts on the human's hand, -F' on the robot's end-effector (world frame). The joint damping is
+    the two models' (``pin.appendModel`` keeps each joint's ``damping``).
     """
     model = pin.appendModel(h.model, _prefixed(r.model, "robot/"), 0, r.base)
     nh = h.model.nv
@@ -118,7 +133,4 @@ def coupled_plant(
         raise RuntimeError("pin.appendModel did not keep the human's joints first")
     hand = model.getFrameId(h.model.frames[h.tip].name)
     ee = model.getFrameId("robot/" + r.model.frames[r.tip].name)
-    damping = np.concatenate(
-        [np.broadcast_to(np.asarray(human_damping, float), (nh,)), np.full(r.model.nv, float(robot_damping))]
-    )
-    return Plant(model, ((hand, 1.0), (ee, -1.0)), damping, dt)
+    return Plant(model, ((hand, 1.0), (ee, -1.0)), dt)

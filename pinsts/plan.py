@@ -29,7 +29,7 @@ from .solution import Solution
 from .tasks import human as human_task_module
 from .tasks import robot as robot_task_module
 from .tasks.costs import Imitation
-from .tasks.human import HumanTask, Situation, human_problem
+from .tasks.human import HumanTask, Situation, human_problem, joint_damping
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
@@ -172,7 +172,7 @@ def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis
 def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask()) -> float:
     """The neighbour's emulation cost c_d on its own human problem (eq. 7): its weights rolled out."""
     s = demo.situation
-    ocp = human_problem(s, human_task, agent=make_human(s.mass, s.height))
+    ocp = human_problem(s, human_task, agent=make_human(s.mass, s.height, damping=joint_damping(human_task)))
     return Solver(ocp).emulation_cost(demo.human_w)
 
 
@@ -207,7 +207,7 @@ def plan(
             raise PinstsError(f"method {method.name!r} needs demonstrations (a library)")
         demo = predictor.predict(situation)
 
-    h = make_human(situation.mass, situation.height)
+    h = make_human(situation.mass, situation.height, damping=joint_damping(human_task))
     hocp = human_problem(situation, human_task, agent=h)
     w0 = human_task_module.cold_start(hocp)
     if demo is not None and method.warm:
@@ -223,7 +223,7 @@ def plan(
 
     rocp = rres = None
     if with_robot:
-        r = make_robot(robot_task.base_distance)
+        r = make_robot(robot_task.base_distance, damping=robot_task.damping)
         Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
         rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
         w0 = robot_task_module.cold_start(rocp)

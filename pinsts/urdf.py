@@ -8,7 +8,11 @@ The URDF is a pure function of the subject. Conventions (SPEC section 1):
 - each segment's inertial origin is its CoM on the segment axis, its inertia is about that CoM;
 - a massless link ``hand`` (human) or ``end_effector`` (robot) sits at the distal end of the forearm,
   where the interaction force acts;
+- every joint has ``<dynamics damping="b">``, the passive viscous damping [N m s/rad] that the dynamics
+  read back from the model (``pin.Model.damping``), so that the file and the plan cannot disagree;
 - visuals: a cylinder per segment, a sphere at each CoM, a box for the foot.
+
+The XML is indented (one element per line).
 """
 
 from __future__ import annotations
@@ -21,15 +25,18 @@ import yourdfpy
 
 from .anthropometry import (
     FOOT_COM_HEIGHT,
+    HUMAN_DAMPING,
     HUMAN_EFFORT,
     JOINTS,
     MOVING_SEGMENTS,
+    ROBOT_DAMPING,
     ROBOT_EFFORT,
     VELOCITY_LIMIT,
     Anthropometry,
     anthropometry,
 )
 from .atomic import write_text
+from .errors import PinstsError
 
 TIP_FRAME = {"human": "hand", "robot": "end_effector"}
 COLORS = {"human": (0.20, 0.40, 0.85, 1.0), "robot": (0.95, 0.55, 0.10, 1.0)}
@@ -49,8 +56,23 @@ def _inertia(mass: float, iyy: float, length: float) -> np.ndarray:
     return np.diag([iyy, iyy, izz])
 
 
-def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
-    """Build the URDF of an agent from its segment parameters.
+def joint_damping(agent: str, damping=None) -> np.ndarray:
+    """(5,) passive joint damping [N m s/rad]: ``damping`` (one value or one per joint), else the
+    agent's default (``HUMAN_DAMPING`` / ``ROBOT_DAMPING``)."""
+    default = HUMAN_DAMPING if agent == "human" else ROBOT_DAMPING
+    b = np.broadcast_to(np.asarray(default if damping is None else damping, dtype=float), (len(JOINTS),))
+    if not np.all(np.isfinite(b)) or np.any(b < 0):
+        raise PinstsError(f"joint damping must be finite and non-negative, got {damping}")
+    return b.copy()
+
+
+def effort_limit(agent: str, joint: str) -> float:
+    """The URDF effort limit [N m] of a joint."""
+    return HUMAN_EFFORT if agent == "human" else ROBOT_EFFORT[joint]
+
+
+def build_urdf(anthro: Anthropometry, agent: str = "human", damping=None) -> yourdfpy.URDF:
+    """Build the URDF of an agent from its segment parameters; ``damping`` as ``joint_damping``.
 
     Returns a ``yourdfpy.URDF`` (already validated; raises ``ValueError`` if yourdfpy rejects it).
     """
@@ -59,6 +81,7 @@ def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
     com_material = yourdfpy.Material(name="com_color", color=yourdfpy.Color(rgba=np.array(COM_COLOR)))
     radius = 0.025 * anthro.height
     links, joints = [], []
+    b = joint_damping(agent, damping)
 
     foot = anthro.segment("foot")
     ankle_h = foot.length
@@ -81,7 +104,7 @@ def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
         )
     )
     parent, joint_xyz = "foot", (0.0, 0.0, ankle_h)
-    for seg_name, joint_name in zip(MOVING_SEGMENTS, JOINTS):
+    for j, (seg_name, joint_name) in enumerate(zip(MOVING_SEGMENTS, JOINTS)):
         seg = anthro.segment(seg_name)
         links.append(
             yourdfpy.Link(
@@ -118,8 +141,9 @@ def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
                 child=seg_name,
                 origin=_origin(joint_xyz),
                 axis=np.array([0.0, 1.0, 0.0]),
+                dynamics=yourdfpy.Dynamics(damping=float(b[j]), friction=0.0),
                 limit=yourdfpy.Limit(
-                    effort=HUMAN_EFFORT if agent == "human" else ROBOT_EFFORT,
+                    effort=effort_limit(agent, joint_name),
                     velocity=VELOCITY_LIMIT,
                     lower=math.radians(lo),
                     upper=math.radians(hi),
@@ -143,12 +167,19 @@ def build_urdf(anthro: Anthropometry, agent: str = "human") -> yourdfpy.URDF:
     return urdf
 
 
-def urdf_string(agent: str, mass: float, height: float, **kwargs) -> str:
-    """The URDF XML of an ``agent`` ('human' or 'robot') of ``mass`` [kg] and ``height`` [m]."""
-    urdf = build_urdf(anthropometry(mass, height, agent, **kwargs), agent)
-    return urdf.write_xml_string().decode()
+def urdf_string(agent: str, mass: float, height: float, damping=None, **kwargs) -> str:
+    """The URDF XML (indented) of an ``agent`` ('human' or 'robot') of ``mass`` [kg] and ``height`` [m],
+    with passive joint ``damping`` [N m s/rad] (``joint_damping``)."""
+    from lxml import etree
+
+    urdf = build_urdf(anthropometry(mass, height, agent, **kwargs), agent, damping)
+    return etree.tostring(
+        urdf.write_xml(), xml_declaration=True, encoding="utf-8", pretty_print=True
+    ).decode()
 
 
-def write_urdf(path: str | os.PathLike, agent: str, mass: float, height: float, **kwargs) -> str:
+def write_urdf(
+    path: str | os.PathLike, agent: str, mass: float, height: float, damping=None, **kwargs
+) -> str:
     """Write the URDF atomically (temporary file in the same folder, then rename). Returns the path."""
-    return write_text(path, urdf_string(agent, mass, height, **kwargs))
+    return write_text(path, urdf_string(agent, mass, height, damping, **kwargs))

@@ -29,7 +29,11 @@ BAD = {  # case: (arguments replacing SUBJECT and the method, output relative to
     "weights text": (["--mass", "80", "--height", "1.8", "--weights=weak,knee,hip"], "out.npz", "weights"),
     "unknown method": ([*SUBJECT, "--method", "magic"], "out.npz", "method"),
     "kappa negative": ([*SUBJECT, "--method", "combined", "--kappa=-0.1"], "out.npz", "kappa"),
-    "robot lambda nan": ([*SUBJECT, "--method", "combined", "--robot-lambda", "nan"], "out.npz", "robot-lambda"),
+    "robot lambda nan": (
+        [*SUBJECT, "--method", "combined", "--robot-lambda", "nan"],
+        "out.npz",
+        "robot-lambda",
+    ),
     "missing library": (
         [*SUBJECT, "--method", "warm", "--library", "/nonexistent/demos.npz"],
         "out.npz",
@@ -48,9 +52,7 @@ def runs(tmp_path_factory):
     cases = {"good": ([*SUBJECT, "--method", "std", "--json"], "solution.npz")}
     cases["kappa"] = ([*SUBJECT, "--method", "imitation", "--kappa", "0.8", "--json"], "solution.npz")
     cases.update({name: (args, rel) for name, (args, rel, _) in BAD.items()})
-    return run_cli_cases(
-        "solve", cases, root, lambda folder, rel: str(folder / rel), timeout=300
-    )
+    return run_cli_cases("solve", cases, root, lambda folder, rel: str(folder / rel), timeout=300)
 
 
 SPEC_FIELDS = (
@@ -95,6 +97,13 @@ def test_solve_json_summary_reports_both_problems(runs):
         assert r["time_s"] > 0 and math.isfinite(r["cost"]) and r["cost"] > 0
         assert r["iterations"] == s.meta[problem]["iterations"]
         assert r["cost"] == pytest.approx(s.meta[f"{problem}_costs"][-1], rel=1e-12)
+    assert summary["library"] is None and summary["neighbour"] is None and summary["imitation"] is None
+    effort = summary["robot_effort"]  # the peak joint torques against the robot URDF's limits
+    assert np.allclose(effort["peak_N_m"], np.abs(s.robot_tau).max(axis=0), atol=1e-3)
+    assert effort["max_ratio"] == pytest.approx(
+        max(p / q for p, q in zip(effort["peak_N_m"], effort["limit_N_m"])), rel=1e-4
+    )
+    assert effort["max_ratio"] <= 1.0
 
 
 def test_kappa_sets_the_human_imitation_weight_relative_to_the_neighbours_cost(runs):
@@ -109,7 +118,19 @@ def test_kappa_sets_the_human_imitation_weight_relative_to_the_neighbours_cost(r
     demo = load_library(default_library(subject)).predictor().predict(subject)
     assert meta["lambda"][0] == pytest.approx(0.8 * demonstration_cost(demo), rel=1e-9)
     assert meta["lambda"][1] == LAMBDA_ROBOT and meta["kappa_human"] == 0.8
-    assert json.loads(stdout)["human"]["converged"] is True
+    summary = json.loads(stdout)
+    assert summary["human"]["converged"] is True
+    # --json says which neighbour and which imitation weights were used
+    assert summary["library"] == default_library(subject)
+    index = load_library(default_library(subject)).predictor().predict_index(subject)
+    assert summary["neighbour"]["index"] == index and summary["neighbour"]["weights"] == list(
+        demo.situation.weights
+    )
+    assert summary["imitation"] == {
+        "kappa_human": 0.8,
+        "lambda_human": meta["lambda"][0],
+        "lambda_robot": LAMBDA_ROBOT,
+    }
 
 
 @pytest.mark.parametrize("case", list(BAD))

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 import pytest
 from helpers import PREPARED, run_cli_cases
@@ -57,6 +58,16 @@ def test_urdf_writes_a_model_pinocchio_loads(runs, case):
     assert model.nq == 5
     tip = "end_effector" if case.startswith("robot") else "hand"
     assert model.existFrame(tip)
+    # the passive damping the dynamics use is in the file: the plant built from it has the same
+    from pinsts.models import HUMAN_DAMPING, ROBOT_DAMPING, human, human_plant, robot
+
+    default = ROBOT_DAMPING if case.startswith("robot") else HUMAN_DAMPING
+    assert np.array_equal(model.damping, np.full(5, default))
+    agent = robot() if case.startswith("robot") else human(80.0, 1.8)
+    plant = human_plant(agent, 0.02) if not case.startswith("robot") else None
+    assert np.array_equal(model.damping, agent.model.damping)
+    assert plant is None or np.array_equal(plant.damping, model.damping)
+    assert "\n    <inertial>" in Path(output).read_text()  # indented, one element per line
     assert sorted(p.name for p in folder.iterdir()) == [
         "afile",
         "existing_folder",

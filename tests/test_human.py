@@ -85,7 +85,7 @@ def test_inertial_torques_reproduce_the_motion_they_were_computed_for():
     from pinsts.tasks.human import inertial_torques
 
     h = human(70.0, 1.7)
-    plant = human_plant(h, 0.02, 3.0)
+    plant = human_plant(h, 0.02)
     data = plant.create_data()
     s = np.linspace(0.0, 1.0, 41)[:, None]
     Q = np.radians([0.0, -90.0, 90.0, 100.0, -20.0]) * (1 - s) + np.radians([5.0, -10.0, 20.0, 160.0, -60.0]) * s**2

@@ -99,3 +99,36 @@ def test_committed_reference_models_are_up_to_date(name):
     assert path.read_text() == reference_urdf(name), (
         f"{path} differs from what the generator produces now: run `make urdf` and commit models/urdf/"
     )
+
+
+def test_every_joint_has_the_damping_the_dynamics_use():
+    """The plants read the damping from the model (the URDF): a task's damping is the file's."""
+    from pinsts.models import coupled_plant, human, robot
+    from pinsts.tasks.human import HumanTask, Situation, human_problem, joint_damping
+    from pinsts.tasks.robot import RobotTask
+
+    task = HumanTask(damping=2.0, arm_damping=0.5)
+    ocp = human_problem(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), task)
+    assert ocp.plant.damping.tolist() == [2.0, 2.0, 2.0, 0.5, 0.5]
+    h = human(80.0, 1.8, damping=joint_damping(task))
+    r = robot(damping=RobotTask(damping=1.5).damping)
+    xml = h.urdf
+    assert xml.count('<dynamics damping="2.0"') == 3 and xml.count('<dynamics damping="0.5"') == 2
+    assert pin.buildModelFromXML(xml).damping.tolist() == ocp.plant.damping.tolist()
+    assert coupled_plant(h, r, 0.02).damping.tolist() == [2.0, 2.0, 2.0, 0.5, 0.5] + [1.5] * 5
+    with pytest.raises(ValueError, match="differs from the task"):  # an agent of another damping
+        human_problem(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), HumanTask(), agent=h)
+
+
+def test_the_demo_plan_respects_the_robot_effort_limits():
+    """`make demo`'s plan (75 kg, 1.75 m, R = 10, 300, 30, combined) within the robot URDF's limits."""
+    from pinsts.memory import default_library, load_library
+    from pinsts.models import robot
+    from pinsts.plan import plan
+    from pinsts.tasks.human import Situation
+
+    situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
+    p = plan(situation, "combined", load_library(default_library(situation)).predictor())
+    peak, limit = np.abs(p.robot.U[:, 5:10]).max(axis=0), robot().model.effortLimit
+    assert np.all(peak <= limit), (peak, limit)
+    assert np.array_equal(p.robot_ocp.plant.model.effortLimit[5:], limit)

@@ -44,7 +44,7 @@ import pinocchio as pin
 from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
-from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, human, human_plant, robot
+from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, check_damping, human, human_plant, robot
 from ..primitives import basis
 from .costs import (
     BoxPenalty,
@@ -109,6 +109,11 @@ class HumanTask:
     sitting_deg: tuple[float, ...] = SITTING_DEG
 
 
+def joint_damping(task: HumanTask) -> np.ndarray:
+    """(5,) the human's passive joint damping [N m s/rad] of a task: legs and trunk, then the arms."""
+    return np.array([task.damping] * 3 + [task.arm_damping] * 2, dtype=float)
+
+
 def robot_reach(h: Agent, task: HumanTask) -> tuple[np.ndarray, float]:
     """World (x, z) of the robot's shoulder [m] where it first holds the human's sitting hand, and
     the robot's arm length [m]."""
@@ -130,8 +135,9 @@ def sitting_state(task: HumanTask = HumanTask()) -> np.ndarray:
 
 def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Agent | None = None) -> OCP:
     """The OCP of eq. (7) for one situation."""
-    h = agent or human(situation.mass, situation.height)
-    plant = human_plant(h, task.dt, [task.damping] * 3 + [task.arm_damping] * 2)
+    h = agent or human(situation.mass, situation.height, damping=joint_damping(task))
+    check_damping(h, joint_damping(task))
+    plant = human_plant(h, task.dt)
     nv, nx = plant.nv, plant.nx
     R = np.array([*situation.weights, task.r_arm, task.r_arm])
     effort = np.concatenate([task.r0 * R, [task.w_force, task.w_force]])
@@ -219,7 +225,7 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
 
 def replay(demo, task: HumanTask = HumanTask()) -> tuple[Agent, np.ndarray, np.ndarray]:
     """A demonstration's human motion re-simulated from its weights: its body, X (T+1, 10), U (T, 7)."""
-    body = human(demo.situation.mass, demo.situation.height)
+    body = human(demo.situation.mass, demo.situation.height, damping=joint_damping(task))
     X, U = Solver(human_problem(demo.situation, task, agent=body)).rollout(demo.human_w)
     return body, X, U
 

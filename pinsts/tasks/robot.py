@@ -40,7 +40,7 @@ import pinocchio as pin
 from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, solve
-from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, coupled_plant, robot
+from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, check_damping, coupled_plant, robot
 from ..primitives import basis
 from .costs import (
     BoxPenalty,
@@ -123,11 +123,21 @@ def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 1
     q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
     pin.framesForwardKinematics(model, data, q)
     miss = np.linalg.norm(data.oMf[r.tip].translation[[0, 2]] - _in_robot_frame(r, target_xz))
-    outside = np.any(q < model.lowerPositionLimit) or np.any(q > model.upperPositionLimit)
-    if miss > 1e-6 or outside:
+    beyond = [
+        f"its {model.names[j + 1]} at {np.degrees(q[j]):.0f} deg, outside its range "
+        f"[{np.degrees(model.lowerPositionLimit[j]):.0f}, {np.degrees(model.upperPositionLimit[j]):.0f}] deg"
+        for j in range(model.nv)
+        if not model.lowerPositionLimit[j] <= q[j] <= model.upperPositionLimit[j]
+    ]
+    if miss > 1e-6 or beyond:
+        why = (
+            f"the end-effector misses it by {miss * 100:.1f} cm"
+            if miss > 1e-6
+            else "it would need " + beyond[0]
+        )
         raise PinstsError(
             f"the robot cannot reach the human's hand from base distance {r.base.translation[0]:.2f} m "
-            f"within its joint ranges (misses by {miss * 100:.1f} cm)"
+            f"within its joint ranges: {why}"
         )
     return q
 
@@ -168,11 +178,12 @@ def imitation_target(
     return Q_plan + (demo_Q_R - robot_motion_along(r, demo_h, demo_Q_H))
 
 
-def feedforward_torques(r: Agent, Q: np.ndarray, dt: float, damping: float) -> np.ndarray:
+def feedforward_torques(r: Agent, Q: np.ndarray, dt: float) -> np.ndarray:
     """Torques (T, 5) beyond gravity that move the robot along Q (T+1, 5) [rad] in semi-implicit Euler:
-    ``M(q) a + C(q, v) v + b v`` with v, a the finite differences of Q (computed-torque feed-forward)."""
+    ``M(q) a + C(q, v) v + b v`` with v, a the finite differences of Q (computed-torque feed-forward)
+    and b the model's joint damping."""
     tau, V = motion_torques(r.model, Q, dt)
-    return tau + damping * V[:-1]
+    return tau + r.model.damping * V[:-1]
 
 
 def robot_shoulder(r: Agent, q: np.ndarray) -> np.ndarray:
@@ -195,10 +206,12 @@ def robot_problem(
     ``robot_motion`` (T+1, 5) [rad]: the robot's planned motion along the predicted hand path
     (``robot_motion_along``), if the caller has it already; computed here otherwise.
     """
-    r = r or robot(task.base_distance)
+    r = r or robot(task.base_distance, damping=task.damping)
+    check_damping(r, task.damping)
     hp = human_ocp.plant
     dt, T = hp.dt, human_ocp.T
-    plant = coupled_plant(h, r, dt, human_damping=hp.damping, robot_damping=task.damping)
+    check_damping(h, hp.damping)
+    plant = coupled_plant(h, r, dt)
     nh, nr = h.model.nv, r.model.nv
     nv, nx, nu = plant.nv, plant.nx, plant.nu
     hand, ee = plant.force_points[0][0], plant.force_points[1][0]
@@ -217,7 +230,7 @@ def robot_problem(
     u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
     u0[:, nv:] = F_star
     if task.feedforward:  # the torques that carry the end-effector along the planned hand path
-        u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt, task.damping)
+        u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt)
     channels = tuple(range(nh, nh + nr)) + (nv, nv + 1)
 
     effort = np.zeros(nu)
