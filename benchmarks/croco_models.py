@@ -3,7 +3,7 @@
 Crocoddyl is a development dependency only: this module lives in ``benchmarks/`` and nothing under
 ``pinsts/`` imports it.
 
-Dynamics, the same as ``pinsts.dynamics`` (SPEC section 2)
+Dynamics, the same as ``pinsts.dynamics`` (docs/design.md, Conventions)
 ----------------------------------------------------------
 Crocoddyl's ``DifferentialActionModelFreeFwdDynamics`` takes no external force. As its maintainers
 advise (loco-3d/crocoddyl issue 1416), the hand force enters through a custom actuation model whose
@@ -24,7 +24,7 @@ exact derivatives::
 
 Passive damping sits in the actuation too (Pinocchio's ABA has no damping). Because the world-force
 term is inside ``dtau_dq``, Crocoddyl's derivatives are right without any correction of Pinocchio's
-``ddq_dq`` (the SPEC section 7 pitfall concerns ``fext`` only; here the force is a torque).
+``ddq_dq`` (the pitfall of docs/design.md concerns ``fext`` only; here the force is a torque).
 
 ``IntegratedActionModelEuler`` is semi-implicit, as ours: ``dx = [v dt + a dt^2, a dt]``, then
 ``x+ = x (+) dx``, i.e. ``v+ = v + dt a`` and ``q+ = q (+) dt v+`` (for our revolute joints,

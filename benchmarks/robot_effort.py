@@ -6,7 +6,7 @@ the shipped libraries (Experiment 1: 80 kg / 1.8 m, Experiment 2: 60 to 100 kg, 
 to 1e4) and the first test situations of both experiments, and prints each joint's peak |tau_R| [N m],
 the situation it came from, and the ratio to the URDF's effort limit.
 
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/robot_effort.py --tests 10 > results/robot_effort.txt
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/robot_effort.py --tests 10   # results/robot_effort.txt
 """
 
 from __future__ import annotations

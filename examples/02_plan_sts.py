@@ -59,7 +59,7 @@ def main() -> None:
 
     os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)
     path = save(args.output, p.to_solution())
-    s = load(path)  # the file reads back (SPEC section 6)
+    s = load(path)  # the file reads back (docs/file-formats.md)
     print(f"wrote {path} ({s.T} steps of {s.meta['dt']} s); replay it with `pinsts replay {path}`")
 
 

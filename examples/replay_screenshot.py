@@ -1,6 +1,9 @@
-"""Screenshot of the replay (README's docs/replay.png), rendered by headless Chromium.
+"""Screenshot of the replay, rendered by headless Chromium (docs/replay.png is one).
 
-    python examples/replay_screenshot.py [SOLUTION.npz] [--output docs/replay.png]
+    python examples/replay_screenshot.py [SOLUTION.npz] [--output out/replay.png]
+
+It writes ``out/replay.png`` unless told otherwise: the tracked ``docs/replay.png`` is replaced only
+on purpose, with ``--output docs/replay.png``.
 
 With a solution file (e.g. ``out/solution.npz`` from ``make demo``) it shows that one. Without, it
 shows a synthetic, kinematic sit-to-stand that no solver produced: the human's joint angles follow a
@@ -68,9 +71,12 @@ def synthetic_solution(T: int = 50, dt: float = 0.02, mass: float = 80.0, height
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("solution", nargs="?", help="solution file (default: a synthetic motion)")
-    parser.add_argument("--output", default=os.path.join("docs", "replay.png"))
+    parser.add_argument(
+        "--output", default=os.path.join("out", "replay.png"), help="PNG to write (default: out/replay.png)"
+    )
     parser.add_argument("--wait-ms", type=int, default=900, help="virtual time before the shot [ms]")
     args = parser.parse_args()
+    os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         solution = args.solution or save(os.path.join(tmp, "synthetic.npz"), synthetic_solution())
         html = viz.write_html(solution, os.path.join(tmp, "replay.html"))

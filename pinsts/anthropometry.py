@@ -9,7 +9,7 @@ Both agents are planar five-link chains in the sagittal x-z plane: foot (fixed b
 - inertia     = I * (m / 80) * (h / 1.8)**2 (doubled but trunk)   [kg m^2], about the CoM, axis y
 
 Table I's ``I`` fits the paper's reference subject (80 kg, 1.8 m), hence the scaling. Mass and inertia
-are doubled for the paired segments (two legs, two arms), feet included (SPEC section 1).
+are doubled for the paired segments (two legs, two arms), feet included (docs/design.md, Conventions: models).
 
 The printed forearm inertia (0.0760 kg m^2) gives a radius of gyration of 0.85 segment lengths, far
 from the other segments (0.26-0.33). We keep the printed value by default, for fidelity to the paper,
@@ -149,7 +149,7 @@ def anthropometry(
     agent: str = "human",
     inertia_override: dict[str, float] | None = None,
 ) -> Anthropometry:
-    """Segment parameters of an agent of ``mass`` [kg] and ``height`` [m] (Table I, SPEC section 1).
+    """Segment parameters of an agent of ``mass`` [kg] and ``height`` [m] (Table I; docs/design.md).
 
     ``inertia_override`` maps a segment name to its Table I ``I`` [kg m^2 at 80 kg / 1.8 m] to use
     instead of the printed one (for example ``{"forearm": 0.0113}``); it is scaled like the others.

@@ -1,4 +1,4 @@
-"""The ``pinsts`` command line (SPEC section 6). Every command has ``--help``; ``--json`` prints one
+"""The ``pinsts`` command line (docs/file-formats.md). Every command has ``--help``; ``--json`` prints one
 JSON object with the command's summary on stdout. Bad input ends with a one-line error on stderr and
 exit status 2, and leaves no output file behind."""
 
@@ -170,7 +170,8 @@ def cmd_solve(args) -> dict:
             )
             print(
                 f"  neighbour: demonstration {n['index']} of {library_path} "
-                f"({n['mass']:g} kg, {n['height']:g} m, R = {', '.join(f'{r:g}' for r in n['weights'])}){weights}"
+                f"({n['mass']:g} kg, {n['height']:g} m, R = {', '.join(f'{r:g}' for r in n['weights'])})"
+                f"{weights}"
             )
         print(f"wrote {args.output}")
     return summary

@@ -1,6 +1,6 @@
 """Discrete dynamics on Pinocchio, with a world-frame point force, and its exact Jacobians (eq. 1).
 
-State and control (SPEC section 2)::
+State and control (docs/design.md, Conventions)::
 
     x = [q, v]            (nx = 2 nv)     [rad, rad/s]
     u = [tau, F]          (nu = nv + 2)   [N m, N]      F = (Fx, Fz), world frame
@@ -21,7 +21,7 @@ Integrator, semi-implicit (symplectic) Euler with step ``dt``::
 Jacobians (eq. 1), ``A = df/dx`` (nx, nx) and ``B = df/du`` (nx, nu), from Pinocchio's analytical ABA
 derivatives. Pinocchio holds ``fext`` constant in the joint's LOCAL frame; a force constant in the WORLD
 frame rotates in the local frame as q moves, which adds ``M^-1 J_i^T d(f_local)/dq`` to ``da/dq``
-(SPEC section 7). That term is added exactly here.
+(docs/design.md, Pitfalls). That term is added exactly here.
 """
 
 from __future__ import annotations

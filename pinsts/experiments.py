@@ -1,4 +1,4 @@
-"""The paper's experiments (Section IV, Table II, Fig. 2; SPEC section 5).
+"""The paper's experiments (Section IV, Table II, Fig. 2; docs/design.md, Conventions: experiments).
 
 - Experiment 1: m = 80 kg, h = 1.8 m; demonstrations draw each R_j from {1, 10, 100, 1000, 10000},
   tests draw R_j log-uniformly in [1, 1e4]; 1-NN on log10 R.
@@ -315,7 +315,8 @@ def _check_folder(output: str, config: dict, experiment: int, seed: int, situati
         )
     if config["tests"] < old["tests"]:
         raise PinstsError(
-            f"{output} holds an experiment of {old['tests']} tests; run it with --tests {old['tests']} or more"
+            f"{output} holds an experiment of {old['tests']} tests; "
+            f"run it with --tests {old['tests']} or more"
         )
     for r in read_results(output):
         s = r["situation"]
@@ -457,7 +458,7 @@ def run_experiment(
 
 
 def statistics(records: list[dict]) -> dict:
-    """``{problem: {method: STATS}}`` with STATS as SPEC section 6 says."""
+    """``{problem: {method: STATS}}`` with STATS as docs/file-formats.md lists them (summary.json)."""
     out = {}
     for problem in PROBLEMS:
         out[problem] = {}

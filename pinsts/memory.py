@@ -1,4 +1,4 @@
-"""Demonstrations and what they predict (paper Sections III-C, III-D, IV; SPEC section 5).
+"""Demonstrations and what they predict (paper Sections III-C, III-D, IV; docs/design.md).
 
 A demonstration is a solved standard problem (no imitation term): the situation ``(m, h, R)``, the CP
 weights of both problems, and each agent's joint-angle trajectory projected on that agent's basis

@@ -1,7 +1,7 @@
 """The two agents as Pinocchio models, placed in the world, and the plants the OCPs drive.
 
 - The human's root link (its foot) sits at the world origin, facing +x.
-- The robot (80 kg, 1.8 m, SPEC section 1) stands on its own fixed base at ``x = base_distance``, facing
+- The robot (80 kg, 1.8 m; docs/design.md) stands on its own fixed base at ``x = base_distance``, facing
   the human: its root placement is a translation along x composed with a half turn about z, so its own
   +x (its front) points to world -x.
 - The coupled plant joins both chains in one Pinocchio model (``pin.appendModel``): q = [q_H, q_R],
@@ -83,7 +83,8 @@ def check_damping(agent: Agent, damping) -> None:
     if not np.array_equal(agent.model.damping, np.broadcast_to(damping, (agent.model.nv,))):
         raise PinstsError(
             f"the {agent.kind} model's joint damping {agent.model.damping.tolist()} differs from the "
-            f"task's {np.broadcast_to(damping, (agent.model.nv,)).tolist()} N m s/rad; build the agent with it"
+            f"task's {np.broadcast_to(damping, (agent.model.nv,)).tolist()} N m s/rad; "
+            "build the agent with it"
         )
 
 

@@ -103,7 +103,7 @@ class Plan:
         return {"method": self.method.name, "human": self.human.summary(), "robot": robot}
 
     def to_solution(self) -> Solution:
-        """The solution file's content (SPEC section 6)."""
+        """The solution file's content (docs/file-formats.md)."""
         import pinocchio
 
         from . import __version__

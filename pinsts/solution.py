@@ -1,4 +1,4 @@
-"""The solution file (SPEC section 6): one ``.npz`` holding both agents' motion and how it was made.
+"""The solution file (docs/file-formats.md): one ``.npz`` holding both agents' motion and how it was made.
 
 Fields (T control steps, T+1 knots)::
 
@@ -164,7 +164,8 @@ def load(path: str | os.PathLike) -> Solution:
     present = [k for k in ROBOT_FIELDS if k in data]
     if present and len(present) != len(ROBOT_FIELDS):
         raise PinstsError(
-            f"{path} has only some robot fields: missing {', '.join(sorted(set(ROBOT_FIELDS) - set(present)))}"
+            f"{path} has only some robot fields: "
+            f"missing {', '.join(sorted(set(ROBOT_FIELDS) - set(present)))}"
         )
     has_robot = bool(present)
     for name in ("human_tau", "mass", "height"):

@@ -1,6 +1,6 @@
 """URDF generation with yourdfpy: (agent, mass, height) -> a validated URDF that Pinocchio loads.
 
-The URDF is a pure function of the subject. Conventions (SPEC section 1):
+The URDF is a pure function of the subject. Conventions (docs/design.md, Conventions: models):
 
 - the root link ``foot`` lies on the ground at its own origin, which for the human is the world origin;
 - joints ``ankle, knee, hip, shoulder, elbow`` are revolute about y; at q = 0 the chain points straight

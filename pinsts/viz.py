@@ -504,7 +504,7 @@ def screenshot(
         raise PinstsError("no chromium found (Debian: apt-get install chromium)")
     html, png = os.path.abspath(html), os.path.abspath(png)
     profile = tempfile.mkdtemp(prefix="pinsts-chromium-")
-    # --virtual-time-budget hangs with --disable-gpu (SPEC section 7): leave that flag out here
+    # --virtual-time-budget hangs with --disable-gpu (docs/design.md, Pitfalls): leave that flag out here
     flags = [f for f in CHROMIUM_FLAGS if f != "--disable-gpu"]
     cmd = [
         exe,

@@ -19,7 +19,7 @@ PAPER_TABLE_I = {
     "upper_arm": (0.183, 0.0270, 0.0213, 0.430),
     "forearm": (0.160, 0.0160, 0.0760, 0.410),
 }
-FOOT_LENGTH = 0.152  # foot length / h (Winter), documented in SPEC section 1
+FOOT_LENGTH = 0.152  # foot length / h (Winter), documented in models/urdf/README.md
 ANKLE_FROM_HEEL = 0.25  # of the foot length
 
 SUBJECTS = [(60.0, 1.6), (80.0, 1.8), (100.0, 2.0), (73.5, 1.72)]

@@ -2,8 +2,10 @@
 folder) is checked in full on load, and every bad one ends with one line on stderr, exit status 2, no
 traceback and nothing left behind.
 
-The cases the issue found failing run as subprocesses, all at once; the fuzz test mutates valid files
-with a seeded generator and runs the command line's ``main`` in this process (fast, the same code)."""
+The cases the issue found failing, and a fuzz test that mutates valid files with a seeded generator,
+run the command line's ``main`` in this process (the same code as ``pinsts``, without a process start
+per case; an argparse error is its SystemExit(2)); the issue's cases run in a case folder each as the
+current folder, which must stay empty."""
 
 from __future__ import annotations
 
@@ -12,7 +14,6 @@ import shutil
 
 import numpy as np
 import pytest
-from helpers import run_parallel
 
 from pinsts.cli import main
 from pinsts.experiments import RECORD_TYPES, _config
@@ -95,6 +96,10 @@ def _one_line_error(code, stderr, label) -> str:
 
 @pytest.fixture(scope="module")
 def issue_runs(tmp_path_factory):
+    import contextlib
+    import io
+    import os
+
     root = tmp_path_factory.mktemp("issue17")
     wrong_w = root / "wrong_w.npz"
     with np.load(SHIPPED[1]) as z:
@@ -146,13 +151,21 @@ def issue_runs(tmp_path_factory):
         "experiment, library of other settings": (
             ["experiment", "--experiment", "1", "--library", other, "--output", "e"], "human_task.T = 50", None),
     }  # fmt: skip
-    commands, folders = {}, {}
+    folders, runs, here = {}, {}, os.getcwd()
     for i, (name, (args, _, _)) in enumerate(cases.items()):
-        folder = root / f"case{i}"
-        folder.mkdir()
-        commands[name] = ([str(a) for a in args], folder)
-        folders[name] = folder
-    return cases, folders, run_parallel(commands, timeout=300)
+        folders[name] = root / f"case{i}"
+        folders[name].mkdir()
+        stderr = io.StringIO()
+        try:
+            os.chdir(folders[name])
+            with contextlib.redirect_stderr(stderr):
+                code = main([str(a) for a in args])
+        except SystemExit as e:  # argparse's usage errors
+            code = e.code
+        finally:
+            os.chdir(here)
+        runs[name] = (code, "", stderr.getvalue())
+    return cases, folders, runs
 
 
 ISSUE_CASES = [
@@ -290,7 +303,7 @@ def _run_main(capsys, args) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(5))
 def test_fuzzed_files_give_one_line_and_status_2(tmp_path, capsys, seed):
     rng = np.random.default_rng([17, seed])
     good_solution = _solution(tmp_path / "good_solution.npz")

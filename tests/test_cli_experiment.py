@@ -47,7 +47,7 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
         timeout=600,
     )
     assert run.returncode == 0, run.stderr
-    summary = json.loads(run.stdout)  # SPEC section 6: STATS per problem and method
+    summary = json.loads(run.stdout)  # docs/file-formats.md: the statistics per problem and method
     for problem in ("human", "robot"):
         assert set(summary[problem]) == {"std", "warm", "imitation", "combined"}
         keys = {"iterations", "iterations_std", "time_s", "time_s_std", "converged", "cost_ratio"}

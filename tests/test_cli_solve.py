@@ -1,4 +1,4 @@
-"""``pinsts solve`` end to end (SPEC section 6, issues 3 and 4): one quick subject solved in a subprocess
+"""``pinsts solve`` end to end (issues 3, 4): one quick subject solved in a subprocess
 writes a solution file with every field and a ``--json`` summary of both problems; bad input ends
 with one line on stderr, a non-zero exit, no traceback and nothing written.
 
@@ -55,7 +55,7 @@ def runs(tmp_path_factory):
     return run_cli_cases("solve", cases, root, lambda folder, rel: str(folder / rel), timeout=300)
 
 
-SPEC_FIELDS = (
+FILE_FIELDS = (
     "time", "human_q", "human_v", "human_tau", "force", "robot_q", "robot_v", "robot_tau", "robot_force",
     "robot_base", "mass", "height", "weights", "meta",
 )  # fmt: skip
@@ -67,7 +67,7 @@ def test_solve_writes_a_complete_solution_file(runs):
     assert "Traceback" not in stderr
     assert sorted(p.name for p in folder.iterdir()) == sorted([*PREPARED, "solution.npz"])  # no temp file
     with np.load(output, allow_pickle=False) as z:
-        assert set(SPEC_FIELDS) <= set(z.files), sorted(set(SPEC_FIELDS) - set(z.files))
+        assert set(FILE_FIELDS) <= set(z.files), sorted(set(FILE_FIELDS) - set(z.files))
     s = load(output)
     T = s.T
     assert s.time.shape == (T + 1,) and s.human_q.shape == (T + 1, 5) and s.human_v.shape == (T + 1, 5)

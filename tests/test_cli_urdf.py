@@ -1,4 +1,4 @@
-"""``pinsts urdf`` end to end (SPEC section 6): a URDF that Pinocchio loads, or on bad input a one-line
+"""``pinsts urdf`` end to end (docs/file-formats.md): a URDF that Pinocchio loads, or on bad input a one-line
 error on stderr, a non-zero exit, no traceback and nothing written (not even a temporary file).
 
 Every case runs in its own process; the processes are started together to keep the suite fast."""

@@ -1,4 +1,4 @@
-"""The dynamics layer (SPEC section 2): forward dynamics with the world-frame hand force, the discrete
+"""The dynamics layer (docs/design.md): forward dynamics with the world-frame hand force, the discrete
 step and its exact Jacobians (eq. 1), frames and the whole-body CoM, each against an independent
 computation (Pinocchio's other algorithms, finite differences, or a hand computation)."""
 

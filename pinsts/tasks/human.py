@@ -29,7 +29,7 @@ q0 = (0, -90, 90, 100, -20) deg. The chair is not in the dynamics: t = 0 is the 
 
 Control law: ``tau_t = g(q_t) + (Psi w)_t`` by default, i.e. the primitives shape the torque on top of
 the posture-holding gravity torque (``feedforward='gravity'``). The open-loop sit-to-stand rollout is
-unstable (SPEC section 3); holding the current posture against gravity removes the exponential
+unstable (docs/design.md); holding the current posture against gravity removes the exponential
 divergence from the shooting problem while the cost still penalises the whole applied torque.
 ``feedforward='none'`` gives the paper's plain ``u = Psi w``.
 """
