@@ -163,3 +163,36 @@ def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():
     for bad in (dict(kappa_human=-1.0), dict(lambda_robot=float("nan")), dict(lambda_human=-2.0)):
         with pytest.raises(PinstsError, match="imitation weights"):
             Method("combined", **bad)
+
+
+def test_workers_never_exceed_the_tests_and_the_shipped_library_is_reused(tmp_path, monkeypatch):
+    import pinsts.experiments as ex
+    from pinsts.memory import SHIPPED
+
+    asked = []
+    real_pool = ex._pool
+    monkeypatch.setattr(ex, "_pool", lambda workers: asked.append(workers) or real_pool(workers))
+    # the shipped Experiment 1 library is the one this run would build: copied, not rebuilt (no pool)
+    out = tmp_path / "e"
+    ex.run_experiment(1, str(out), tests=1, workers=12, stop_after=0)
+    assert (out / "demos.npz").read_bytes() == open(SHIPPED[1], "rb").read() and asked == []
+    # one test, twelve workers asked for: one process
+    settings = Settings(max_iter=2)
+    signature = settings_signature(HumanTask(), RobotTask(), settings)
+    demos = (Demonstration(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), *(np.zeros(n) for n in (35, 56, 25, 40))),)
+    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log", **signature})
+    ex.run_experiment(1, str(tmp_path / "f"), tests=1, demos=1, workers=12, library=library, settings=settings)
+    assert asked == [1]
+
+
+def test_the_interrupt_message_says_that_rerunning_resumes(tmp_path, monkeypatch, capsys):
+    import pinsts.experiments as ex
+    from pinsts.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ex, "run_experiment", interrupted)
+    assert main(["experiment", "--experiment", "1", "--output", str(tmp_path / "e")]) == 130
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "rerun the same command to resume" in line
