@@ -44,15 +44,8 @@ def main() -> None:
             jobs.append((d.situation, "std", SHIPPED[experiment]))
         for s in test_situations(experiment, args.tests, 0):
             jobs += [(s, "std", SHIPPED[experiment]), (s, "combined", SHIPPED[experiment])]
-    jobs.append(
-        (
-            __import__("pinsts.tasks.human", fromlist=["Situation"]).Situation(
-                75.0, 1.75, (10.0, 300.0, 30.0)
-            ),
-            "combined",
-            SHIPPED[2],
-        )
-    )
+    demo = Situation(75.0, 1.75, (10.0, 300.0, 30.0))  # make demo's plan
+    jobs.append((demo, "combined", SHIPPED[2]))
     with _pool(args.workers) as pool:
         rows = list(pool.map(peaks, jobs))
     P = np.array([r[2] for r in rows])

@@ -39,14 +39,23 @@ def _nonnegative_float(text: str) -> float:
     return _finite_float(text, zero_ok=True)
 
 
-def _seed(text: str) -> int:
+def _whole_number(text: str, least: int) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative whole number, got {value}")
+    if value < least:
+        kind = "a non-negative whole number" if least == 0 else f"at least {least}"
+        raise argparse.ArgumentTypeError(f"must be {kind}, got {value}")
     return value
+
+
+def _seed(text: str) -> int:
+    return _whole_number(text, 0)
+
+
+def _workers(text: str) -> int:
+    return _whole_number(text, 1)
 
 
 def _weights(text: str) -> tuple[float, float, float]:
@@ -177,16 +186,6 @@ def cmd_solve(args) -> dict:
     return summary
 
 
-def _workers(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
-
-
 def cmd_demos(args) -> dict:
     from .experiments import build_library
     from .memory import save_library
@@ -273,7 +272,7 @@ class _Help(argparse.HelpFormatter):
         text = action.help or ""
         if (
             "default" not in text
-            and action.default not in (None, False, argparse.SUPPRESS)
+            and not any(action.default is v for v in (None, False, argparse.SUPPRESS))
             and action.option_strings
         ):
             text += " (default: %(default)s)"
@@ -304,6 +303,16 @@ def _add_imitation_arguments(p: argparse.ArgumentParser) -> None:
         "--robot-lambda",
         type=_nonnegative_float,
         help="robot imitation weight [1/(rad^2 s)] (default 1, plan.LAMBDA_ROBOT)",
+    )
+
+
+def _add_seed_and_workers(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative whole number")
+    p.add_argument(
+        "--workers",
+        type=_workers,
+        default=None,
+        help="parallel processes (default: all cores, at most one per problem)",
     )
 
 
@@ -377,13 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--count", type=_workers, default=15, help="number of demonstrations (default 15)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative whole number")
-    p.add_argument(
-        "--workers",
-        type=_workers,
-        default=None,
-        help="parallel processes (default: all cores, at most one per problem)",
-    )
+    _add_seed_and_workers(p)
     p.add_argument("--output", required=True, help="library file to write (.npz)")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_demos)
@@ -398,14 +401,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--tests", type=_workers, default=100, help="number of test situations (default 100)")
     p.add_argument("--demos", type=_workers, default=15, help="number of demonstrations (default 15)")
-    p.add_argument("--seed", type=_seed, default=0, help="random seed, a non-negative whole number")
+    _add_seed_and_workers(p)
     p.add_argument(
-        "--workers",
-        type=_workers,
-        default=None,
-        help="parallel processes (default: all cores, at most one per problem)",
+        "--library",
+        help="demonstration library (.npz) made with this run's settings; default: DIR/demos.npz if "
+        "present, else the shipped library when it is the one this run would build, else one is built",
     )
-    p.add_argument("--library", help="use this demonstration library instead of building DIR/demos.npz")
     _add_imitation_arguments(p)
     p.add_argument("--output", required=True, metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
