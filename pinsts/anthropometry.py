@@ -9,7 +9,7 @@ Both agents are planar five-link chains in the sagittal x-z plane: foot (fixed b
 - inertia     = I * (m / 80) * (h / 1.8)**2 (doubled but trunk)   [kg m^2], about the CoM, axis y
 
 Table I's ``I`` fits the paper's reference subject (80 kg, 1.8 m), hence the scaling. Mass and inertia
-are doubled for the paired segments (two legs, two arms), feet included (SPEC section 1).
+are doubled for the paired segments (two legs, two arms), feet included (docs/design.md, Conventions: models).
 
 The printed forearm inertia (0.0760 kg m^2) gives a radius of gyration of 0.85 segment lengths, far
 from the other segments (0.26-0.33). We keep the printed value by default, for fidelity to the paper,
@@ -65,7 +65,13 @@ ROBOT_LIMITS_DEG = {  # mechanical ranges of the robot's actuators
     "elbow": (-160.0, 10.0),
 }
 HUMAN_EFFORT = 400.0  # N m, URDF effort limit (informative; the OCPs regularise torques instead)
-ROBOT_EFFORT = 600.0
+# N m, the robot's rated joint torques: what it is meant to do is carry out the assistance plans over the
+# experiments' ranges (60 to 100 kg, 1.6 to 2.0 m, R from 1 to 1e4). Each limit is the peak |tau_R| of
+# 71 such plans (benchmarks/robot_effort.py, results/robot_effort.txt), rounded up to 100 N m; the
+# plans do not enforce them (torques are regularised, not bounded): `pinsts solve` reports the ratio.
+ROBOT_EFFORT = {"ankle": 3500.0, "knee": 2400.0, "hip": 1200.0, "shoulder": 600.0, "elbow": 300.0}
+HUMAN_DAMPING = 3.0  # N m s / rad, passive joint viscosity (URDF <dynamics damping>; see tasks.human)
+ROBOT_DAMPING = 3.0  # N m s / rad
 VELOCITY_LIMIT = 10.0  # rad/s
 
 
@@ -143,7 +149,7 @@ def anthropometry(
     agent: str = "human",
     inertia_override: dict[str, float] | None = None,
 ) -> Anthropometry:
-    """Segment parameters of an agent of ``mass`` [kg] and ``height`` [m] (Table I, SPEC section 1).
+    """Segment parameters of an agent of ``mass`` [kg] and ``height`` [m] (Table I; docs/design.md).
 
     ``inertia_override`` maps a segment name to its Table I ``I`` [kg m^2 at 80 kg / 1.8 m] to use
     instead of the printed one (for example ``{"forearm": 0.0113}``); it is scaled like the others.

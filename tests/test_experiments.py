@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import asdict
 
 import numpy as np
 import pytest
@@ -19,9 +20,10 @@ from pinsts.experiments import (
 )
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import Demonstration, Library, NearestNeighbour
+from pinsts.memory import Demonstration, Library, NearestNeighbour, settings_signature
 from pinsts.plan import demonstration, plan
-from pinsts.tasks.human import Situation
+from pinsts.tasks.human import HumanTask, Situation
+from pinsts.tasks.robot import RobotTask
 
 
 def test_situations_follow_section_iv():
@@ -70,6 +72,8 @@ def _strip_times(records):
         for m in r["methods"].values():
             for prob in m.values():
                 prob.pop("time_s")
+        for solve in r.get("shared_robot", {}).values():
+            solve.pop("time_s")
         out.append(r)
     return out
 
@@ -85,8 +89,10 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
         Demonstration(Situation(80.0, 1.8, (r, r, r)), np.zeros(35), np.zeros(56), np.zeros(25), np.zeros(40))
         for r in (1.0, 100.0)
     )
-    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log"})
-    kwargs = dict(tests=3, demos=2, seed=5, workers=2, library=library, settings=Settings(max_iter=8))
+    settings = Settings(max_iter=8)
+    signature = settings_signature(HumanTask(), RobotTask(), settings)
+    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log", **signature})
+    kwargs = dict(tests=3, demos=2, seed=5, workers=2, library=library, settings=settings)
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     run_experiment(1, str(whole), **kwargs)
     partial = run_experiment(1, str(cut), stop_after=1, **kwargs)
@@ -99,9 +105,30 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
     assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
     for name in ("table2.md", "fig2.png", "summary.json", "config.json"):
         assert (cut / name).exists() and (whole / name).exists()
-    # resuming with other settings into the same folder is refused
-    with pytest.raises(PinstsError, match="other settings"):
-        run_experiment(1, str(cut), **{**kwargs, "tests": 4})
+    # the folder extends to more tests: the three kept, one more solved
+    kept = (cut / "results.jsonl").read_text()
+    assert run_experiment(1, str(cut), **{**kwargs, "tests": 4})["finished"] == 4
+    assert (cut / "results.jsonl").read_text().startswith(kept)
+    assert json.loads((cut / "config.json").read_text())["tests"] == 4
+    # other settings, or fewer tests, are refused with the setting named
+    with pytest.raises(PinstsError, match="seed = 5, this run has 6"):
+        run_experiment(1, str(cut), **{**kwargs, "seed": 6})
+    with pytest.raises(PinstsError, match="solver.max_iter = 8, this run has 9"):
+        run_experiment(
+            1,
+            str(cut),
+            **{
+                **kwargs,
+                "settings": Settings(max_iter=9),
+                "library": Library(demos, {**library.meta, "solver": asdict(Settings(max_iter=9))}),
+            },
+        )
+    with pytest.raises(PinstsError, match="--tests 4 or more"):
+        run_experiment(1, str(cut), **{**kwargs, "tests": 3})
+    # a library made with other settings is refused, naming the setting
+    with pytest.raises(PinstsError, match="solver.max_iter = 8, this problem has 9"):
+        run_experiment(1, str(tmp_path / "other"), **{**kwargs, "settings": Settings(max_iter=9)})
+    assert not (tmp_path / "other").exists()
 
 
 def test_a_warm_start_is_used_only_when_it_costs_less_than_the_cold_start():
@@ -138,3 +165,36 @@ def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():
     for bad in (dict(kappa_human=-1.0), dict(lambda_robot=float("nan")), dict(lambda_human=-2.0)):
         with pytest.raises(PinstsError, match="imitation weights"):
             Method("combined", **bad)
+
+
+def test_workers_never_exceed_the_tests_and_the_shipped_library_is_reused(tmp_path, monkeypatch):
+    import pinsts.experiments as ex
+    from pinsts.memory import SHIPPED
+
+    asked = []
+    real_pool = ex._pool
+    monkeypatch.setattr(ex, "_pool", lambda workers: asked.append(workers) or real_pool(workers))
+    # the shipped Experiment 1 library is the one this run would build: copied, not rebuilt (no pool)
+    out = tmp_path / "e"
+    ex.run_experiment(1, str(out), tests=1, workers=12, stop_after=0)
+    assert (out / "demos.npz").read_bytes() == open(SHIPPED[1], "rb").read() and asked == []
+    # one test, twelve workers asked for: one process
+    settings = Settings(max_iter=2)
+    signature = settings_signature(HumanTask(), RobotTask(), settings)
+    demos = (Demonstration(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), *(np.zeros(n) for n in (35, 56, 25, 40))),)
+    library = Library(demos, {"experiment": 1, "seed": 0, "metric": "log", **signature})
+    ex.run_experiment(1, str(tmp_path / "f"), tests=1, demos=1, workers=12, library=library, settings=settings)
+    assert asked == [1]
+
+
+def test_the_interrupt_message_says_that_rerunning_resumes(tmp_path, monkeypatch, capsys):
+    import pinsts.experiments as ex
+    from pinsts.cli import main
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ex, "run_experiment", interrupted)
+    assert main(["experiment", "--experiment", "1", "--output", str(tmp_path / "e")]) == 130
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert "rerun the same command to resume" in line
