@@ -1,16 +1,20 @@
-"""Print our Table II beside the paper's (markdown), from results/exp1 and results/exp2.
+"""Print our Table II over seeds beside the paper's (markdown), from results/exp1 and results/exp2.
 
     .venv/bin/python benchmarks/results_table.py [results]
+
+Each experiment folder holds one folder per seed (``seed0``, ``seed1``, ...: ``pinsts experiment
+--seeds``); a folder without them is read as one seed. Iterations and times are the mean over seeds
+of each seed's mean, ± the spread between seeds; median, 95th and 99th percentile and maximum are over
+every test of every seed.
 """
 
 from __future__ import annotations
 
+import glob
 import os
 import sys
 
-import numpy as np
-
-from pinsts.experiments import LABELS, METHODS, PROBLEMS, read_results, statistics
+from pinsts.experiments import LABELS, METHODS, SHARED, TITLES, read_results, seed_statistics
 
 PAPER = {  # Table II: (iterations mean, std, time mean, std) per experiment
     ("human", "std"): [(80.84, 103.77, 10.63, 18.50), (80.24, 68.55, 10.07, 11.15)],
@@ -24,43 +28,61 @@ PAPER = {  # Table II: (iterations mean, std, time mean, std) per experiment
 }
 
 
-def main() -> None:
-    root = sys.argv[1] if len(sys.argv) > 1 else "results"
-    for e in (1, 2):
-        records = read_results(os.path.join(root, f"exp{e}"))
-        if not records:
-            continue
-        stats = statistics(records)
-        print(f"\n**Experiment {e}** ({len(records)} tests)\n")
-        print("| problem | method | iterations: ours (median) | paper | time [s]: ours | paper | converged | cost / STD |")
-        print("|---|---|---|---|---|---|---|---|")
-        for p in PROBLEMS:
-            for m in METHODS:
-                s = stats[p][m]
-                it = np.median([r["methods"][m][p]["iterations"] for r in records])
-                pi, ps, pt, pts = PAPER[(p, m)][e - 1]
-                print(
-                    f"| {p} | {LABELS[m]} | {s['iterations']:.1f} ± {s['iterations_std']:.1f} ({it:.0f}) | "
-                    f"{pi:.1f} ± {ps:.1f} | {s['time_s']:.2f} ± {s['time_s_std']:.2f} | {pt:.2f} ± {pts:.2f} | "
-                    f"{100 * s['converged']:.0f}% | {s['cost_ratio']:.4f} |"
-                )
-        for p in PROBLEMS:
-            mean = 1 - stats[p]["combined"]["iterations"] / stats[p]["std"]["iterations"]
-            med_c = np.median([r["methods"]["combined"][p]["iterations"] for r in records])
-            med_s = np.median([r["methods"]["std"][p]["iterations"] for r in records])
-            paper = 1 - PAPER[(p, "combined")][e - 1][0] / PAPER[(p, "std")][e - 1][0]
-            median = 1 - med_c / med_s
-            print(
-                f"\n{p}: combined needs {_fewer(mean)} iterations than std by the mean, "
-                f"{_fewer(median)} by the median; the paper: {_fewer(paper)} by the mean.",
-                end="",
-            )
-        print()
+def seed_runs(folder: str) -> tuple[list[int], list[list[dict]]]:
+    """The seeds of an experiment folder and each seed's records (the folder itself as one seed when
+    it has no seed folders)."""
+    folders = sorted(glob.glob(os.path.join(folder, "seed*")), key=lambda f: int(f.rsplit("seed", 1)[1]))
+    if not folders:
+        records = read_results(folder)
+        return ([0], [records]) if records else ([], [])
+    return [int(f.rsplit("seed", 1)[1]) for f in folders], [read_results(f) for f in folders]
 
 
 def _fewer(reduction: float) -> str:
     """0.83 -> '83% fewer', -0.17 -> '17% more'."""
     return f"{100 * reduction:.0f}% fewer" if reduction >= 0 else f"{-100 * reduction:.0f}% more"
+
+
+def experiment_table(e: int, seeds: list[int], runs: list[list[dict]]) -> str:
+    stats = seed_statistics(runs)
+    lines = [
+        f"**Experiment {e}** (seeds {', '.join(map(str, seeds))}; {sum(map(len, runs))} tests)",
+        "",
+        "| problem | method | iterations: ours | median | p95 | p99 | max | paper | time [s]: ours | paper "
+        "| not converged | cost / STD: median (p95) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for p in stats:
+        for m in METHODS:
+            s = stats[p][m]
+            paper = PAPER.get((p if p != SHARED else "robot", m))
+            pi = "" if p == SHARED else f"{paper[e - 1][0]:.1f} ± {paper[e - 1][1]:.1f}"
+            pt = "" if p == SHARED else f"{paper[e - 1][2]:.2f} ± {paper[e - 1][3]:.2f}"
+            lines.append(
+                f"| {TITLES[p]} | {LABELS[m]} | {s['iterations']:.1f} ± {s['iterations_spread']:.1f} | "
+                f"{s['iterations_median']:.0f} | {s['iterations_p95']:.0f} | {s['iterations_p99']:.0f} | "
+                f"{s['iterations_max']:.0f} | {pi} | {s['time_s']:.3f} ± {s['time_s_spread']:.3f} | {pt} | "
+                f"{s['capped_or_stalled']} of {s['tests']} | {s['cost_ratio']:.4f} ({s['cost_ratio_p95']:.3f}) |"
+            )
+    lines.append("")
+    for p in stats:
+        mean = 1 - stats[p]["combined"]["iterations"] / stats[p]["std"]["iterations"]
+        median = 1 - stats[p]["combined"]["iterations_median"] / stats[p]["std"]["iterations_median"]
+        text = f"{TITLES[p]}: combined needs {_fewer(mean)} iterations than std by the mean over seeds, "
+        text += f"{_fewer(median)} by the median"
+        if p != SHARED:
+            paper = 1 - PAPER[(p, "combined")][e - 1][0] / PAPER[(p, "std")][e - 1][0]
+            text += f"; the paper: {_fewer(paper)} by the mean"
+        lines.append(text + ".")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    root = sys.argv[1] if len(sys.argv) > 1 else "results"
+    for e in (1, 2):
+        seeds, runs = seed_runs(os.path.join(root, f"exp{e}"))
+        if runs:
+            print(experiment_table(e, seeds, runs))
 
 
 if __name__ == "__main__":

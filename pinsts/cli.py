@@ -137,7 +137,7 @@ def cmd_solve(args) -> dict:
         None
         if p.demo is None
         else {
-            "index": predictor.predict_index(situation),
+            "index": library.demos.index(p.demo),
             "mass": p.demo.situation.mass,
             "height": p.demo.situation.height,
             "weights": list(p.demo.situation.weights),
@@ -240,6 +240,7 @@ def cmd_experiment(args) -> dict:
         workers=args.workers,
         library=library,
         imitation_weights=(method.kappa_human, method.lambda_robot),
+        candidates=method.candidates,
         progress=not args.json,
     )
     if args.seeds is not None:
@@ -308,12 +309,19 @@ def _add_imitation_arguments(p: argparse.ArgumentParser) -> None:
         "--kappa",
         type=_nonnegative_float,
         help="human imitation weight relative to the neighbour's emulation cost c_d: lambda = kappa c_d "
-        "[1/(rad^2 s)] (imitation and combined; default 0.4, plan.KAPPA_HUMAN)",
+        "[1/(rad^2 s)] (imitation and combined; default 0.1, plan.KAPPA_HUMAN)",
     )
     p.add_argument(
         "--robot-lambda",
         type=_nonnegative_float,
         help="robot imitation weight [1/(rad^2 s)] (default 1, plan.LAMBDA_ROBOT)",
+    )
+    p.add_argument(
+        "--candidates",
+        type=_workers,
+        metavar="K",
+        help="the neighbour is the one of the K nearest demonstrations whose warm start costs least on this "
+        "problem, one rollout each (default: all of the library's; 1 is the paper's 1-NN)",
     )
 
 
@@ -338,7 +346,7 @@ def _add_seed_and_workers(p: argparse.ArgumentParser, several: bool = False) -> 
 
 def _imitation_weights(args) -> dict:
     """The ``plan.Method`` keywords the command line set (the defaults stand for the others)."""
-    weights = {"kappa_human": args.kappa, "lambda_robot": args.robot_lambda}
+    weights = {"kappa_human": args.kappa, "lambda_robot": args.robot_lambda, "candidates": args.candidates}
     return {k: v for k, v in weights.items() if v is not None}
 
 

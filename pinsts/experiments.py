@@ -29,8 +29,8 @@ from .errors import PinstsError
 from .ilqr import Settings
 from .memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from .models import human as make_human
-from .plan import METHODS, Method, demonstration, plan, plan_robot
-from .tasks.human import HumanTask, Situation
+from .plan import CANDIDATES, METHODS, Method, demonstration, plan, plan_robot
+from .tasks.human import HumanTask, Situation, joint_damping
 from .tasks.robot import RobotTask
 
 R_LEVELS = (1.0, 10.0, 100.0, 1000.0, 10000.0)
@@ -186,18 +186,18 @@ def _run_test(args) -> dict:
     }
     plans = {}
     for name in METHODS:
-        method = Method(name, kappa_human=weights[0], lambda_robot=weights[1])
+        method = Method(name, kappa_human=weights[0], lambda_robot=weights[1], candidates=weights[2])
         p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings)
         record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
         record.setdefault("ok", {})[name] = p.outcome.ok  # the plan holds (outcome.py)
-    record["neighbour"] = predictor.predict_index(situation)
+    record["neighbour"] = library.demos.index(plans["combined"].demo)  # the chosen one (plan.choose_neighbour)
     # every robot method once more, on the robot problem that follows std's human solution
-    base, demo = plans["std"], predictor.predict(situation)
-    body = make_human(situation.mass, situation.height)
+    base = plans["std"]
+    body = make_human(situation.mass, situation.height, damping=joint_damping(human_task))
     record[SHARED] = {"std": record["methods"]["std"]["robot"]}
     for name in METHODS[1:]:
-        method = plans[name].method
-        _, rres = plan_robot(body, base.human_ocp, base.human, method, demo, human_task, robot_task, settings)
+        p = plans[name]
+        _, rres = plan_robot(body, base.human_ocp, base.human, p.method, p.demo, human_task, robot_task, settings)
         record[SHARED][name] = _record(rres)
     return record
 
@@ -208,6 +208,7 @@ def _config(experiment, tests, seed, library_meta: dict, count: int, signature: 
         "tests": tests,
         "seed": seed,
         "imitation": {"kappa_human": weights[0], "lambda_robot": weights[1]},
+        "neighbour": {"candidates": weights[2]},  # plan.Method.candidates (None: the whole library)
         "library": {
             "experiment": library_meta.get("experiment"),
             "seed": library_meta.get("seed"),
@@ -365,6 +366,7 @@ def run_experiment(
     robot_task: RobotTask = RobotTask(),
     settings: Settings = Settings(),
     imitation_weights: tuple[float, float] | None = None,
+    candidates: int | None = CANDIDATES,
     progress: bool = False,
     stop_after: int | None = None,
 ) -> dict:
@@ -376,7 +378,7 @@ def run_experiment(
     tests), library and results; a refusal names the setting that differs. Without ``library``, the
     folder's ``demos.npz`` is used, else the shipped library when it is the one this run would build,
     else one is built. ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its
-    defaults if None. ``stop_after`` stops after that many newly finished tests (to test resuming).
+    defaults if None; ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many newly finished tests (to test resuming).
     """
     from .plan import KAPPA_HUMAN, LAMBDA_ROBOT
 
@@ -385,8 +387,8 @@ def run_experiment(
         raise PinstsError(f"an experiment needs at least one test, got {tests}")
     _check_demo_count(experiment, demos)
     _check_seed(seed)
-    weights = imitation_weights or (KAPPA_HUMAN, LAMBDA_ROBOT)
-    Method("combined", kappa_human=weights[0], lambda_robot=weights[1])  # checks the weights
+    weights = (*(imitation_weights or (KAPPA_HUMAN, LAMBDA_ROBOT)), candidates)
+    Method("combined", kappa_human=weights[0], lambda_robot=weights[1], candidates=candidates)  # checks them
     signature = settings_signature(human_task, robot_task, settings)
     demos_path = os.path.join(output, "demos.npz")
     if os.path.exists(output) and not os.path.isdir(output):

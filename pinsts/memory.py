@@ -103,6 +103,11 @@ class NearestNeighbour:
         """The nearest demonstration."""
         return self.demos_[self.predict_index(situation)]
 
+    def candidates(self, situation: Situation, k: int | None = None) -> list[Demonstration]:
+        """The ``k`` nearest demonstrations, nearest first (all of them for ``k=None``)."""
+        order = np.argsort(self.distances(situation), kind="stable")
+        return [self.demos_[i] for i in order[:k]]
+
 
 @dataclass(frozen=True, eq=False)
 class Library:

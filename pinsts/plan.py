@@ -35,7 +35,11 @@ from .tasks.human import HumanTask, Situation, human_problem, joint_damping
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
-KAPPA_HUMAN = 0.4  # human imitation weight per unit of the neighbour's emulation cost [1/(rad^2 s)]
+# human imitation weight per unit of the neighbour's emulation cost [1/(rad^2 s)]: measured on 20 tests
+# (Experiment 1 seed 2, Experiment 2 seeds 1 and 2), 0.1 ends within 0.1-0.8% of std's cost (median)
+# where 0.2 ends 0.2-1.3% above it, in about as many iterations
+KAPPA_HUMAN = 0.1
+CANDIDATES = None  # the neighbour is chosen among all of the library's demonstrations (Method)
 LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
 
 
@@ -48,12 +52,17 @@ class Method:
     a factor of 10 over the disabilities; relative to it, the imitation pulls alike in every situation;
     the same as a constant lambda = kappa_human on the cost c / c_d). ``lambda_human`` given instead
     fixes it, the paper's constant. The robot's ``lambda_robot`` is a constant.
+
+    The neighbour (ours; the paper takes the 1-NN): of the predictor's ``candidates`` nearest
+    demonstrations (all of them for None), the one whose warm start costs least on this problem, one
+    rollout each (``choose_neighbour``). ``candidates=1`` is the paper's 1-NN.
     """
 
     name: str = "std"
     kappa_human: float = KAPPA_HUMAN
     lambda_robot: float = LAMBDA_ROBOT
     lambda_human: float | None = None
+    candidates: int | None = CANDIDATES
 
     def __post_init__(self):
         if self.name not in METHODS:
@@ -61,6 +70,8 @@ class Method:
         weights = (self.kappa_human, self.lambda_robot, self.lambda_human or 0.0)
         if not all(np.isfinite(weights)) or min(weights) < 0:
             raise PinstsError(f"imitation weights must be finite and non-negative, got {weights}")
+        if self.candidates is not None and (not isinstance(self.candidates, int) or self.candidates < 1):
+            raise PinstsError(f"candidates must be a whole number of at least 1 or None, got {self.candidates!r}")
 
     def human_lambda(self, demo_cost: float) -> float:
         """lambda_H [1/(rad^2 s)] for a neighbour of emulation cost ``demo_cost``."""
@@ -202,6 +213,29 @@ def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray
     return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
 
 
+def choose_neighbour(
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask()
+) -> Demonstration:
+    """Of the candidate demonstrations (nearest first), the one whose warm start (``warm_start``) has
+    the lowest emulation cost on ``ocp``: one rollout each, no iteration (ours). Measured on 20
+    Experiment 2 tests (seed 1): the 1-NN's combined solves took 24.5 iterations on average (one 219),
+    the cheapest of the 15 demonstrations' 9.4 (at most 24); ties keep the nearer one."""
+    candidates = list(candidates)
+    if len(candidates) == 1:
+        return candidates[0]
+    solver = Solver(ocp)
+    costs = [solver.emulation_cost(human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
+    return candidates[int(np.argmin(costs))]
+
+
+def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list[Demonstration]:
+    """The predictor's ``k`` nearest demonstrations when it offers them (``candidates``), else its one
+    prediction (a predictor of one's own needs only ``predict``)."""
+    if k != 1 and hasattr(predictor, "candidates"):
+        return list(predictor.candidates(situation, k))
+    return [predictor.predict(situation)]
+
+
 def plan(
     situation: Situation,
     method: Method | str = "std",
@@ -222,10 +256,11 @@ def plan(
     if method.needs_demos:
         if predictor is None:
             raise PinstsError(f"method {method.name!r} needs demonstrations (a library)")
-        demo = predictor.predict(situation)
 
     h = make_human(situation.mass, situation.height, damping=joint_damping(human_task))
     hocp = human_problem(situation, human_task, agent=h)
+    if method.needs_demos:
+        demo = choose_neighbour(hocp, h, neighbour_candidates(predictor, situation, method.candidates), human_task)
     w0 = human_task_module.cold_start(hocp)
     if demo is not None and method.warm:
         w0 = better_start(hocp, human_task_module.warm_start(hocp, demo, h, human_task), w0)

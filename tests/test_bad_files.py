@@ -347,6 +347,6 @@ def test_an_experiment_folder_names_what_differs(tmp_path, capsys):
     _experiment_folder(folder)
     code, err = _run_main(capsys, ["experiment", "--experiment", "1", "--tests", "2", "--kappa", "0.2",
                                    "--output", folder])  # fmt: skip
-    assert "imitation.kappa_human = 0.4, this run has 0.2" in _one_line_error(code, err, "kappa")
+    assert "imitation.kappa_human = 0.1, this run has 0.2" in _one_line_error(code, err, "kappa")
     code, err = _run_main(capsys, ["experiment", "--experiment", "1", "--tests", "1", "--output", folder])
     assert "--tests 2 or more" in _one_line_error(code, err, "fewer tests")

@@ -288,3 +288,41 @@ def test_warm_start_at_a_converged_solution_converges_at_once(human_ocp):
     assert again.converged and again.iterations <= 1
     assert again.cost <= first.cost * (1 + 1e-9)
     assert np.allclose(again.costs[0], first.cost, rtol=1e-12)
+
+
+@pytest.mark.parametrize("smoothing", [0.0, 0.05])
+def test_box_penalty_residual_and_jacobian(smoothing, rng):
+    """The joint-limit penalty: hinge values by hand, softplus tends to the hinge far outside the box and
+    to zero far inside, and its Jacobian matches finite differences wherever y is (inside, near a
+    bound, outside)."""
+    from pinsts.tasks.costs import BoxPenalty
+
+    nx, T, dt, w = 4, 6, 0.02, 100.0
+    S = np.eye(nx)[:2]
+    term = BoxPenalty("limits", S, np.array([-1.0, 0.0]), np.array([1.0, 2.0]), w, dt, smoothing)
+    U = np.zeros((T, 1))
+    X = np.zeros((T + 1, nx))
+    X[1:, 0] = np.linspace(-2.0, 2.0, T)  # crosses both bounds
+    X[1:, 1] = np.linspace(-0.3, 2.4, T) + 0.01 * rng.standard_normal(T)
+    res = term(X, U, True)
+    hinge = np.sqrt(w * dt) * (X[1:, :2] - np.clip(X[1:, :2], [-1.0, 0.0], [1.0, 2.0]))
+    if smoothing == 0.0:
+        np.testing.assert_allclose(res.r, hinge, rtol=0, atol=1e-15)
+    else:
+        far = np.abs(hinge) > 20 * smoothing * np.sqrt(w * dt)
+        np.testing.assert_allclose(res.r[far], hinge[far], rtol=1e-6)
+        deep = BoxPenalty("limits", S, np.array([-10.0, -10.0]), np.array([10.0, 10.0]), w, dt, smoothing)
+        assert np.abs(deep(X, U, False).r).max() < 1e-12
+    knots = res.knots
+
+    def r_of(x_flat):
+        Xp = X.copy()
+        Xp[knots] = x_flat.reshape(len(knots), nx)
+        return term(Xp, U, False).r.reshape(-1)
+
+    J = np.zeros((len(knots) * 2, len(knots) * nx))
+    for i in range(len(knots)):
+        J[2 * i : 2 * i + 2, nx * i : nx * i + nx] = res.Jx[i]
+    if smoothing == 0.0:  # the hinge is not differentiable at a bound: keep the samples off them
+        assert np.all(np.abs(np.abs(X[1:, :2]) - 1.0) > 1e-3)
+    assert_numdiff(J, r_of, X[knots].reshape(-1), rtol=1e-6, eps=1e-7, label=f"BoxPenalty eps={smoothing}")

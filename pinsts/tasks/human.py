@@ -11,14 +11,19 @@ hand), each a sum of ``n_basis`` control primitives (5 RBFs by default). The cos
         + W_reach sum_t dt hinge^2(|p_hand - p_shoulder_robot| outside [rho0, rho1] L_arm_robot)
         + W_reach sum_t dt hinge^2(p_hand outside the space between the agents)
         + W_hand sum_t dt ||pdot_hand||^2
-        + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2                          (off by default)
+        + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2                          arms held
 
 The last terms are ours: the robot holds the hands, so they must stay within its reach (a ring around
 the robot's shoulder where it first takes the hands, at most 0.9 of its arm length, in front of the robot's base by
 ``chest_clearance`` and no higher than that shoulder). Without it the predicted arms swing
 freely (over the head and back) to help the trunk, a motion no assisting robot could follow; and a
 held hand moves smoothly (the hand-speed term), without which a large initial pull flings the arms up
-faster than any robot arm could follow.
+faster than any robot arm could follow. The arm-speed term (``w_arm_speed = 1``) is ours too: the
+paper is silent on how the held arms may move, and with them free the problem has many near-equal
+optima (arm swings that trade shoulder torque for robot force), along which Gauss-Newton crawls and
+between which a demonstration's arm strategy pulls a neighbour into a worse one. Measured on 20
+Experiment 2 tests (seed 1): ``std`` 68.7 -> 51.3 mean iterations (median 47 -> 28), ``combined``
+122.9 -> 24.5 (one test at the cap -> none); the optimum costs a few percent more effort.
 
 ``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep a fixed R = ``r_arm`` = 1. A high R_j makes that joint's torque
 expensive, and the optimum shifts the effort to the robot's force.
@@ -104,7 +109,7 @@ class HumanTask:
     reach_min: float = 0.0  # nearest
     chest_clearance: float = 0.2  # hands at least this far in front of the robot's trunk [m]
     w_hand_speed: float = 50.0  # hand speed [1/((m/s)^2 s)]: the robot holds it
-    w_arm_speed: float = 0.0  # shoulder and elbow speeds [1/((rad/s)^2 s)]
+    w_arm_speed: float = 1.0  # shoulder and elbow speeds [1/((rad/s)^2 s)] (ours, see the module)
     base_distance: float = DEFAULT_BASE_DISTANCE  # robot ankle in front of the human's [m]
     sitting_deg: tuple[float, ...] = SITTING_DEG
 

@@ -22,7 +22,7 @@ spinning arm). The cost ``c_R``::
                    + w_together ||p_ee - p_hand||^2     ... and on the simulated human's hand
                    + w_force ||F' - F*||^2              the planned assistance
                    + r_R ||tau_R||^2                    robot effort
-                   + w_limits hinge^2(q_R) )            robot joint ranges
+                   + w_limits softplus-hinge^2(q_R) )   robot joint ranges (smooth: costs.BoxPenalty)
         + w_up ||human segment angles(T)||^2 + w_still ||v(T)||^2 (both agents)
         + w_com (hinge^2 human CoM(T) + hinge^2 robot CoM(T))
 
@@ -70,6 +70,7 @@ class RobotTask:
     w_still: float = 1e3
     w_com: float = 1e4
     w_limits: float = 1e4
+    limit_smoothing: float = 0.01  # softplus width of the joint-limit penalty [rad] (costs.BoxPenalty)
     kp: float = 4000.0  # the controller's Cartesian stiffness to the human's hand [N/m]
     kd: float = 40.0  # and damping [N s/m]
     feedforward: bool = True  # computed torques along the planned hand path in the control law
@@ -252,7 +253,7 @@ def robot_problem(
         FrameTracking("track", kin, ee, task.w_track, dt, target=path),
         FrameTracking("together", kin, ee, task.w_together, dt, other_frame=hand),
         ControlRegularisation("effort", effort, dt, reference=F_ref),
-        BoxPenalty("limits", S_qR, lower, upper, task.w_limits, dt),
+        BoxPenalty("limits", S_qR, lower, upper, task.w_limits, dt, task.limit_smoothing),
         StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
         StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
         ComOverSupport("human_com", h.model, slice(0, nh), nx, heel_h, toe_h, task.w_com, knots=-1),

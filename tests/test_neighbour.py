@@ -1,0 +1,82 @@
+"""The neighbour a plan learns from: of the predictor's candidates, the one whose warm start costs
+least on this problem (one rollout each); ``candidates=1`` is the paper's 1-NN."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pinsts.errors import PinstsError
+from pinsts.ilqr import Settings, Solver
+from pinsts.memory import Demonstration, NearestNeighbour
+from pinsts.models import human
+from pinsts.plan import Method, choose_neighbour, neighbour_candidates, plan
+from pinsts.tasks.human import HumanTask, Situation, human_problem, joint_damping
+
+SITUATION = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
+
+
+def _demo(weights, human_w) -> Demonstration:
+    return Demonstration(Situation(80.0, 1.8, weights), np.asarray(human_w, float), np.zeros(56), np.zeros(25), np.zeros(40))
+
+
+@pytest.fixture(scope="module")
+def problem():
+    task = HumanTask()
+    h = human(80.0, 1.8, damping=joint_damping(task))
+    return task, h, human_problem(SITUATION, task, agent=h)
+
+
+@pytest.fixture(scope="module")
+def demos(problem):
+    """The nearest demonstration (R = 12) has weights that throw the person about; a farther one
+    (R = 1000) holds the sitting posture (zero weights: the cold start), a third (R = 1e4) slightly off."""
+    _, _, ocp = problem
+    rng = np.random.default_rng(3)
+    wild = 200.0 * rng.standard_normal(ocp.nw)
+    return [_demo((12.0, 12.0, 12.0), wild), _demo((1e3, 1e3, 1e3), np.zeros(ocp.nw)),
+            _demo((1e4, 1e4, 1e4), 5.0 * rng.standard_normal(ocp.nw))]
+
+
+def test_candidates_are_the_k_nearest_nearest_first(demos):
+    nn = NearestNeighbour("log").fit([d.situation for d in demos], demos)
+    assert nn.candidates(SITUATION) == demos  # all, by distance
+    assert nn.candidates(SITUATION, 2) == demos[:2]
+    assert neighbour_candidates(nn, SITUATION, 1) == [demos[0]]  # the 1-NN
+
+
+def test_the_cheapest_warm_start_is_chosen(problem, demos):
+    task, h, ocp = problem
+    solver = Solver(ocp)
+    costs = [solver.emulation_cost(d.human_w) for d in demos]  # same body: the weights are the warm start
+    assert costs[1] < costs[2] < costs[0]  # the set-up: the nearest is the worst start
+    assert choose_neighbour(ocp, h, demos, task) is demos[1]
+    assert choose_neighbour(ocp, h, [demos[0], demos[2]], task) is demos[2]
+    assert choose_neighbour(ocp, h, [demos[0]], task) is demos[0]  # one candidate: no rollout needed
+
+
+class _OnlyPredict:
+    """A predictor of one's own with ``predict`` only."""
+
+    def __init__(self, demo):
+        self.demo = demo
+
+    def predict(self, situation):
+        return self.demo
+
+
+def test_plans_learn_from_the_chosen_neighbour(demos):
+    nn = NearestNeighbour("log").fit([d.situation for d in demos], demos)
+    quick = Settings(max_iter=1)
+    chosen = plan(SITUATION, Method("warm"), nn, settings=quick, with_robot=False)
+    assert chosen.demo is demos[1]
+    paper = plan(SITUATION, Method("warm", candidates=1), nn, settings=quick, with_robot=False)
+    assert paper.demo is demos[0]
+    own = plan(SITUATION, Method("combined"), _OnlyPredict(demos[2]), settings=quick, with_robot=False)
+    assert own.demo is demos[2]
+
+
+@pytest.mark.parametrize("bad", [0, -2, 1.5, "3"])
+def test_candidates_must_be_a_positive_whole_number(bad):
+    with pytest.raises(PinstsError, match="candidates"):
+        Method("combined", candidates=bad)
