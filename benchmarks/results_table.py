@@ -1,6 +1,6 @@
 """Print our Table II over seeds beside the paper's (markdown), from results/exp1 and results/exp2.
 
-    .venv/bin/python benchmarks/results_table.py [results]
+    .venv/bin/python benchmarks/results_table.py [results] [--fig results/fig2.png]
 
 Each experiment folder holds one folder per seed (``seed0``, ``seed1``, ...: ``pinsts experiment
 --seeds``); a folder without them is read as one seed. Iterations and times are the mean over seeds
@@ -14,7 +14,7 @@ import glob
 import os
 import sys
 
-from pinsts.experiments import LABELS, METHODS, SHARED, TITLES, read_results, seed_statistics
+from pinsts.experiments import LABELS, METHODS, SHARED, TITLES, draw_fig2, read_results, seed_statistics
 
 PAPER = {  # Table II: (iterations mean, std, time mean, std) per experiment
     ("human", "std"): [(80.84, 103.77, 10.63, 18.50), (80.24, 68.55, 10.07, 11.15)],
@@ -78,11 +78,22 @@ def experiment_table(e: int, seeds: list[int], runs: list[list[dict]]) -> str:
 
 
 def main() -> None:
-    root = sys.argv[1] if len(sys.argv) > 1 else "results"
+    args = sys.argv[1:]
+    fig = None
+    if "--fig" in args:
+        i = args.index("--fig")
+        fig = args[i + 1]
+        del args[i : i + 2]
+    root = args[0] if args else "results"
+    rows = []
     for e in (1, 2):
         seeds, runs = seed_runs(os.path.join(root, f"exp{e}"))
         if runs:
             print(experiment_table(e, seeds, runs))
+            rows.append((e, [r for records in runs for r in records]))
+    if fig and rows:  # Fig. 2 over every test of every seed
+        draw_fig2(rows, fig)
+        print(f"wrote {fig}")
 
 
 if __name__ == "__main__":

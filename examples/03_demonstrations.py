@@ -1,11 +1,13 @@
-"""Reuse demonstrations twice: a 1-NN warm start and an imitation term (paper Sections III-C, III-D).
+"""Reuse demonstrations twice: a warm start and an imitation term (paper Sections III-C, III-D).
 
 The shipped Experiment 2 library holds 15 solved standard problems (situations drawn from the paper's
-levels of mass, height and disability R). For a new person the nearest demonstration gives the warm
-start (its CP weights, retargeted to this body) and the joint angles to imitate (eq. 9, projected on
-the basis, eq. 12), with the human's weight ``lambda = kappa c_d`` relative to the neighbour's own cost.
-The same plan is made with ``std`` (cold starts) and ``combined``, then with a predictor of our own:
-anything with ``fit(situations, demos)`` and ``predict(situation)`` slots in where the 1-NN was.
+levels of mass, height and disability R). For a new person one demonstration gives the warm start (its
+CP weights, retargeted to this body) and the joint angles to imitate (eq. 9, projected on the basis,
+eq. 12), with the human's weight ``lambda = kappa c_d`` relative to the neighbour's own cost. The paper
+takes the nearest (1-NN); by default pinsts takes, of the library's demonstrations, the one whose warm
+start costs least on this person's problem (one rollout each, ``plan.choose_neighbour``). The same plan
+is made with ``std`` (cold starts), ``combined`` both ways, then with a predictor of our own: anything
+with ``fit(situations, demos)`` and ``predict(situation)`` slots in.
 
     python examples/03_demonstrations.py [--mass 75] [--height 1.75] [--weights 10,300,30]
 """
@@ -63,13 +65,17 @@ def main() -> None:
     print(f"{d.mass:g} kg, {d.height:g} m, R = {d.weights}")
 
     report("std (cold starts)", plan(person, "std"))
-    report("combined, 1-NN", plan(person, "combined", nn))
-    report("imitation only, 1-NN", plan(person, Method("imitation"), nn))
+    report("combined, 1-NN", plan(person, Method("combined", candidates=1), nn))
+    chosen = plan(person, "combined", nn)  # the cheapest warm start of the library's demonstrations
+    d = chosen.demo.situation
+    print(f"cheapest warm start: {d.mass:g} kg, {d.height:g} m, R = {d.weights}")
+    report("combined, cheapest", chosen)
+    report("imitation only", plan(person, Method("imitation"), nn))
 
     ours = NearestBody().fit([x.situation for x in library.demos], library.demos)
     d = ours.predict(person).situation
     print(f"our predictor's pick: {d.mass:g} kg, {d.height:g} m, R = {d.weights}")
-    report("combined, NearestBody", plan(person, "combined", ours))  # costlier optimum, more iterations
+    report("combined, NearestBody", plan(person, "combined", ours))  # predict only: its one pick
 
 
 if __name__ == "__main__":

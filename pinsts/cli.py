@@ -378,14 +378,14 @@ def build_parser() -> argparse.ArgumentParser:
         "Methods: std (cold start), warm (1-NN warm start), imitation (imitation term, eq. 9), "
         "combined (both); the last three use a demonstration library.",
     )
-    p.add_argument("--mass", type=float, required=True, help="body mass [kg], 20 to 300")
-    p.add_argument("--height", type=float, required=True, help="body height [m], 1.0 to 2.5")
+    p.add_argument("--mass", type=float, required=True, help="body mass [kg], 60 to 100 (the planning range)")
+    p.add_argument("--height", type=float, required=True, help="body height [m], 1.6 to 2.0")
     p.add_argument(
         "--weights",
         type=_weights,
         required=True,
         metavar="A,K,H",
-        help="disability: torque cost weights of ankle, knee, hip, each in (0, inf); 1 = healthy, 1e4 = severe",
+        help="disability: torque cost weights of ankle, knee, hip, each in [1, 1e4]; 1 = healthy, 1e4 = severe",
     )
     p.add_argument(
         "--method",

@@ -251,7 +251,7 @@ def _experiment_folder(folder) -> None:
     folder.mkdir()
     signature = settings_signature(HumanTask(), RobotTask(), Settings())
     meta = _meta(SHIPPED[1])
-    config = _config(1, 2, 0, meta, meta["count"], signature, (0.4, 1.0))
+    config = _config(1, 2, 0, meta, meta["count"], signature, (0.1, 1.0, None))
     (folder / "config.json").write_text(json.dumps(config))
     shutil.copy(SHIPPED[1], folder / "demos.npz")
     s = draw_tests(1, 1, 0)[0]

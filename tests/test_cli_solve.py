@@ -114,15 +114,22 @@ def test_kappa_sets_the_human_imitation_weight_relative_to_the_neighbours_cost(r
     _, output, code, stdout, stderr = runs["kappa"]
     assert code == 0, stderr
     meta = load(output).meta
+    from pinsts.models import human
+    from pinsts.plan import choose_neighbour
+    from pinsts.tasks.human import HumanTask, human_problem, joint_damping
+
     subject = Situation(80.0, 1.8, (1.0, 1.0, 1.0))
-    demo = load_library(default_library(subject)).predictor().predict(subject)
+    library = load_library(default_library(subject))
+    body = human(80.0, 1.8, damping=joint_damping(HumanTask()))
+    # the neighbour: of all the library's demonstrations, the cheapest warm start for this problem
+    demo = choose_neighbour(human_problem(subject, agent=body), body, library.demos)
     assert meta["lambda"][0] == pytest.approx(0.8 * demonstration_cost(demo), rel=1e-9)
     assert meta["lambda"][1] == LAMBDA_ROBOT and meta["kappa_human"] == 0.8
     summary = json.loads(stdout)
     assert summary["human"]["converged"] is True
     # --json says which neighbour and which imitation weights were used
     assert summary["library"] == default_library(subject)
-    index = load_library(default_library(subject)).predictor().predict_index(subject)
+    index = library.demos.index(demo)
     assert summary["neighbour"]["index"] == index and summary["neighbour"]["weights"] == list(
         demo.situation.weights
     )
