@@ -15,7 +15,7 @@ Each method runs the whole pipeline: its own human solution feeds its own robot 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -40,6 +40,8 @@ METHODS = ("std", "warm", "imitation", "combined")
 # where 0.2 ends 0.2-1.3% above it, in about as many iterations
 KAPPA_HUMAN = 0.1
 CANDIDATES = None  # the neighbour is chosen among all of the library's demonstrations (Method)
+PATIENCE = 40  # iterations a neighbour is given before the next is tried (Method)
+ATTEMPTS = 3  # neighbours tried at most for the human problem (Method)
 LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
 
 
@@ -56,6 +58,12 @@ class Method:
     The neighbour (ours; the paper takes the 1-NN): of the predictor's ``candidates`` nearest
     demonstrations (all of them for None), the one whose warm start costs least on this problem, one
     rollout each (``choose_neighbour``). ``candidates=1`` is the paper's 1-NN.
+
+    A neighbour that has not brought the solve to convergence within ``patience`` iterations is given
+    up for the next cheapest (ours: a stagnation test that switches instead of crawling), at most
+    ``attempts`` neighbours for the human problem, the last with every iteration left; the robot
+    controller falls back to its cold start. Every iteration spent counts (``solve_with_patience``);
+    ``patience=None`` keeps the first neighbour to the end.
     """
 
     name: str = "std"
@@ -63,6 +71,8 @@ class Method:
     lambda_robot: float = LAMBDA_ROBOT
     lambda_human: float | None = None
     candidates: int | None = CANDIDATES
+    patience: int | None = PATIENCE
+    attempts: int = ATTEMPTS
 
     def __post_init__(self):
         if self.name not in METHODS:
@@ -72,6 +82,10 @@ class Method:
             raise PinstsError(f"imitation weights must be finite and non-negative, got {weights}")
         if self.candidates is not None and (not isinstance(self.candidates, int) or self.candidates < 1):
             raise PinstsError(f"candidates must be a whole number of at least 1 or None, got {self.candidates!r}")
+        if self.patience is not None and (not isinstance(self.patience, int) or self.patience < 1):
+            raise PinstsError(f"patience must be a whole number of at least 1 or None, got {self.patience!r}")
+        if not isinstance(self.attempts, int) or self.attempts < 1:
+            raise PinstsError(f"attempts must be a whole number of at least 1, got {self.attempts!r}")
 
     def human_lambda(self, demo_cost: float) -> float:
         """lambda_H [1/(rad^2 s)] for a neighbour of emulation cost ``demo_cost``."""
@@ -213,19 +227,52 @@ def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray
     return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
 
 
+def rank_neighbours(
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask()
+) -> list[Demonstration]:
+    """The candidate demonstrations (nearest first) ordered by the emulation cost of their warm starts
+    (``warm_start``) on ``ocp``, cheapest first: one rollout each, no iteration (ours); ties keep the
+    nearer one first."""
+    candidates = list(candidates)
+    if len(candidates) == 1:
+        return candidates
+    solver = Solver(ocp)
+    costs = [solver.emulation_cost(human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
+    return [candidates[i] for i in np.argsort(costs, kind="stable")]
+
+
 def choose_neighbour(
     ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask()
 ) -> Demonstration:
-    """Of the candidate demonstrations (nearest first), the one whose warm start (``warm_start``) has
-    the lowest emulation cost on ``ocp``: one rollout each, no iteration (ours). Measured on 20
-    Experiment 2 tests (seed 1): the 1-NN's combined solves took 24.5 iterations on average (one 219),
-    the cheapest of the 15 demonstrations' 9.4 (at most 24); ties keep the nearer one."""
-    candidates = list(candidates)
-    if len(candidates) == 1:
-        return candidates[0]
-    solver = Solver(ocp)
-    costs = [solver.emulation_cost(human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
-    return candidates[int(np.argmin(costs))]
+    """Of the candidate demonstrations (nearest first), the one whose warm start has the lowest emulation
+    cost on ``ocp`` (``rank_neighbours``). Measured on 20 Experiment 2 tests (seed 1): the 1-NN's
+    combined solves took 24.5 iterations on average (one 219), the cheapest of the 15 demonstrations'
+    9.4 (at most 24)."""
+    return rank_neighbours(ocp, agent, candidates, human_task)[0]
+
+
+def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | None, callback=None):
+    """Solve ``ocp`` from each of ``attempts`` in turn, ``(w0, extra_terms)`` pairs (an iterable, made
+    lazily), until one converges: each attempt but the last is given ``patience`` iterations, the last
+    every iteration left of ``settings.max_iter``. Returns (index of the attempt kept, ILQRResult) where
+    the result is the last attempt's with every attempt's iterations, time and cost curve counted
+    (``costs`` joins the curves: the first attempt's, then each next one's after its start)."""
+    attempts = list(attempts)
+    spent, elapsed, curves = 0, 0.0, []
+    for k, (w0, extra) in enumerate(attempts):
+        last = k == len(attempts) - 1 or patience is None
+        budget = settings.max_iter - spent if last else min(patience, settings.max_iter - spent)
+        cb = None if callback is None else (lambda i, state, base=spent: callback(base + i, state))
+        result = solve(ocp, w0, extra, replace(settings, max_iter=budget), cb)
+        spent, elapsed = spent + result.iterations, elapsed + result.time_s
+        curves.append(result.costs if not curves else result.costs[1:])
+        if result.converged or last or spent >= settings.max_iter:
+            break
+    status = result.status if result.converged or spent < settings.max_iter else "max_iterations"
+    return k, ILQRResult(
+        w=result.w, X=result.X, U=result.U, iterations=spent, converged=result.converged, status=status,
+        time_s=elapsed, cost=result.cost, costs=np.concatenate(curves), total_cost=result.total_cost,
+    )
 
 
 def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list[Demonstration]:
@@ -234,6 +281,15 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
     if k != 1 and hasattr(predictor, "candidates"):
         return list(predictor.candidates(situation, k))
     return [predictor.predict(situation)]
+
+
+def _human_attempt(hocp: OCP, h: Agent, demo: Demonstration, cold: np.ndarray, method: Method, task: HumanTask):
+    """(w0, extra terms, lambda_H) of the human problem learning from ``demo`` with ``method``."""
+    w0 = better_start(hocp, human_task_module.warm_start(hocp, demo, h, task), cold) if method.warm else cold
+    if not method.imitation:
+        return w0, (), None
+    lam = method.human_lambda(demonstration_cost(demo, task))
+    return w0, (_imitation(hocp, demo.human_qw, range(5), lam, task.basis, task.n_basis),), lam
 
 
 def plan(
@@ -259,19 +315,17 @@ def plan(
 
     h = make_human(situation.mass, situation.height, damping=joint_damping(human_task))
     hocp = human_problem(situation, human_task, agent=h)
-    if method.needs_demos:
-        demo = choose_neighbour(hocp, h, neighbour_candidates(predictor, situation, method.candidates), human_task)
-    w0 = human_task_module.cold_start(hocp)
-    if demo is not None and method.warm:
-        w0 = better_start(hocp, human_task_module.warm_start(hocp, demo, h, human_task), w0)
-    extra, lambda_human = (), None
-    if demo is not None and method.imitation:
-        lambda_human = method.human_lambda(demonstration_cost(demo, human_task))
-        extra = (
-            _imitation(hocp, demo.human_qw, range(5), lambda_human, human_task.basis, human_task.n_basis),
-        )
+    cold = human_task_module.cold_start(hocp)
     cb = None if callback is None else (lambda i, s: callback("human", i, s))
-    hres = solve(hocp, w0, extra, settings, cb)
+    lambda_human = None
+    if not method.needs_demos:
+        hres = solve(hocp, cold, (), settings, cb)
+    else:  # the cheapest warm starts first, each given `patience` iterations (Method)
+        ranked = rank_neighbours(hocp, h, neighbour_candidates(predictor, situation, method.candidates), human_task)
+        ranked = ranked[: method.attempts]
+        prepared = [_human_attempt(hocp, h, d, cold, method, human_task) for d in ranked]
+        k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
+        demo, lambda_human = ranked[k], prepared[k][2]
 
     rocp = rres = None
     if with_robot:
@@ -296,9 +350,10 @@ def plan_robot(
     r = make_robot(robot_task.base_distance, damping=robot_task.damping)
     Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
     rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
-    w0 = robot_task_module.cold_start(rocp)
+    cold = robot_task_module.cold_start(rocp)
+    w0 = cold
     if demo is not None and method.warm:
-        w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), w0)
+        w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), cold)
     extra = ()
     if demo is not None and method.imitation:
         demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
@@ -306,7 +361,10 @@ def plan_robot(
         q_desired = robot_task_module.imitation_target(r, Q_plan, demo_h, demo_X[:, :5], demo_Q_R)
         lam, dt = method.lambda_robot, rocp.plant.dt
         extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
-    return rocp, solve(rocp, w0, extra, settings, callback)
+    attempts = [(w0, extra)]
+    if demo is not None:  # a neighbour that has not helped within `patience`: the cold start
+        attempts.append((cold, ()))
+    return rocp, solve_with_patience(rocp, attempts, settings, method.patience, callback)[1]
 
 
 def demonstration(p: Plan) -> Demonstration:

@@ -80,3 +80,26 @@ def test_plans_learn_from_the_chosen_neighbour(demos):
 def test_candidates_must_be_a_positive_whole_number(bad):
     with pytest.raises(PinstsError, match="candidates"):
         Method("combined", candidates=bad)
+
+
+def test_a_neighbour_that_does_not_help_in_time_is_given_up_and_every_iteration_counts(problem, demos):
+    from pinsts.ilqr import solve
+    from pinsts.plan import solve_with_patience
+
+    _, _, ocp = problem
+    wild, cold = demos[2].human_w, np.zeros(ocp.nw)  # a start a few iterations do not mend
+    alone = solve(ocp, cold)
+    first = solve(ocp, wild, settings=Settings(max_iter=3))
+    assert first.iterations == 3 and not first.converged and alone.converged  # the set-up
+    k, result = solve_with_patience(ocp, [(wild, ()), (cold, ())], Settings(), patience=3)
+    assert k == 1 and result.converged and result.status == "converged"
+    assert result.iterations == 3 + alone.iterations
+    np.testing.assert_array_equal(result.costs, np.concatenate([first.costs, alone.costs[1:]]))
+    np.testing.assert_array_equal(result.X, alone.X)
+    # the last attempt gets what is left of max_iter, and the cap is reported as such
+    k, capped = solve_with_patience(ocp, [(wild, ()), (cold, ())], Settings(max_iter=5), patience=3)
+    assert k == 1 and capped.iterations == 5 and capped.status == "max_iterations" and not capped.converged
+    assert capped.costs.shape == (6,)
+    # without patience the first attempt runs to the end
+    k, kept = solve_with_patience(ocp, [(cold, ()), (wild, ())], Settings(), patience=None)
+    assert k == 0 and kept.iterations == alone.iterations
