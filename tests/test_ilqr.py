@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers import assert_numdiff, numdiff
 
-from pinsts.ilqr import OCP, Settings, Solver, solve
+from pinsts.ilqr import OCP, Residual, Settings, Solver, solve
 from pinsts.primitives import psi, rbf
 from pinsts.tasks.costs import ControlRegularisation, Imitation, StateTarget
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
@@ -288,3 +288,180 @@ def test_warm_start_at_a_converged_solution_converges_at_once(human_ocp):
     assert again.converged and again.iterations <= 1
     assert again.cost <= first.cost * (1 + 1e-9)
     assert np.allclose(again.costs[0], first.cost, rtol=1e-12)
+
+
+# --- a nonlinear toy residual problem: the line search, the geodesic step, stalls and tol ----------
+#
+# One control step (T = 1, Phi = [[1]]) and every channel decided, so u_0 = w; the plant does not move
+# (x+ = x), so only the term below shapes the cost: r(w) with its Jacobian, by hand.
+
+
+@dataclass(frozen=True, eq=False)
+class WeightResidual:
+    """A cost term ``r(w)`` of the decision itself (u_0 = w): ``fun`` (n,) -> (m,), ``jac`` -> (m, n)."""
+
+    fun: object
+    jac: object
+    name: str = "toy"
+
+    def __call__(self, X, U, derivatives):
+        w = U[0]
+        r = np.atleast_1d(self.fun(w))[None]
+        Ju = np.atleast_2d(self.jac(w))[None] if derivatives else None
+        return Residual(np.array([0]), r, None, Ju)
+
+
+def toy_solver(fun, jac, n, **settings) -> LinearSolver:
+    """The real solver on ``sum r(w)**2`` (w of size n), no damping unless asked for."""
+    plant = LinearPlant(np.eye(2), np.zeros((2, n)))
+    ocp = OCP(plant=plant, x0=np.zeros(2), Phi=np.ones((1, 1)), channels=tuple(range(n)),
+              terms=(WeightResidual(fun, jac),))
+    return LinearSolver(ocp, settings=Settings(**{"mu0": 0.0, **settings}))
+
+
+def rosenbrock(w):
+    return np.array([10.0 * (w[1] - w[0] ** 2), 1.0 - w[0]])
+
+
+def rosenbrock_jacobian(w):
+    return np.array([[-20.0 * w[0], 10.0], [-1.0, 0.0]])
+
+
+def solve_recording(solver, w0):
+    """Solve from w0; returns (result, [w after each accepted iteration])."""
+    steps = []
+    result = solver.solve(np.array(w0, dtype=float), callback=lambda i, cur: steps.append(cur.w.copy()))
+    return result, steps
+
+
+def test_toy_jacobians_match_finite_differences():
+    """The hand-written Jacobians the toy tests rely on."""
+    w = np.array([0.3, -0.7])
+    assert_numdiff(rosenbrock_jacobian(w), rosenbrock, w, rtol=1e-8, label="rosenbrock")
+    assert_numdiff(np.array([[1.0 / (1.0 + 0.49)]]), np.arctan, np.array([0.7]), rtol=1e-8, label="arctan")
+
+
+def test_an_overshooting_step_is_halved_until_the_cost_drops_enough():
+    """Rosenbrock from (-1.2, 1): the Gauss-Newton step v = (2.2, -4.84) (hand-solved: r_2 = 0 gives
+    dw_0, then r_1's linearisation dw_1) overshoots; its geodesic correction a = (0, 2 dw_0^2) is too
+    large (2|a| > 0.75|v|) and dropped. Trials at alpha = 1, 1/2, 1/4, 1/8 raise the cost
+    (hand-computed: 2342, 206, 42.7, 24.9 against 24.2); alpha = 1/16 lowers it (22.9): the first
+    iterate is w0 + v / 16. Then the solve reaches (1, 1), the cost never rising."""
+    w0 = np.array([-1.2, 1.0])
+    v = np.array([2.2, 1.44 + 2 * -1.2 * 2.2 - 1.0])  # dw_1 = x^2 + 2 x dx - y
+    assert v == pytest.approx([2.2, -4.84])
+    solver = toy_solver(rosenbrock, rosenbrock_jacobian, 2)
+    trial = [float(np.sum(rosenbrock(w0 + v / 2**k) ** 2)) for k in range(5)]
+    c0 = float(np.sum(rosenbrock(w0) ** 2))
+    assert all(c > c0 for c in trial[:4]) and trial[4] < c0
+    result, steps = solve_recording(solver, w0)
+    assert np.allclose(steps[0], w0 + v / 16, rtol=0, atol=1e-12)
+    assert result.converged and np.allclose(result.w, [1.0, 1.0], atol=1e-6)
+    assert np.all(np.diff(result.costs) < 0), result.costs
+
+
+def test_the_geodesic_acceleration_corrects_the_step_along_the_curved_valley():
+    """Rosenbrock from (0.9, 0.5): v = (0.1, 0.49); the residuals are quadratic, r_vv = (-20 v_0^2, 0)
+    exactly, so a = -J^-1 r_vv = (0, 2 v_0^2) = (0, 0.02) and w0 + v + a / 2 = (1, 1), the minimum,
+    in one step (the next only cleans up rounding). Without it the step stops at (1, 0.99); with a's sign flipped at (1, 0.98)."""
+    w0 = [0.9, 0.5]
+    result, steps = solve_recording(toy_solver(rosenbrock, rosenbrock_jacobian, 2), w0)
+    assert np.allclose(steps[0], [1.0, 1.0], rtol=0, atol=1e-12)
+    assert result.converged and result.iterations <= 2 and result.cost < 1e-20
+    _, plain = solve_recording(toy_solver(rosenbrock, rosenbrock_jacobian, 2, geodesic=False), w0)
+    assert np.allclose(plain[0], [1.0, 0.99], rtol=0, atol=1e-12)
+
+
+def _newton_overshoot(ratio: float) -> float:
+    """w0 > 0 whose Newton step on r = arctan(w) lands at |r| = sqrt(ratio) |r(w0)|, by bisection
+    (ratio 1 is the 2-cycle w -> -w at w0 = 1.3917...)."""
+    def excess(w):
+        w1 = w - np.arctan(w) * (1.0 + w * w)
+        return np.arctan(w1) ** 2 - ratio * np.arctan(w) ** 2
+
+    lo, hi = 1.0, 2.0  # excess < 0 at 1 (Newton contracts), > 0 at 2
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) < 0 else (lo, mid)
+    return hi
+
+
+def test_the_line_search_refuses_a_step_that_raises_the_cost_a_little():
+    """arctan(w) from a w0 whose full Newton step raises the cost by 1e-5 relative (less than the Armijo
+    slack 2e-4 c a sign error would grant): the full step is refused, the half step accepted, and no
+    accepted iteration ever raises the cost."""
+    w0 = _newton_overshoot(1.0 + 1e-5)
+    solver = toy_solver(np.arctan, lambda w: np.array([[1.0 / (1.0 + w[0] ** 2)]]), 1, geodesic=False)
+    result, steps = solve_recording(solver, [w0])
+    full = w0 - np.arctan(w0) * (1.0 + w0**2)
+    assert np.arctan(full) ** 2 > np.arctan(w0) ** 2  # the full step would raise the cost
+    assert steps[0] == pytest.approx([0.5 * (w0 + full)], abs=1e-12)
+    assert np.all(np.diff(result.costs) <= 0), result.costs
+    assert result.converged and abs(result.w[0]) < 1e-6
+
+
+def test_a_line_search_that_finds_no_decrease_stalls_without_moving():
+    """A term whose Jacobian has the wrong sign: every step the model promises ascends the true cost.
+    All (max_damping_raises + 1) x 7 trials (alpha = 1 ... 1/64) are refused: 'stalled', w unchanged."""
+    evaluations = []
+
+    class Counting(LinearSolver):
+        def evaluate(self, w):
+            evaluations.append(w.copy())
+            return super().evaluate(w)
+
+    solver = toy_solver(rosenbrock, lambda w: -rosenbrock_jacobian(w), 2, geodesic=False)
+    solver.__class__ = Counting
+    w0 = np.array([-1.2, 1.0])
+    result = solver.solve(w0)
+    assert result.status == "stalled" and not result.converged and result.iterations == 0
+    assert np.array_equal(result.w, w0) and result.costs.shape == (1,)
+    s = solver.settings
+    assert len(evaluations) == 1 + (s.max_damping_raises + 1) * 7
+
+
+def test_a_non_finite_start_stalls_at_once():
+    solver = toy_solver(lambda w: 1.0 / w, lambda w: np.diag(-1.0 / w**2), 1)
+    with np.errstate(divide="ignore"):
+        result = solver.solve(np.zeros(1))
+    assert result.status == "stalled" and result.iterations == 0 and not np.isfinite(result.cost)
+
+
+def _exponential_fit():
+    """A nonzero-residual least-squares fit, r_i = a exp(b t_i) - y_i: Gauss-Newton converges linearly,
+    here by a factor of about 7.5 per iteration from 1e-2 on, less than 10: a rule 10 times looser
+    would stop one iterate early, where the predicted decrease is still above tol."""
+    t = np.linspace(0.0, 1.0, 8)
+    y = np.exp(t) + 3.0 * np.cos(3.0 * t)
+
+    def fun(w):
+        return w[0] * np.exp(w[1] * t) - y
+
+    def jac(w):
+        e = np.exp(w[1] * t)
+        return np.column_stack([e, w[0] * t * e])
+
+    return fun, jac
+
+
+def _predicted_relative_decrease(fun, jac, w):
+    """g^T H^-1 g / c with g = J^T r, H = J^T J: what the undamped Gauss-Newton step promises."""
+    r, J = fun(w), jac(w)
+    g = J.T @ r
+    return float(g @ np.linalg.solve(J.T @ J, g) / np.sum(r**2))
+
+
+@pytest.mark.parametrize("tol", [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9])
+def test_the_solve_stops_exactly_when_the_predicted_decrease_falls_below_tol(tol):
+    """The convergence rule, recomputed outside the solver: at every iterate before the last the
+    predicted relative decrease is above tol, at the last at most tol."""
+    fun, jac = _exponential_fit()
+    assert_numdiff(jac(np.array([0.5, 2.0])), fun, np.array([0.5, 2.0]), rtol=1e-8, label="fit")
+    w0 = np.array([0.2, 2.5])
+    result, steps = solve_recording(toy_solver(fun, jac, 2, tol=tol, mu0=1e-6), w0)
+    assert result.converged
+    predicted = [_predicted_relative_decrease(fun, jac, w) for w in [w0, *steps]]
+    tail = [p for p in predicted if p < 1e-2]
+    assert max(a / b for a, b in zip(tail, tail[1:])) < 10  # the premise above
+    assert all(p > tol for p in predicted[:-1]), (tol, predicted)
+    assert predicted[-1] <= tol, (tol, predicted)
