@@ -5,6 +5,7 @@ and coupled human-robot problems, one cost for the step and the line search, and
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -462,6 +463,6 @@ def test_the_solve_stops_exactly_when_the_predicted_decrease_falls_below_tol(tol
     assert result.converged
     predicted = [_predicted_relative_decrease(fun, jac, w) for w in [w0, *steps]]
     tail = [p for p in predicted if p < 1e-2]
-    assert max(a / b for a, b in zip(tail, tail[1:])) < 10  # the premise above
+    assert max(a / b for a, b in pairwise(tail)) < 10  # the premise above
     assert all(p > tol for p in predicted[:-1]), (tol, predicted)
     assert predicted[-1] <= tol, (tol, predicted)
