@@ -59,3 +59,12 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
     assert config["imitation"] == {"kappa_human": 0.2, "lambda_robot": 1.0}
     (record,) = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert record["test"] == 0 and set(record["methods"]) == {"std", "warm", "imitation", "combined"}
+    # one test: each statistic is that test's own figure, its deviation zero
+    for problem in ("human", "robot"):
+        std_cost = record["methods"]["std"][problem]["cost"]
+        for method, stats in summary[problem].items():
+            r = record["methods"][method][problem]
+            assert stats["iterations"] == r["iterations"] and stats["iterations_std"] == 0.0
+            assert stats["time_s"] == pytest.approx(r["time_s"]) and stats["converged"] == float(r["converged"])
+            assert stats["cost_ratio"] == pytest.approx(r["cost"] / std_cost, rel=1e-12)
+            assert len(r["costs"]) == r["iterations"] + 1 and r["costs"][-1] == r["cost"]

@@ -14,12 +14,16 @@ from pinsts.experiments import (
     MASS_LEVELS,
     R_LEVELS,
     demo_situations,
+    normalised_cost_curves,
     read_results,
     run_experiment,
+    statistics,
+    table2_csv,
+    table2_markdown,
 )
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import Demonstration, Library, NearestNeighbour
+from pinsts.memory import Demonstration, Library, NearestNeighbour, load_library, save_library
 from pinsts.plan import demonstration, plan
 from pinsts.tasks.human import Situation
 
@@ -45,11 +49,13 @@ def test_situations_follow_section_iv():
         draw_tests(3, 5, 0)
 
 
-def test_warm_start_from_a_demonstrations_own_situation_converges_at_once():
+def test_warm_start_from_a_demonstrations_own_situation_converges_at_once(tmp_path):
     situation = Situation(80.0, 1.8, (10.0, 100.0, 1.0))
     p = plan(situation, "std")
     assert p.converged
-    demo = demonstration(p)
+    # through a library file, as `pinsts solve --library` and the experiments read it
+    path = save_library(tmp_path / "demos.npz", Library((demonstration(p),), {"metric": "log"}))
+    (demo,) = load_library(path).demos
     predictor = NearestNeighbour("log").fit([situation], [demo])
     for method in ("warm", "combined"):
         q = plan(situation, method, predictor)
@@ -91,10 +97,15 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
     run_experiment(1, str(whole), **kwargs)
     partial = run_experiment(1, str(cut), stop_after=1, **kwargs)
     assert partial["finished"] == 1 and not (cut / "table2.md").exists()
+    (finished,) = (cut / "results.jsonl").read_text().splitlines()
     with open(cut / "results.jsonl", "a") as f:
         f.write('{"test": 2, "methods": {"std"')  # a line torn by the interruption
     final = run_experiment(1, str(cut), **kwargs)
     assert final["finished"] == 3
+    # the finished test is not run again: its line (with its timings) is kept, no test is written twice
+    lines = (cut / "results.jsonl").read_text().splitlines()
+    assert lines[0] == finished and len(lines) == 3
+    assert sorted(json.loads(line)["test"] for line in lines) == [0, 1, 2]
     assert _strip_times(read_results(str(cut))) == _strip_times(read_results(str(whole)))
     assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
     for name in ("table2.md", "fig2.png", "summary.json", "config.json"):
@@ -138,3 +149,91 @@ def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():
     for bad in (dict(kappa_human=-1.0), dict(lambda_robot=float("nan")), dict(lambda_human=-2.0)):
         with pytest.raises(PinstsError, match="imitation weights"):
             Method("combined", **bad)
+
+
+# --- statistics, Table II and Fig. 2 on hand-made records ------------------------------------------
+
+
+def _records(human, robot):
+    """Records of len(list) tests from {method: [(iterations, time_s, converged, cost, costs), ...]}."""
+    n = len(human["std"])
+    return [
+        {
+            "test": i,
+            "methods": {
+                m: {
+                    problem: dict(zip(("iterations", "time_s", "converged", "cost", "costs"), rows[m][i]))
+                    for problem, rows in (("human", human), ("robot", robot))
+                }
+                for m in human
+            },
+        }
+        for i in range(n)
+    ]
+
+
+HUMAN = {  # per test: iterations, time_s, converged, cost, costs
+    "std": [(1, 0.5, True, 10.0, [1.0]), (2, 1.0, False, 20.0, [1.0]), (9, 3.0, True, 40.0, [1.0])],
+    "warm": [(3, 0.2, True, 10.0, [1.0]), (3, 0.2, True, 30.0, [1.0]), (6, 0.8, True, 40.0, [1.0])],
+    "imitation": [(0, 0.1, False, 20.0, [1.0]), (4, 0.1, False, 20.0, [1.0]), (8, 0.4, True, 20.0, [1.0])],
+    "combined": [(5, 1.0, True, 5.0, [1.0]), (5, 1.0, True, 30.0, [1.0]), (5, 1.0, True, 80.0, [1.0])],
+}
+ROBOT = {m: [(10 * (i + 1), 2.0, True, 1.0 + i, [1.0]) for i in range(3)] for m in HUMAN}
+
+
+def test_statistics_are_means_and_deviations_over_tests_and_median_cost_ratios():
+    """By hand: std iterations 1, 2, 9: mean 4, population std sqrt(38 / 3) = 3.5590 (the median 2
+    would be another figure); times 0.5, 1, 3: 1.5 +- sqrt(3.5 / 3); 2 of 3 converged; warm's cost
+    ratios 1, 1.5, 1: median 1 (mean 1.1667); imitation's 2, 1, 0.5: median 1."""
+    stats = statistics(_records(HUMAN, ROBOT))
+    s = stats["human"]["std"]
+    assert s["iterations"] == pytest.approx(4.0) and s["iterations_std"] == pytest.approx(np.sqrt(38 / 3))
+    assert s["time_s"] == pytest.approx(1.5) and s["time_s_std"] == pytest.approx(np.sqrt(3.5 / 3))
+    assert s["converged"] == pytest.approx(2 / 3) and s["cost_ratio"] == 1.0
+    w, i, c = stats["human"]["warm"], stats["human"]["imitation"], stats["human"]["combined"]
+    assert w["iterations"] == pytest.approx(4.0) and w["iterations_std"] == pytest.approx(np.sqrt(2.0))
+    assert w["cost_ratio"] == pytest.approx(1.0) and w["converged"] == 1.0
+    assert i["iterations"] == pytest.approx(4.0) and i["cost_ratio"] == pytest.approx(1.0)
+    assert i["converged"] == pytest.approx(1 / 3)
+    assert c["iterations"] == 5.0 and c["iterations_std"] == 0.0 and c["cost_ratio"] == pytest.approx(1.5)
+    r = stats["robot"]["warm"]  # iterations 10, 20, 30; cost ratios all 1
+    assert r["iterations"] == pytest.approx(20.0) and r["iterations_std"] == pytest.approx(np.sqrt(200 / 3))
+    assert r["time_s_std"] == 0.0 and r["cost_ratio"] == 1.0
+
+
+def test_table2_prints_the_statistics():
+    """The rows of the hand-computed statistics above, as Table II's markdown and csv print them."""
+    stats = statistics(_records(HUMAN, ROBOT))
+    md = table2_markdown(stats, 1)
+    assert md.startswith("Experiment 1:")
+    assert "| Human assistance prediction | STD | 4.00 ± 3.56 | 1.500 ± 1.080 | 67% | 1.0000 |" in md
+    assert "| Human assistance prediction | Combined | 5.00 ± 0.00 | 1.000 ± 0.000 | 100% | 1.5000 |" in md
+    assert "| The robot controller | Only warm start | 20.00 ± 8.16 | 2.000 ± 0.000 | 100% | 1.0000 |" in md
+    rows = table2_csv(stats).splitlines()
+    assert rows[0] == "problem,method,iterations,iterations_std,time_s,time_s_std,converged,cost_ratio"
+    assert "human,std,4.0000,3.5590,1.50000,1.08012,0.6667,1.000000" in rows
+    assert "human,imitation,4.0000,3.2660,0.20000,0.14142,0.3333,1.000000" in rows
+    assert len(rows) == 9
+
+
+def test_fig2_divides_by_the_lowest_cost_at_iteration_60_then_averages():
+    """Test 0: std's cost falls 100, 99, ... (40 at iteration 60), imitation's stops at 10 after 3
+    iterations (then held): the lowest at 60 is 10, so std's curve starts at 10 and is 4 at 60; warm
+    [50, 20] gives 5 then 2. Test 1: constant costs 4, 8, 2, 2, lowest 2. The means of the two."""
+    costs = [
+        {"std": list(range(100, 29, -1)), "warm": [50, 20], "imitation": [80, 60, 40, 10], "combined": [30, 25]},
+        {"std": [4], "warm": [8], "imitation": [2], "combined": [2]},
+    ]
+    human = {m: [(0, 0.0, True, c[m][-1], c[m]) for c in costs] for m in costs[0]}
+    robot = {m: [(0, 0.0, True, 1.0, [3.0, 1.0])] * 2 for m in costs[0]}
+    curves = normalised_cost_curves(_records(human, robot), "human")
+    assert all(c.shape == (61,) for c in curves.values())
+    assert curves["std"][0] == pytest.approx((10 + 2) / 2) and curves["std"][60] == pytest.approx((4 + 2) / 2)
+    assert curves["std"][30] == pytest.approx((7 + 2) / 2)
+    assert curves["warm"][0] == pytest.approx((5 + 4) / 2) and curves["warm"][60] == pytest.approx((2 + 4) / 2)
+    assert curves["imitation"][2] == pytest.approx((4 + 1) / 2) and curves["imitation"][3] == pytest.approx(1.0)
+    assert curves["combined"][60] == pytest.approx((2.5 + 1) / 2)
+    robot_curves = normalised_cost_curves(_records(human, robot), "robot")
+    assert np.allclose(robot_curves["std"], [3.0] + [1.0] * 60)
+    short = normalised_cost_curves(_records(human, robot), "human", n=1)  # lowest at iteration 1
+    assert short["std"] == pytest.approx([(100 / 20 + 2) / 2, (99 / 20 + 2) / 2])

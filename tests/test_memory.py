@@ -82,8 +82,10 @@ def test_library_round_trip(tmp_path, rng):
     back = load_library(path, expect={"human_task": {"T": 100}})
     assert back.metric == "normalised" and len(back.demos) == 5
     for d0, d1 in zip(demos, back.demos):
-        assert np.allclose(situation_vector(d0.situation), situation_vector(d1.situation))
-        assert np.array_equal(d0.robot_w, d1.robot_w) and np.array_equal(d0.human_qw, d1.human_qw)
+        assert d1.situation == d0.situation
+        for name in ("human_w", "robot_w", "human_qw", "robot_qw"):
+            assert np.array_equal(getattr(d1, name), getattr(d0, name)), name
+    assert back.meta == {"format": "pinsts-demos", "version": 1, **meta}
 
 
 def test_library_errors_are_one_line(tmp_path, rng):
