@@ -202,16 +202,24 @@ def robot_setup():
     return robot_problem(h, hocp, hres)
 
 
-def test_human_reduced_gradient_matches_finite_differences(human_ocp, rng):
-    """Real human problem, gravity feed-forward in the control law, two random w near the cold start."""
+def _inactive_terms(solver: Solver, w: np.ndarray) -> list[str]:
+    """The names of the cost terms whose residuals are all zero at w (their Jacobians go unchecked)."""
+    X, U = solver.rollout(w)
+    return [t.name for t in solver.ocp.terms + solver.extra_terms if not np.any(t(X, U, False).r)]
+
+
+def test_human_reduced_gradient_matches_finite_differences(human_ocp):
+    """Real human problem, gravity feed-forward in the control law, two random w around the cold start,
+    drawn so that every weighted term is active (the hinge terms, the CoM and the hand's box included)."""
     assert human_ocp.gravity_mask is not None
     solver = Solver(human_ocp)
     w_cold = cold_start(human_ocp)
-    scale = np.tile([5.0] * 5 + [20.0, 20.0], human_ocp.Phi.shape[1])  # N m, N
-    for i in range(2):
-        w = w_cold + scale * rng.normal(size=human_ocp.nw)
+    scale = np.tile([10.0] * 5 + [40.0, 40.0], human_ocp.Phi.shape[1])  # N m, N
+    for seed in (0, 2):
+        w = w_cold + scale * np.random.default_rng(seed).normal(size=human_ocp.nw)
+        assert not _inactive_terms(solver, w), (seed, _inactive_terms(solver, w))
         g, fd, _ = _gradient_and_fd(solver, w)
-        _assert_close(g, fd, 1e-6, f"human, sample {i}")
+        _assert_close(g, fd, 1e-6, f"human, sample {seed}")
 
 
 def test_human_reduced_gradient_with_imitation_term(human_ocp, rng):
@@ -226,18 +234,20 @@ def test_human_reduced_gradient_with_imitation_term(human_ocp, rng):
     _assert_close(g, fd, 1e-6, "human + imitation")
 
 
-def test_robot_reduced_gradient_matches_finite_differences(robot_setup, rng):
+def test_robot_reduced_gradient_matches_finite_differences(robot_setup):
     """The coupled plant: the human under u_H* and F', the robot under its compensating control law
-    (g_R(q_R) + J_ee^T F' + Psi w) and -F' at the end-effector (issue 4's coupled Jacobians)."""
+    (g_R(q_R) + J_ee^T F' + Psi w) and -F' at the end-effector (issue 4's coupled Jacobians); at two
+    samples where every weighted term is active (both CoM hinges included)."""
     ocp = robot_setup
     assert ocp.gravity_mask is not None and ocp.compensate is not None
     solver = Solver(ocp)
     w0 = robot_cold_start(ocp)
     scale = np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1])
-    for i in range(2):
-        w = w0 + scale * rng.normal(size=ocp.nw)
+    for seed in (3, 4):
+        w = w0 + scale * np.random.default_rng(seed).normal(size=ocp.nw)
+        assert not _inactive_terms(solver, w), (seed, _inactive_terms(solver, w))
         g, fd, _ = _gradient_and_fd(solver, w)
-        _assert_close(g, fd, 1e-6, f"robot, sample {i}")
+        _assert_close(g, fd, 1e-6, f"robot, sample {seed}")
 
 
 def test_robot_forward_sensitivities_match_finite_differences(robot_setup, rng):
