@@ -1,0 +1,93 @@
+"""Golden figures: deterministic outputs the README quotes, recomputed by the code (issue 20).
+
+The expected values come from independent runs, not from this test: the README's table of
+``benchmarks/bench_ilqr.py`` (iterations of the standard and the disabled subject's solves), the
+pinsts rows of its Crocoddyl comparison for the cheapest situation (``results/bench_vs_crocoddyl.txt``,
+situation 2: iterations and final costs of the four methods), and one committed experiment record per
+experiment (``results/exp1``, ``results/exp2``: the cheapest test of each). A change that moves any of them fails here, and the README and results must then be redone.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pinsts.experiments import _run_test
+from pinsts.experiments import test_situations as draw_tests
+from pinsts.ilqr import Settings, solve
+from pinsts.memory import SHIPPED, load_library, settings_signature
+from pinsts.models import human, robot
+from pinsts.plan import plan
+from pinsts.tasks import human as human_task
+from pinsts.tasks import robot as robot_task
+from pinsts.tasks.human import HumanTask, Situation
+from pinsts.tasks.robot import RobotTask
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+
+# README, "Time per iteration" table (bench_ilqr.py, method std, cold start, 80 kg, 1.8 m)
+BENCH_ILQR = {(1.0, 1.0, 1.0): (44, 5), (1.0, 1000.0, 10.0): (52, 9)}
+# README / results/bench_vs_crocoddyl.txt, situation 2 (the second draw of seed 7, R = (7.96, 15.9,
+# 3120)), pinsts rows: method -> (iterations, final cost to 4 significant digits)
+VS_CROCODDYL = {"std": (20, 35.66), "warm": (5, 35.66), "imitation": (12, 35.75), "combined": (4, 35.75)}
+
+
+@pytest.mark.parametrize("weights", list(BENCH_ILQR), ids=["standard", "disabled"])
+def test_bench_ilqr_iterations_match_the_readme(weights):
+    """bench_ilqr.py's two subjects, both problems from their cold starts, as the benchmark builds them."""
+    situation = Situation(80.0, 1.8, weights)
+    h = human(situation.mass, situation.height)
+    hocp = human_task.human_problem(situation, HumanTask(), agent=h)
+    hres = solve(hocp, human_task.cold_start(hocp), settings=Settings())
+    rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=robot(RobotTask().base_distance))
+    rres = solve(rocp, robot_task.cold_start(rocp), settings=Settings())
+    assert hres.converged and rres.converged
+    assert (hres.iterations, rres.iterations) == BENCH_ILQR[weights]
+
+
+def test_bench_vs_crocoddyl_pinsts_rows_match_the_readme():
+    """bench_vs_crocoddyl.py's situation 2 (80 kg, 1.8 m, R the second seed-7 draw), the human problem
+    with each method from the shipped Experiment 1 library, as the benchmark plans it."""
+    rng = np.random.default_rng(7)
+    rng.uniform(0.0, 4.0, 3)  # situation 1
+    situation = Situation(80.0, 1.8, tuple(float(r) for r in 10.0 ** rng.uniform(0.0, 4.0, 3)))
+    assert situation.weights == pytest.approx((7.96, 15.9, 3120.0), rel=2e-3)
+    predictor = load_library(SHIPPED[1]).predictor()
+    for method, (iterations, cost) in VS_CROCODDYL.items():
+        result = plan(situation, method, predictor, with_robot=False).human
+        assert result.converged and result.iterations == iterations, (method, result.iterations)
+        assert float(f"{result.cost:.4g}") == cost, (method, result.cost)
+
+
+def _cheapest_record(folder: Path) -> dict:
+    """The committed record whose solves took the least time (to keep this test fast)."""
+    records = [json.loads(line) for line in (folder / "results.jsonl").read_text().splitlines()]
+    return min(records, key=lambda r: sum(p["time_s"] for m in r["methods"].values() for p in m.values()))
+
+
+@pytest.mark.parametrize("experiment", [1, 2])
+def test_an_experiment_record_is_reproduced(experiment):
+    """One test of the committed experiment, rerun with its own library and weights: the same
+    situation, neighbour, statuses, iteration counts and cost curves (timings aside)."""
+    folder = RESULTS / f"exp{experiment}"
+    config = json.loads((folder / "config.json").read_text())
+    tasks = (HumanTask(), RobotTask(), Settings())
+    library = load_library(folder / "demos.npz", expect=settings_signature(*tasks))
+    assert {k: config[k] for k in ("human_task", "robot_task", "solver")} == json.loads(
+        json.dumps(settings_signature(*tasks))
+    )
+    golden = _cheapest_record(folder)
+    index = golden["test"]
+    situation = draw_tests(experiment, config["tests"], config["seed"])[index]
+    weights = (config["imitation"]["kappa_human"], config["imitation"]["lambda_robot"])
+    record = _run_test((index, situation, library, *tasks, weights))
+    assert record["situation"] == golden["situation"] and record["neighbour"] == golden["neighbour"]
+    for method, problems in golden["methods"].items():
+        for problem, want in problems.items():
+            got = record["methods"][method][problem]
+            label = (experiment, index, method, problem)
+            assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
+            np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
