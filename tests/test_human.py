@@ -63,10 +63,14 @@ GRID = [(80.0, 1.8, R) for R in R_SET] + [
 ]
 
 
-@pytest.mark.slow
+# the cases that take seconds (2.5 to 6 CPU s; the others 0.3 to 1.4 s) stay in `slow`, and the
+# standard subject, the fixture's situation, is not solved twice
+SLOW_CASES = {(80.0, 1.8, (1.0, 1.0, 1.0)), (80.0, 1.8, CORNER_R[1]), (100.0, 1.6, CORNER_R[1]), (100.0, 2.0, CORNER_R[1])}
+
+
 @pytest.mark.parametrize(
     "mass, height, weights",
-    GRID,
+    [pytest.param(*case, marks=[pytest.mark.slow] if case in SLOW_CASES else []) for case in GRID],
     ids=[f"{m:g}kg-{h:g}m-R{'-'.join(f'{r:g}' for r in R)}" for m, h, R in GRID],
 )
 def test_grid_stands_from_the_cold_start(mass, height, weights):
