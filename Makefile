@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # the solver's matrices are small: BLAS threads only add contention
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test test-all bench urdf clean
+.PHONY: demo test test-all mutate bench urdf clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,13 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ""
 
+# mutation testing (minutes to hours; not part of `make test`): one worker, low priority. Choose the
+# functions with MUTATE (mutmut's mutant-name globs), e.g. make mutate MUTATE='pinsts.memory.*'
+MUTATE ?= pinsts.dynamics.* pinsts.ilqr.* pinsts.memory.* pinsts.experiments.*
+mutate: $(STAMP)
+	nice -n 15 $(BIN)/mutmut run --max-children 1 $(foreach m,$(MUTATE),'$(m)')
+	$(BIN)/python tools/mutation_score.py $(MUTATE)
+
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_dynamics.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_ilqr.py
@@ -37,4 +44,4 @@ urdf: $(STAMP)
 	$(BIN)/python -m pinsts.reference_models
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) out build *.egg-info mutants
