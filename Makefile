@@ -29,12 +29,14 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ""
 
-# mutation testing (minutes to hours; not part of `make test`): one worker, low priority. Choose the
-# functions with MUTATE (mutmut's mutant-name globs), e.g. make mutate MUTATE='pinsts.memory.*'
+# mutation testing (hours for the whole of pinsts/ here; not part of `make test`): one worker, low
+# priority. MUTATE selects functions by mutmut's mutant-name globs, e.g. MUTATE='pinsts.memory.*';
+# SAMPLE=N runs a seeded sample of N mutants per module instead of all (tools/mutation_score.py)
 MUTATE ?= pinsts.dynamics.* pinsts.ilqr.* pinsts.memory.* pinsts.experiments.*
+GLOBS = $(foreach m,$(MUTATE),'$(m)')
 mutate: $(STAMP)
-	nice -n 15 $(BIN)/mutmut run --max-children 1 $(foreach m,$(MUTATE),'$(m)')
-	$(BIN)/python tools/mutation_score.py $(MUTATE)
+	nice -n 15 $(BIN)/mutmut run --max-children 1 $(if $(SAMPLE),$$($(BIN)/python tools/mutation_score.py --names $(SAMPLE) $(GLOBS)),$(GLOBS))
+	$(BIN)/python tools/mutation_score.py $(if $(SAMPLE),--sample $(SAMPLE)) $(GLOBS)
 
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_dynamics.py

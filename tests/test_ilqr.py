@@ -4,6 +4,7 @@ and coupled human-robot problems, one cost for the step and the line search, and
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from itertools import pairwise
 
@@ -476,3 +477,17 @@ def test_the_solve_stops_exactly_when_the_predicted_decrease_falls_below_tol(tol
     assert max(a / b for a, b in pairwise(tail)) < 10  # the premise above
     assert all(p > tol for p in predicted[:-1]), (tol, predicted)
     assert predicted[-1] <= tol, (tol, predicted)
+
+
+def test_summary_is_the_json_record_of_the_result():
+    """What the experiments store per solve (SPEC section 6): these five keys, the result's own values."""
+    result = toy_solver(rosenbrock, rosenbrock_jacobian, 2).solve(np.array([0.9, 0.5]))
+    summary = result.summary()
+    assert summary == {
+        "iterations": result.iterations,
+        "converged": True,
+        "status": "converged",
+        "time_s": result.time_s,
+        "cost": result.cost,
+    }
+    assert json.loads(json.dumps(summary)) == summary and 0 < result.time_s < 1
