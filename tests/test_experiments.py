@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -237,3 +238,43 @@ def test_fig2_divides_by_the_lowest_cost_at_iteration_60_then_averages():
     assert np.allclose(robot_curves["std"], [3.0] + [1.0] * 60)
     short = normalised_cost_curves(_records(human, robot), "human", n=1)  # lowest at iteration 1
     assert short["std"] == pytest.approx([(100 / 20 + 2) / 2, (99 / 20 + 2) / 2])
+
+
+# --- building a library: candidates that do not converge are replaced ------------------------------
+
+FAILING = {1, 3}  # candidate positions whose fake standard solve "does not converge"
+
+
+def _fake_solve_demo(args):
+    """Stands in for ``experiments._solve_demo`` (no solve): a demonstration that records the
+    candidate's position in its weights, None for the FAILING ones."""
+    situation = args[0]
+    position = demo_situations(1, 15, 0).index(situation)
+    if position in FAILING:
+        return None, {"converged": False}
+    return Demonstration(situation, np.full(1, position), np.zeros(1), np.zeros(1), np.zeros(1)), {}
+
+
+def test_build_library_replaces_candidates_that_do_not_converge(monkeypatch):
+    """Of candidates 0, 1, 2, 3, 4, ... the fake solves fail 1 and 3: a library of 3 holds candidates
+    0, 2, 4 in that order, counts the 2 failures, and records its settings; when too few converge the
+    build is refused."""
+    from pinsts import experiments
+    from pinsts.experiments import build_library
+    from pinsts.memory import settings_signature
+    from pinsts.tasks.human import HumanTask
+    from pinsts.tasks.robot import RobotTask
+
+    monkeypatch.setattr(experiments, "_solve_demo", _fake_solve_demo)
+    library = build_library(1, count=3, seed=0, workers=1)
+    assert [int(d.human_w[0]) for d in library.demos] == [0, 2, 4]
+    assert [d.situation for d in library.demos] == [demo_situations(1, 15, 0)[i] for i in (0, 2, 4)]
+    meta = library.meta
+    assert (meta["experiment"], meta["seed"], meta["count"], meta["failed_candidates"]) == (1, 0, 3, 2)
+    assert meta["metric"] == "log" and library.metric == "log"
+    assert {k: meta[k] for k in ("human_task", "robot_task", "solver")} == settings_signature(
+        HumanTask(), RobotTask(), Settings()
+    )
+    monkeypatch.setattr(sys.modules[__name__], "FAILING", set(range(1, 15)))  # only candidate 0 converges
+    with pytest.raises(PinstsError, match="only 1 of 5 demonstrations converged"):
+        build_library(1, count=5, seed=0, workers=1)

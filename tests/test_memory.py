@@ -69,10 +69,41 @@ def test_log_metric_ignores_mass_and_height_and_normalised_does_not(rng):
 
 
 def test_predictor_rejects_bad_input():
-    with pytest.raises(PinstsError):
+    with pytest.raises(PinstsError, match="metric must be 'log' or 'normalised'"):
         NearestNeighbour("cosine")
-    with pytest.raises(PinstsError):
+    with pytest.raises(PinstsError, match="at least one demonstration, one per situation"):
         NearestNeighbour("log").fit([], [])
+    with pytest.raises(PinstsError, match="one per situation"):
+        NearestNeighbour("log").fit([Situation(80.0, 1.8, (1.0, 1.0, 1.0))], [])
+
+
+def test_predictor_defaults_array_input_and_constant_features(rng):
+    """The default metric is 'log'; (N, 5) rows fit as the Situations do; a feature that does not vary
+    over the demonstrations (one body, as in Experiment 1) leaves the normalised distance to the rest."""
+    situations, demos = _demos(rng)
+    assert NearestNeighbour().metric == "log"
+    rows = np.array([situation_vector(s) for s in situations])
+    query = Situation(70.0, 1.7, (3.0, 300.0, 30.0))
+    for metric in ("log", "normalised"):
+        by_rows = NearestNeighbour(metric).fit(rows, demos).distances(query)
+        assert np.array_equal(by_rows, NearestNeighbour(metric).fit(situations, demos).distances(query))
+    one_body = [Situation(80.0, 2.0, s.weights) for s in situations]  # mass, height std exactly 0
+    query = Situation(80.0, 2.0, query.weights)
+    normalised = NearestNeighbour("normalised").fit(one_body, demos)
+    assert np.all(np.isfinite(normalised.distances(query)))
+    F = np.log10([s.weights for s in one_body])
+    mu, sd = F.mean(axis=0), F.std(axis=0)
+    f = (np.log10(query.weights) - mu) / sd
+    assert normalised.predict_index(query) == np.argmin(np.linalg.norm((F - mu) / sd - f, axis=1))
+
+
+def test_default_library_is_experiment_1_for_the_reference_subject_only():
+    from pinsts.memory import SHIPPED, default_library
+
+    assert default_library(Situation(80.0, 1.8, (1.0, 10.0, 100.0))) == SHIPPED[1]
+    assert default_library(Situation(80.0 + 1e-12, 1.8 - 1e-12, (1.0, 1.0, 1.0))) == SHIPPED[1]
+    for mass, height in ((80.0, 1.75), (75.0, 1.8), (80.001, 1.8)):
+        assert default_library(Situation(mass, height, (1.0, 1.0, 1.0))) == SHIPPED[2], (mass, height)
 
 
 def test_library_round_trip(tmp_path, rng):

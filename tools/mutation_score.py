@@ -14,6 +14,7 @@ a fixed seed (generating the mutants first if needed), for when a full run does 
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import json
 import sys
@@ -82,11 +83,12 @@ def generate() -> None:
     from mutmut.utils.file_utils import copy_also_copy_files, copy_src_dir, setup_source_paths
 
     MUTANTS.mkdir(exist_ok=True)
-    copy_src_dir()
-    copy_also_copy_files()
-    setup_source_paths()
-    store_lines_covered_by_tests()
-    create_mutants(1)
+    with contextlib.redirect_stdout(sys.stderr):  # stdout carries the names
+        copy_src_dir()
+        copy_also_copy_files()
+        setup_source_paths()
+        store_lines_covered_by_tests()
+        create_mutants(1)
 
 
 def sample(n: int, globs: list[str], seed: int = 20) -> list[str]:
