@@ -5,7 +5,7 @@ and coupled human-robot problems, one cost for the step and the line search, and
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import pairwise
 
 import numpy as np
@@ -251,10 +251,13 @@ def test_robot_reduced_gradient_matches_finite_differences(robot_setup):
         _assert_close(g, fd, 1e-6, f"robot, sample {seed}")
 
 
-def test_robot_forward_sensitivities_match_finite_differences(robot_setup, rng):
+@pytest.mark.parametrize("compensate", [1, 0], ids=["at the end-effector", "at the hand"])
+def test_robot_forward_sensitivities_match_finite_differences(robot_setup, rng, compensate):
     """Su = dx_t/dw (the paper's S_u Psi, by forward recursion) and Uw = du_t/dw against central FD of
-    the rollout itself, at every knot of the coupled plant."""
-    ocp = robot_setup
+    the rollout itself, at every knot of the coupled plant. The robot problem compensates the force at
+    the end-effector, the frame the tracking spring also pulls; compensating it at the human's hand
+    (force point 0) instead keeps the three frames of the control law's Jacobians apart."""
+    ocp = replace(robot_setup, compensate=compensate)
     solver = Solver(ocp)
     w = robot_cold_start(ocp) + np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1]) * rng.normal(size=ocp.nw)
     X, U = solver.rollout(w)

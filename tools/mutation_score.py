@@ -28,7 +28,14 @@ KILLED = {1, 3, 36, -24, 24, 152, 255, -11, -9, 37}  # a failing test, a timeout
 STATUS = {0: "survived", 5: "no tests", 33: "no tests", None: "not checked"}
 
 # mutants that cannot change any output: name -> why
-EQUIVALENT: dict[str, str] = {}
+EQUIVALENT: dict[str, str] = {
+    "pinsts.dynamics.x_center_of_mass__mutmut_14": "jacobianCenterOfMass without q reuses the kinematics "
+    "centerOfMass(q) has just computed",
+    "pinsts.memory.xǁNearestNeighbourǁ_features__mutmut_6": "S[:, 2:6] of a 5-column S is S[:, 2:5]",
+    "pinsts.memory.xǁNearestNeighbourǁfit__mutmut_3": "dtype=None: situation rows are floats already",
+    "pinsts.memory.xǁNearestNeighbourǁfit__mutmut_20": "centring the 'log' features too: a translation "
+    "leaves Euclidean distances unchanged",
+}
 
 
 def exit_codes(globs: list[str]) -> dict[str, int | None]:
