@@ -251,13 +251,21 @@ def test_robot_reduced_gradient_matches_finite_differences(robot_setup):
         _assert_close(g, fd, 1e-6, f"robot, sample {seed}")
 
 
-@pytest.mark.parametrize("compensate", [1, 0], ids=["at the end-effector", "at the hand"])
-def test_robot_forward_sensitivities_match_finite_differences(robot_setup, rng, compensate):
+CONTROL_LAWS = {  # the robot problem's control law, and variants of its bias
+    "as built": {},
+    "compensating at the hand": {"compensate": 0},
+    "tracking alone": {"gravity_mask": None, "compensate": None},
+}
+
+
+@pytest.mark.parametrize("law", list(CONTROL_LAWS))
+def test_robot_forward_sensitivities_match_finite_differences(robot_setup, rng, law):
     """Su = dx_t/dw (the paper's S_u Psi, by forward recursion) and Uw = du_t/dw against central FD of
     the rollout itself, at every knot of the coupled plant. The robot problem compensates the force at
     the end-effector, the frame the tracking spring also pulls; compensating it at the human's hand
-    (force point 0) instead keeps the three frames of the control law's Jacobians apart."""
-    ocp = replace(robot_setup, compensate=compensate)
+    (force point 0) keeps the three frames of the control law's Jacobians apart, and the tracking
+    spring alone is a bias of its own."""
+    ocp = replace(robot_setup, **CONTROL_LAWS[law])
     solver = Solver(ocp)
     w = robot_cold_start(ocp) + np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1]) * rng.normal(size=ocp.nw)
     X, U = solver.rollout(w)
