@@ -278,3 +278,39 @@ def test_build_library_replaces_candidates_that_do_not_converge(monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "FAILING", set(range(1, 15)))  # only candidate 0 converges
     with pytest.raises(PinstsError, match="only 1 of 5 demonstrations converged"):
         build_library(1, count=5, seed=0, workers=1)
+
+
+def _zero_demo(args):
+    """A stand-in standard solve: a demonstration of zero weights with the real problems' sizes."""
+    return Demonstration(args[0], np.zeros(35), np.zeros(56), np.zeros(25), np.zeros(40)), {}
+
+
+def _no_solve(args):
+    raise AssertionError("the library was built again instead of read")
+
+
+def _one_iteration_test(args):
+    """A stand-in for ``experiments._run_test``: every method one iteration from cost 2 to 1."""
+    record = {"iterations": 1, "converged": True, "status": "converged", "time_s": 0.1, "cost": 1.0}
+    methods = {m: {p: {**record, "costs": [2.0, 1.0]} for p in ("human", "robot")} for m in HUMAN}
+    return {"test": args[0], "situation": {}, "methods": methods, "neighbour": 0}
+
+
+def test_an_experiment_builds_its_library_into_its_folder_and_reads_it_back(tmp_path, monkeypatch):
+    """Without a library the run builds one (stand-in solves and tests) into OUTPUT/demos.npz with
+    this run's settings; resuming reads that file instead of building again; another demonstration
+    count is refused."""
+    from pinsts import experiments
+
+    monkeypatch.setattr(experiments, "_solve_demo", _zero_demo)
+    monkeypatch.setattr(experiments, "_run_test", _one_iteration_test)
+    kwargs = {"tests": 1, "demos": 2, "seed": 0, "workers": 1, "settings": Settings(max_iter=2)}
+    out = tmp_path / "e"
+    run_experiment(1, str(out), **kwargs)
+    library = load_library(out / "demos.npz")
+    assert [d.situation for d in library.demos] == demo_situations(1, 2, 0)
+    assert library.meta["solver"]["max_iter"] == 2 and library.meta["human_task"]["T"] == 100
+    monkeypatch.setattr(experiments, "_solve_demo", _no_solve)
+    assert run_experiment(1, str(out), **kwargs)["finished"] == 1
+    with pytest.raises(PinstsError, match="belongs to another experiment"):
+        run_experiment(1, str(out), **{**kwargs, "demos": 3})
