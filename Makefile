@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # the solver's matrices are small: BLAS threads only add contention
 export OPENBLAS_NUM_THREADS ?= 1
 
-.PHONY: demo test test-all bench urdf clean
+.PHONY: demo test test-all mutate bench urdf clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -29,6 +29,15 @@ test: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ""
 
+# mutation testing (hours for the whole of pinsts/ here; not part of `make test`): one worker, low
+# priority. MUTATE selects functions by mutmut's mutant-name globs, e.g. MUTATE='pinsts.memory.*';
+# SAMPLE=N runs a seeded sample of N mutants per module instead of all (tools/mutation_score.py)
+MUTATE ?= pinsts.dynamics.* pinsts.ilqr.* pinsts.memory.* pinsts.experiments.*
+GLOBS = $(foreach m,$(MUTATE),'$(m)')
+mutate: $(STAMP)
+	nice -n 15 $(BIN)/mutmut run --max-children 1 $(if $(SAMPLE),$$($(BIN)/python tools/mutation_score.py --names $(SAMPLE) $(GLOBS)),$(GLOBS))
+	$(BIN)/python tools/mutation_score.py $(if $(SAMPLE),--sample $(SAMPLE)) $(GLOBS)
+
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_dynamics.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/bench_ilqr.py
@@ -37,4 +46,4 @@ urdf: $(STAMP)
 	$(BIN)/python -m pinsts.reference_models
 
 clean:
-	rm -rf $(VENV) out build *.egg-info
+	rm -rf $(VENV) out build *.egg-info mutants
