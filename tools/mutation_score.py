@@ -35,6 +35,13 @@ EQUIVALENT: dict[str, str] = {
     "pinsts.memory.xǁNearestNeighbourǁfit__mutmut_3": "dtype=None: situation rows are floats already",
     "pinsts.memory.xǁNearestNeighbourǁfit__mutmut_20": "centring the 'log' features too: a translation "
     "leaves Euclidean distances unchanged",
+    "pinsts.experiments.x_run_experiment__mutmut_151": "the progress bar's unit label (stderr, only with "
+    "--progress)",
+    "pinsts.experiments.x_build_library__mutmut_33": "the progress bar disabled (stderr display only)",
+    "pinsts.experiments.x_build_library__mutmut_10": "another pool size: the solves do not depend on it",
+    "pinsts.experiments.x_draw_fig2__mutmut_3": "matplotlib backend names are case-insensitive",
+    "pinsts.experiments.x_draw_fig2__mutmut_94": "no .png suffix on the temporary name: format='png' is given",
+    "pinsts.experiments.x_draw_fig2__mutmut_104": "no format: savefig infers png from the .png temporary name",
 }
 
 
