@@ -46,9 +46,10 @@ from croco_human import croco_problem, pinsts_cost, solve_fddp
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
 from pinsts.memory import SHIPPED, Demonstration, Library, load_library, settings_signature
-from pinsts.plan import joint_angle_weights, plan
+from pinsts.models import human
+from pinsts.plan import choose_neighbour, joint_angle_weights, plan
 from pinsts.primitives import basis
-from pinsts.tasks.human import HumanTask, Situation, human_problem, solve_human
+from pinsts.tasks.human import HumanTask, Situation, human_problem, joint_damping, solve_human
 from pinsts.tasks.robot import RobotTask
 
 PINSTS_METHODS = ("std", "warm", "imitation", "combined")
@@ -170,8 +171,10 @@ def main(argv=None) -> dict:
     for k in range(tests):
         R = tuple(float(r) for r in 10.0 ** rng.uniform(0.0, 4.0, 3))
         s = Situation(80.0, 1.8, R)
-        demo = predictor.predict(s)
         ocp = human_problem(s, task)
+        # the neighbour pinsts learns from (the cheapest warm start of the library's), also FDDP's warm start
+        body = human(s.mass, s.height, damping=joint_damping(task))
+        demo = choose_neighbour(ocp, body, predictor.candidates(s), task)
         problem = croco_problem(ocp)
         starts = {"cold": np.zeros((ocp.T, ocp.plant.nu)), "warm": ocp.weights_to_controls(demo.human_w)}
         runs: dict[tuple[str, str], list[Run]] = {}

@@ -35,7 +35,9 @@ def seed_runs(folder: str) -> tuple[list[int], list[list[dict]]]:
     if not folders:
         records = read_results(folder)
         return ([0], [records]) if records else ([], [])
-    return [int(f.rsplit("seed", 1)[1]) for f in folders], [read_results(f) for f in folders]
+    runs = [(int(f.rsplit("seed", 1)[1]), read_results(f)) for f in folders]
+    runs = [(seed, records) for seed, records in runs if records]  # a seed not started yet
+    return [seed for seed, _ in runs], [records for _, records in runs]
 
 
 def _fewer(reduction: float) -> str:

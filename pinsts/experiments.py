@@ -513,6 +513,14 @@ def problems_of(records: list[dict]) -> tuple[str, ...]:
     return PROBLEMS + ((SHARED,) if records and all(SHARED in r for r in records) else ())
 
 
+def _cost_ratios(rs: list[dict], records: list[dict], problem: str) -> np.ndarray:
+    """Each solve's final emulation cost over std's on the same test, for the tests where both are
+    finite (a rollout that diverged from its start has an infinite cost: no ratio), or [nan] if none."""
+    pairs = [(r["cost"], problem_record(rec, problem, "std")["cost"]) for r, rec in zip(rs, records)]
+    ratio = np.array([c / c_std for c, c_std in pairs if np.isfinite(c) and np.isfinite(c_std) and c_std > 0])
+    return ratio if ratio.size else np.array([np.nan])
+
+
 def statistics(records: list[dict]) -> dict:
     """``{problem: {method: STATS}}`` with STATS as docs/file-formats.md lists them (summary.json)."""
     out = {}
@@ -524,7 +532,7 @@ def statistics(records: list[dict]) -> dict:
                 continue
             it = np.array([r["iterations"] for r in rs], dtype=float)
             t = np.array([r["time_s"] for r in rs])
-            ratio = np.array([r["cost"] / problem_record(rec, problem, "std")["cost"] for r, rec in zip(rs, records)])
+            ratio = _cost_ratios(rs, records, problem)
             out[problem][m] = {
                 "iterations": float(it.mean()),
                 "iterations_std": float(it.std()),
@@ -551,7 +559,7 @@ def seed_statistics(runs: list[list[dict]]) -> dict:
             seeds = [s[problem][m] for s in per_seed]
             rs = [problem_record(r, problem, m) for r in pooled]
             it = np.array([r["iterations"] for r in rs], dtype=float)
-            ratio = np.array([r["cost"] / problem_record(rec, problem, "std")["cost"] for r, rec in zip(rs, pooled)])
+            ratio = _cost_ratios(rs, pooled, problem)
             stats = {}
             for key in ("iterations", "time_s", "converged", "cost_ratio"):
                 values = np.array([s[key] for s in seeds])
@@ -577,6 +585,11 @@ TITLES = {
 LABELS = {"std": "STD", "warm": "Only warm start", "imitation": "Only imitation", "combined": "Combined"}
 
 
+def _rows(stats: dict) -> list[tuple[str, str, dict]]:
+    """(problem, method, STATS) for every row of a table, problem by problem."""
+    return [(problem, m, stats[problem][m]) for problem in stats for m in METHODS]
+
+
 def table2_markdown(stats: dict, experiment: int) -> str:
     lines = [
         f"Experiment {experiment}: mean ± std over tests of iterations and convergence time; converged "
@@ -585,14 +598,11 @@ def table2_markdown(stats: dict, experiment: int) -> str:
         "| problem | method | # iterations | conv. time (s) | converged | cost / STD |",
         "|---|---|---|---|---|---|",
     ]
-    for problem in stats:
-        title = TITLES[problem]
-        for m in METHODS:
-            s = stats[problem][m]
-            lines.append(
-                f"| {title} | {LABELS[m]} | {s['iterations']:.2f} ± {s['iterations_std']:.2f} | "
-                f"{s['time_s']:.3f} ± {s['time_s_std']:.3f} | {100 * s['converged']:.0f}% | {s['cost_ratio']:.4f} |"
-            )
+    for problem, m, s in _rows(stats):
+        lines.append(
+            f"| {TITLES[problem]} | {LABELS[m]} | {s['iterations']:.2f} ± {s['iterations_std']:.2f} | "
+            f"{s['time_s']:.3f} ± {s['time_s_std']:.3f} | {100 * s['converged']:.0f}% | {s['cost_ratio']:.4f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -607,40 +617,39 @@ def seeds_markdown(stats: dict, experiment: int, seeds) -> str:
         "| problem | method | iterations | median | p95 | p99 | max | not converged | time [s] | cost / STD (p95) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for problem in stats:
-        for m in METHODS:
-            s = stats[problem][m]
-            lines.append(
-                f"| {TITLES[problem]} | {LABELS[m]} | {s['iterations']:.2f} ± {s['iterations_spread']:.2f} | "
-                f"{s['iterations_median']:.0f} | {s['iterations_p95']:.0f} | {s['iterations_p99']:.0f} | "
-                f"{s['iterations_max']:.0f} | {s['capped_or_stalled']} of {s['tests']} | "
-                f"{s['time_s']:.3f} ± {s['time_s_spread']:.3f} | {s['cost_ratio']:.4f} ({s['cost_ratio_p95']:.3f}) |"
-            )
+    for problem, m, s in _rows(stats):
+        lines.append(
+            f"| {TITLES[problem]} | {LABELS[m]} | {s['iterations']:.2f} ± {s['iterations_spread']:.2f} | "
+            f"{s['iterations_median']:.0f} | {s['iterations_p95']:.0f} | {s['iterations_p99']:.0f} | "
+            f"{s['iterations_max']:.0f} | {s['capped_or_stalled']} of {s['tests']} | "
+            f"{s['time_s']:.3f} ± {s['time_s_spread']:.3f} | {s['cost_ratio']:.4f} ({s['cost_ratio_p95']:.3f}) |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def table2_csv(stats: dict) -> str:
     rows = ["problem,method,iterations,iterations_std,time_s,time_s_std,converged,cost_ratio"]
-    for problem in stats:
-        for m in METHODS:
-            s = stats[problem][m]
-            rows.append(
-                f"{problem},{m},{s['iterations']:.4f},{s['iterations_std']:.4f},{s['time_s']:.5f},"
-                f"{s['time_s_std']:.5f},{s['converged']:.4f},{s['cost_ratio']:.6f}"
-            )
+    for problem, m, s in _rows(stats):
+        rows.append(
+            f"{problem},{m},{s['iterations']:.4f},{s['iterations_std']:.4f},{s['time_s']:.5f},"
+            f"{s['time_s_std']:.5f},{s['converged']:.4f},{s['cost_ratio']:.6f}"
+        )
     return "\n".join(rows) + "\n"
 
 
 def normalised_cost_curves(records: list[dict], problem: str, n: int = FIG2_ITERATION) -> dict:
     """Fig. 2's curves: per test, each method's emulation cost at iterations 0..n (a converged run
     keeps its final cost), divided by the lowest value any method reached at iteration n; then the
-    mean over tests. Returns {method: (n+1,) array}."""
+    mean over tests. A test where a method's cost is still not finite at iteration n (its rollout
+    diverged from the start and never recovered) is left out. Returns {method: (n+1,) array}."""
     curves = {m: [] for m in METHODS}
     for r in records:
         padded = {}
         for m in METHODS:
             c = np.array(r["methods"][m][problem]["costs"], dtype=float)
             padded[m] = np.concatenate([c, np.full(max(0, n + 1 - len(c)), c[-1])])[: n + 1]
+        if not all(np.isfinite(p[n]) for p in padded.values()):
+            continue
         lowest = min(p[n] for p in padded.values())
         for m in METHODS:
             curves[m].append(padded[m] / lowest)

@@ -57,7 +57,9 @@ def test_warm_start_from_a_demonstrations_own_situation_converges_at_once(tmp_pa
     p = plan(situation, "std")
     assert p.converged
     # through a library file, as `pinsts solve --library` and the experiments read it
-    path = save_library(tmp_path / "demos.npz", Library((demonstration(p),), {"metric": "log"}))
+    meta = {"experiment": 1, "seed": 0, "failed_candidates": 0, "metric": "log", "versions": {}}
+    meta.update(settings_signature(HumanTask(), RobotTask(), Settings()))
+    path = save_library(tmp_path / "demos.npz", Library((demonstration(p),), meta))
     (demo,) = load_library(path).demos
     predictor = NearestNeighbour("log").fit([situation], [demo])
     for method in ("warm", "combined"):
@@ -352,7 +354,9 @@ def _one_iteration_test(args):
     """A stand-in for ``experiments._run_test``: every method one iteration from cost 2 to 1."""
     record = {"iterations": 1, "converged": True, "status": "converged", "time_s": 0.1, "cost": 1.0}
     methods = {m: {p: {**record, "costs": [2.0, 1.0]} for p in ("human", "robot")} for m in HUMAN}
-    return {"test": args[0], "situation": {}, "methods": methods, "neighbour": 0}
+    s = args[1]
+    situation = {"mass": s.mass, "height": s.height, "weights": list(s.weights)}
+    return {"test": args[0], "situation": situation, "methods": methods, "neighbour": 0}
 
 
 def test_an_experiment_builds_its_library_into_its_folder_and_reads_it_back(tmp_path, monkeypatch):
@@ -371,5 +375,5 @@ def test_an_experiment_builds_its_library_into_its_folder_and_reads_it_back(tmp_
     assert library.meta["solver"]["max_iter"] == 2 and library.meta["human_task"]["T"] == 100
     monkeypatch.setattr(experiments, "_solve_demo", _no_solve)
     assert run_experiment(1, str(out), **kwargs)["finished"] == 1
-    with pytest.raises(PinstsError, match="belongs to another experiment"):
+    with pytest.raises(PinstsError, match="holds 2 demonstrations of seed 0, this run asks for 3"):
         run_experiment(1, str(out), **{**kwargs, "demos": 3})

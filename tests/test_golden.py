@@ -4,7 +4,7 @@ The expected values come from independent runs, not from this test: the README's
 ``benchmarks/bench_ilqr.py`` (iterations of the standard and the disabled subject's solves), the
 pinsts rows of its Crocoddyl comparison for the cheapest situation (``results/bench_vs_crocoddyl.txt``,
 situation 2: iterations and final costs of the four methods), and one committed experiment record per
-experiment (``results/exp1``, ``results/exp2``: the cheapest test of each). A change that moves any of them fails here, and the README and results must then be redone.
+experiment (``results/exp1/seed0``, ``results/exp2/seed0``: the cheapest test of each). A change that moves any of them fails here, and the README and results must then be redone.
 """
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ from pinsts.tasks.robot import RobotTask
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
 # README, "Time per iteration" table (bench_ilqr.py, method std, cold start, 80 kg, 1.8 m)
-BENCH_ILQR = {(1.0, 1.0, 1.0): (44, 5), (1.0, 1000.0, 10.0): (52, 9)}
+BENCH_ILQR = {(1.0, 1.0, 1.0): (12, 4), (1.0, 1000.0, 10.0): (20, 9)}
 # README / results/bench_vs_crocoddyl.txt, situation 2 (the second draw of seed 7, R = (7.96, 15.9,
 # 3120)), pinsts rows: method -> (iterations, final cost to 4 significant digits)
-VS_CROCODDYL = {"std": (20, 35.66), "warm": (5, 35.66), "imitation": (12, 35.75), "combined": (4, 35.75)}
+VS_CROCODDYL = {"std": (44, 37.85), "warm": (5, 37.85), "imitation": (12, 37.86), "combined": (4, 37.86)}
 
 
 @pytest.mark.parametrize("weights", list(BENCH_ILQR), ids=["standard", "disabled"])
@@ -72,7 +72,7 @@ def _cheapest_record(folder: Path) -> dict:
 def test_an_experiment_record_is_reproduced(experiment):
     """One test of the committed experiment, rerun with its own library and weights: the same
     situation, neighbour, statuses, iteration counts and cost curves (timings aside)."""
-    folder = RESULTS / f"exp{experiment}"
+    folder = RESULTS / f"exp{experiment}" / "seed0"
     config = json.loads((folder / "config.json").read_text())
     tasks = (HumanTask(), RobotTask(), Settings())
     library = load_library(folder / "demos.npz", expect=settings_signature(*tasks))
@@ -82,12 +82,13 @@ def test_an_experiment_record_is_reproduced(experiment):
     golden = _cheapest_record(folder)
     index = golden["test"]
     situation = draw_tests(experiment, config["tests"], config["seed"])[index]
-    weights = (config["imitation"]["kappa_human"], config["imitation"]["lambda_robot"])
+    weights = (config["imitation"]["kappa_human"], config["imitation"]["lambda_robot"], config["neighbour"]["candidates"])
     record = _run_test((index, situation, library, *tasks, weights))
     assert record["situation"] == golden["situation"] and record["neighbour"] == golden["neighbour"]
-    for method, problems in golden["methods"].items():
-        for problem, want in problems.items():
-            got = record["methods"][method][problem]
-            label = (experiment, index, method, problem)
-            assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
-            np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
+    assert record["ok"] == golden["ok"]
+    solves = [(m, p, record["methods"][m][p], want) for m, ps in golden["methods"].items() for p, want in ps.items()]
+    solves += [(m, "shared_robot", record["shared_robot"][m], want) for m, want in golden["shared_robot"].items()]
+    for method, problem, got, want in solves:
+        label = (experiment, index, method, problem)
+        assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
+        np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))

@@ -71,3 +71,11 @@ def test_one_seed_reduces_to_the_single_experiment_statistics():
 def test_records_without_the_shared_robot_problem_have_two_problems():
     records = [_record(0, (1, 2, 3, 4), (1, 1, 1, 1), shared=False)]
     assert set(seed_statistics([records])) == {"human", "robot"}
+
+
+def test_a_test_whose_std_diverged_gives_no_cost_ratio():
+    records = [_record(i, (10, 8, 6, 4), (2.0, 2.0, 2.0, 3.0)) for i in range(3)]
+    records[1]["methods"]["std"]["human"]["cost"] = float("inf")  # std's rollout diverged there
+    stats = statistics(records)
+    assert stats["human"]["combined"]["cost_ratio"] == pytest.approx(1.5)  # the two other tests
+    assert np.isfinite(seed_statistics([records])["human"]["warm"]["cost_ratio_p95"])
