@@ -183,13 +183,14 @@ def _run_test(args) -> dict:
         "test": index,
         "situation": {"mass": situation.mass, "height": situation.height, "weights": list(situation.weights)},
         "methods": {},
+        "ok": {},
     }
     plans = {}
     for name in METHODS:
         method = Method(name, kappa_human=weights[0], lambda_robot=weights[1], candidates=weights[2])
         p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings)
         record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
-        record.setdefault("ok", {})[name] = p.outcome.ok  # the plan holds (outcome.py)
+        record["ok"][name] = p.outcome.ok  # the plan holds (outcome.py)
     record["neighbour"] = library.demos.index(plans["combined"].demo)  # the chosen one (plan.choose_neighbour)
     # every robot method once more, on the robot problem that follows std's human solution
     base = plans["std"]
@@ -479,9 +480,11 @@ def run_seeds(experiment: int, output: str, seeds, **kwargs) -> dict:
     (``seed_folder``; a whole ``run_experiment`` folder, resumable), then Table II over the seeds
     (``seed_statistics``) into ``output/table2.md`` and ``output/summary.json``. ``kwargs`` go to
     ``run_experiment`` (a ``library`` is used for every seed)."""
-    seeds = [int(s) for s in seeds]
-    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-        raise PinstsError(f"seeds must be distinct non-negative whole numbers, got {seeds}")
+    seeds = list(seeds)
+    for seed in seeds:
+        _check_seed(seed)
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise PinstsError(f"seeds must be distinct, at least one, got {seeds}")
     finished = {}
     for seed in seeds:
         finished[seed] = run_experiment(experiment, seed_folder(output, seed), seed=seed, **kwargs)["finished"]

@@ -227,18 +227,23 @@ def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray
     return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
 
 
+def _warm_starts(ocp: OCP, agent: Agent, candidates, human_task: HumanTask) -> list[tuple]:
+    """(demonstration, its warm start ``warm_start`` on ``ocp``, that start's emulation cost) for each
+    candidate (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer one
+    first."""
+    solver = Solver(ocp)
+    starts = [(d, human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
+    costs = [solver.emulation_cost(w) for _, w in starts]
+    return [(*starts[i], costs[i]) for i in np.argsort(costs, kind="stable")]
+
+
 def rank_neighbours(
     ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask()
 ) -> list[Demonstration]:
     """The candidate demonstrations (nearest first) ordered by the emulation cost of their warm starts
     (``warm_start``) on ``ocp``, cheapest first: one rollout each, no iteration (ours); ties keep the
     nearer one first."""
-    candidates = list(candidates)
-    if len(candidates) == 1:
-        return candidates
-    solver = Solver(ocp)
-    costs = [solver.emulation_cost(human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
-    return [candidates[i] for i in np.argsort(costs, kind="stable")]
+    return [d for d, _, _ in _warm_starts(ocp, agent, candidates, human_task)]
 
 
 def choose_neighbour(
@@ -252,8 +257,8 @@ def choose_neighbour(
 
 
 def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | None, callback=None):
-    """Solve ``ocp`` from each of ``attempts`` in turn, ``(w0, extra_terms)`` pairs (an iterable, made
-    lazily), until one converges: each attempt but the last is given ``patience`` iterations, the last
+    """Solve ``ocp`` from each of ``attempts`` in turn, ``(w0, extra_terms)`` pairs, until one
+    converges: each attempt but the last is given ``patience`` iterations, the last
     every iteration left of ``settings.max_iter``. Returns (index of the attempt kept, ILQRResult) where
     the result is the last attempt's with every attempt's iterations, time and cost curve counted
     (``costs`` joins the curves: the first attempt's, then each next one's after its start)."""
@@ -283,9 +288,12 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
     return [predictor.predict(situation)]
 
 
-def _human_attempt(hocp: OCP, h: Agent, demo: Demonstration, cold: np.ndarray, method: Method, task: HumanTask):
-    """(w0, extra terms, lambda_H) of the human problem learning from ``demo`` with ``method``."""
-    w0 = better_start(hocp, human_task_module.warm_start(hocp, demo, h, task), cold) if method.warm else cold
+def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask):
+    """(w0, extra terms, lambda_H) of the human problem learning from the neighbour of ``start``
+    (``_warm_starts``: demonstration, warm start, its cost) with ``method``; the warm start only when
+    it costs no more than the cold start (``better_start``)."""
+    demo, w_warm, warm_cost = start
+    w0 = w_warm if method.warm and warm_cost <= cold_cost else cold
     if not method.imitation:
         return w0, (), None
     lam = method.human_lambda(demonstration_cost(demo, task))
@@ -321,11 +329,12 @@ def plan(
     if not method.needs_demos:
         hres = solve(hocp, cold, (), settings, cb)
     else:  # the cheapest warm starts first, each given `patience` iterations (Method)
-        ranked = rank_neighbours(hocp, h, neighbour_candidates(predictor, situation, method.candidates), human_task)
-        ranked = ranked[: method.attempts]
-        prepared = [_human_attempt(hocp, h, d, cold, method, human_task) for d in ranked]
+        candidates = neighbour_candidates(predictor, situation, method.candidates)
+        starts = _warm_starts(hocp, h, candidates, human_task)[: method.attempts]
+        cold_cost = Solver(hocp).emulation_cost(cold)
+        prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
         k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
-        demo, lambda_human = ranked[k], prepared[k][2]
+        demo, lambda_human = starts[k][0], prepared[k][2]
 
     rocp = rres = None
     if with_robot:
