@@ -250,12 +250,12 @@ def cmd_experiment(args) -> dict:
     summary = {key: result[key] for key in result if key in ("human", "robot", "shared_robot", "seeds")}
     summary["wall_time_s"] = time.perf_counter() - start
     if not args.json:
+        stats = {k: v for k, v in result.items() if k in ("human", "robot", "shared_robot")}
         if args.seeds is not None:
-            stats = {k: v for k, v in result.items() if k in ("human", "robot", "shared_robot")}
             print(seeds_markdown(stats, args.experiment, args.seeds) if stats else "")
             written = f"seed{{{','.join(map(str, args.seeds))}}}/ and table2.md"
         else:
-            print(table2_markdown(result, args.experiment))
+            print(table2_markdown(stats, args.experiment))
             written = "table2.md, table2.csv, fig2.png, results.jsonl"
         print(f"wrote {folder}{os.sep}: {written} ({summary['wall_time_s']:.0f} s)")
     return summary

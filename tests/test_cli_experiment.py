@@ -68,3 +68,9 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
             assert stats["time_s"] == pytest.approx(r["time_s"]) and stats["converged"] == float(r["converged"])
             assert stats["cost_ratio"] == pytest.approx(r["cost"] / std_cost, rel=1e-12)
             assert len(r["costs"]) == r["iterations"] + 1 and r["costs"][-1] == r["cost"]
+    # rerun without --json on the finished folder: nothing is solved again, the table is printed
+    again = subprocess.run(
+        [sys.executable, "-m", "pinsts.cli", *args, "--output", str(out)], capture_output=True, text=True, timeout=600
+    )
+    assert again.returncode == 0 and "Traceback" not in again.stderr, again.stderr
+    assert "| Combined |" in again.stdout and (out / "results.jsonl").read_text().count("\n") == 1, again.stdout
