@@ -122,7 +122,7 @@ class BoxPenalty:
         if self.smoothing > 0:
             eps = self.smoothing
             above, below = (y - self.upper) / eps, (self.lower - y) / eps
-            r = sw * eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below))
+            r = sw * (eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below)))
             slope = _sigmoid(above) + _sigmoid(below)  # d(r / sw) / dy
         else:
             r = sw * (y - np.clip(y, self.lower, self.upper))
