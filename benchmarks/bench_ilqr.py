@@ -70,11 +70,11 @@ class TimedSolver(Solver):
     def evaluate(self, w):
         return self._timed("evaluate", super().evaluate, w)
 
-    def sensitivities(self, X, U):
-        return self._timed("sensitivities+derivatives", super().sensitivities, X, U)
+    def linearise(self, X, U):  # the kinematics pass, A/B, the law's Jacobians, Su/Uw, residual Jacobians
+        return self._timed("sensitivities+derivatives", super().linearise, X, U)
 
-    def gauss_newton(self, X, U, Su, Uw, terms):
-        return self._timed("Gauss-Newton assembly", super().gauss_newton, X, U, Su, Uw, terms)
+    def gauss_newton(self, *args):
+        return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
 
 
 def timed_solve(ocp, w0, reps: int):

@@ -37,6 +37,7 @@ import pinocchio as pin
 
 from pinsts import ilqr
 from pinsts.ilqr import Settings, Solver
+from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 
 SITUATION = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
@@ -70,10 +71,10 @@ class TimedSolver(Solver):
         self.clock["cost terms"] += time.perf_counter() - start - (self.clock["rollout"] - before)
         return out
 
-    def sensitivities(self, X, U):
+    def linearise(self, X, U):  # the kinematics pass, A/B, Su/Uw, and the residual Jacobians
         start = time.perf_counter()
         t_ab = _time_call(ilqr.trajectory_derivatives, self)
-        out = super().sensitivities(X, U)
+        out = super().linearise(X, U)
         ab = t_ab()
         self.clock["A, B"] += ab
         self.clock["sensitivity recursion"] += time.perf_counter() - start - ab
@@ -119,31 +120,31 @@ def derivative_floor(ocp, calls: int = 2000) -> float:
     return float(np.min(blocks))
 
 
-def measure(task: HumanTask, reps: int, iterations: int) -> dict:
-    ocp = human_problem(SITUATION, task)
+def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene()) -> dict:
+    ocp = human_problem(SITUATION, task, scene)
     settings = Settings(max_iter=iterations)
     w0 = cold_start(ocp)
     per_iter, clocks, rollouts = [], [], []
     for _ in range(reps):
-        solver = TimedSolver(ocp, (), settings)
+        solver = TimedSolver(ocp, None, settings)
         r = solver.solve(w0)
         assert r.iterations == iterations, (
-            f"T={task.T}, n_basis={task.n_basis}: stopped after {r.iterations} ({r.status})"
+            f"T={scene.T}, n_basis={task.n_basis}: stopped after {r.iterations} ({r.status})"
         )
         per_iter.append(r.time_s / r.iterations)
         clocks.append(solver.clock)
         rollouts.append(solver.rollouts / r.iterations)
     tracemalloc.start()
-    Solver(ocp, (), settings).solve(w0)
+    Solver(ocp, None, settings).solve(w0)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     i = int(np.argsort(per_iter)[len(per_iter) // 2])
     total = sum(clocks[i].values())
     clock = dict(clocks[i])
     clock["other"] = per_iter[i] * iterations - total
-    floor = task.T * derivative_floor(ocp)
+    floor = scene.T * derivative_floor(ocp)
     return {
-        "T": task.T,
+        "T": scene.T,
         "n_basis": task.n_basis,
         "nw": ocp.nw,
         "time_per_iter_s": float(np.median(per_iter)),
@@ -225,7 +226,7 @@ def main(argv=None):
         "--figure", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "scaling.png"
     )
     a = ap.parse_args(argv)
-    by_T = [measure(HumanTask(T=T, dt=2.0 / T), a.reps, a.iterations) for T in HORIZONS]
+    by_T = [measure(HumanTask(), a.reps, a.iterations, Scene(T=T, dt=2.0 / T)) for T in HORIZONS]
     by_basis = [measure(HumanTask(n_basis=n), a.reps, a.iterations) for n in BASES]
     print(
         f"pinsts {a.iterations} iterations from the cold start, median of {a.reps}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}"

@@ -49,7 +49,8 @@ from pinsts.memory import SHIPPED, Demonstration, Library, load_library, setting
 from pinsts.models import human
 from pinsts.plan import choose_neighbour, joint_angle_weights, plan
 from pinsts.primitives import basis
-from pinsts.tasks.human import HumanTask, Situation, human_problem, joint_damping, solve_human
+from pinsts.scene import Scene
+from pinsts.tasks.human import HumanTask, Situation, human_problem, solve_human
 from pinsts.tasks.robot import RobotTask
 
 PINSTS_METHODS = ("std", "warm", "imitation", "combined")
@@ -81,7 +82,7 @@ def build_library(n: int, task: HumanTask, rng: np.random.Generator) -> tuple[Li
         return lib, f"shipped {os.path.relpath(SHIPPED[1])} ({len(lib.demos)} demos)"
     except PinstsError as e:  # absent or made with other settings
         reason = str(e).split(":")[0]
-    Phi_states = basis(task.basis, task.T + 1, task.n_basis)
+    Phi_states = basis(task.basis, Scene().T + 1, task.n_basis)
     demos, start = [], time.perf_counter()
     for _ in range(n):
         s = Situation(80.0, 1.8, tuple(float(r) for r in rng.choice(GRID, 3)))
@@ -155,7 +156,7 @@ def main(argv=None) -> dict:
     tests = a.tests or (1 if a.quick else 3)
     reps = a.reps or (2 if a.quick else 3)
     n_demos = a.demos or (5 if a.quick else 15)
-    task = HumanTask()
+    task, scene = HumanTask(), Scene()
     rng = np.random.default_rng(a.seed)
     lib, lib_note = build_library(n_demos, task, rng)
     predictor = lib.predictor()
@@ -163,7 +164,7 @@ def main(argv=None) -> dict:
     import pinocchio
 
     print(
-        f"human assistance prediction, T={task.T}, dt={task.dt}, {task.n_basis} RBFs/channel; "
+        f"human assistance prediction, T={scene.T}, dt={scene.dt}, {task.n_basis} RBFs/channel; "
         f"pinocchio {pinocchio.__version__}, crocoddyl {crocoddyl.__version__}, OMP_NUM_THREADS="
         f"{os.environ.get('OMP_NUM_THREADS')}; {reps} reps; library: {lib_note}"
     )
@@ -173,7 +174,7 @@ def main(argv=None) -> dict:
         s = Situation(80.0, 1.8, R)
         ocp = human_problem(s, task)
         # the neighbour pinsts learns from (the cheapest warm start of the library's), also FDDP's warm start
-        body = human(s.mass, s.height, damping=joint_damping(task))
+        body = scene.human(s.mass, s.height)
         demo = choose_neighbour(ocp, body, predictor.candidates(s), task)
         problem = croco_problem(ocp)
         starts = {"cold": np.zeros((ocp.T, ocp.plant.nu)), "warm": ocp.weights_to_controls(demo.human_w)}
@@ -280,7 +281,7 @@ def main(argv=None) -> dict:
                 note = f" (without {skipped} where Crocoddyl starts there)" if skipped else ""
                 print(f"| {m} | {cm} | {g(own):.2f} | {g(at):.3f}{note} |")
     out = {
-        "task": {"T": task.T, "dt": task.dt, "n_basis": task.n_basis},
+        "task": {"T": scene.T, "dt": scene.dt, "n_basis": task.n_basis},
         "reps": reps,
         "library": lib_note,
         "tests": results,

@@ -10,7 +10,7 @@ so that its parameters (weights, bounds, knots) can never drift from ours:
 
 - plant: the same Pinocchio model (from our URDF), damping, ``dt``, ``T`` and semi-implicit Euler
   (``croco_models``: the hand force through the custom actuation, loco-3d/crocoddyl issue 1416);
-- control law: pinsts applies ``tau_t = g(q_t) + (Psi w)_t`` (``gravity_mask``). Crocoddyl's control is
+- control law: pinsts applies ``tau_t = g(q_t) + (Psi w)_t`` (``ControlLaw.gravity``). Crocoddyl's control is
   that CP part at full rate: ``u = [u_tau (nv), F (2)]`` with the gravity feed-forward inside the
   actuation, ``ActuationModelGravityForce``::
 
@@ -72,7 +72,7 @@ import pinocchio as pin
 from croco_models import ActuationDataForce, ActuationModelForce, com_bounds_for_crocoddyl, free_fwd_dynamics
 
 from pinsts.dynamics import frame_jacobian, frame_position, point_velocity_derivative, step
-from pinsts.ilqr import OCP
+from pinsts.ilqr import OCP, Solver
 from pinsts.tasks.costs import (
     BoxPenalty,
     ComOverSupport,
@@ -93,7 +93,7 @@ BIG = np.inf  # "unbounded" in ActivationBounds (kept as +-max double by Crocodd
 class ActuationModelGravityForce(ActuationModelForce):
     """``tau_eff = u[:nv] + mask g(q) - b v + sum_p sign_p J_p^T u[nv:]`` (nv,) and its exact derivatives.
 
-    The pinsts control law's feed-forward (``OCP.gravity_mask``) inside the actuation: Crocoddyl's
+    The pinsts control law's feed-forward (``OCP.law.gravity``) inside the actuation: Crocoddyl's
     control ``u_tau`` is the part pinsts' primitives shape.
     """
 
@@ -266,18 +266,19 @@ def _term_knots(term, T: int) -> np.ndarray:
     raise NotImplementedError(f"no Crocoddyl translation for the pinsts term {type(term).__name__}")
 
 
-def _term_cost(term, state, nu: int, ocp: OCP):
+def _term_cost(term, weight, state, nu: int, ocp: OCP):
     """(crocoddyl.CostModelResidual, s): the term's cost model and pinsts' scalar factor s, such that
-    pinsts' c_t = s * 2 * a(r_t) with a Crocoddyl's activation."""
-    nx = state.nx
+    pinsts' c_t = s * 2 * a(r_t) with a Crocoddyl's activation; ``weight`` the term's in ``ocp.cost``."""
+    nx, dt = state.nx, ocp.cost.dt
+    w_eff = np.asarray(weight, dtype=float) * (dt if term.running else 1.0)  # pinsts' s^2
     if isinstance(term, ControlRegularisation):
         if term.reference is not None:
             raise NotImplementedError("ControlRegularisation with a reference")
-        act = crocoddyl.ActivationModelWeightedQuad(np.asarray(term.weights, dtype=float) * term.dt)
-        if ocp.gravity_mask is None:
+        act = crocoddyl.ActivationModelWeightedQuad(np.broadcast_to(w_eff, (nu,)).copy())
+        if ocp.law.gravity is None:
             res = crocoddyl.ResidualModelControl(state, nu)
         else:
-            res = ResidualModelAppliedControl(state, nu, ocp.gravity_mask)
+            res = ResidualModelAppliedControl(state, nu, ocp.law.gravity)
         return crocoddyl.CostModelResidual(state, act, res), 1.0
     if isinstance(term, StateTarget):
         target = np.asarray(term.target, dtype=float)
@@ -286,10 +287,10 @@ def _term_cost(term, state, nu: int, ocp: OCP):
         idx = _selection(term.S)
         if idx is not None:
             xref, w = np.zeros(nx), np.zeros(nx)
-            xref[idx], w[idx] = target, term.weights
+            xref[idx], w[idx] = target, w_eff
             res = crocoddyl.ResidualModelState(state, xref, nu)
         else:
-            w = np.asarray(term.weights, dtype=float)
+            w = np.broadcast_to(w_eff, (len(target),)).copy()
             res = ResidualModelLinearState(state, nu, term.S, target)
         return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelWeightedQuad(w), res), 1.0
     if isinstance(term, BoxPenalty):
@@ -300,7 +301,7 @@ def _term_cost(term, state, nu: int, ocp: OCP):
         lb[idx], ub[idx] = term.lower, term.upper
         act = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lb, ub, 1.0))
         res = crocoddyl.ResidualModelState(state, np.zeros(nx), nu)
-        return crocoddyl.CostModelResidual(state, act, res), term.weight * term.dt
+        return crocoddyl.CostModelResidual(state, act, res), float(w_eff)
     if isinstance(term, ComOverSupport):
         if term.q_slice != slice(0, state.nq):
             raise NotImplementedError("ComOverSupport on part of the state")
@@ -308,22 +309,22 @@ def _term_cost(term, state, nu: int, ocp: OCP):
         bounds = crocoddyl.ActivationBounds(np.array([lb_m, -BIG, -BIG]), np.array([ub_m, BIG, BIG]), 1.0)
         res = crocoddyl.ResidualModelCoMPosition(state, np.zeros(3), nu)
         return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuadraticBarrier(bounds), res), (
-            term.weight * scale
+            float(w_eff) * scale
         )
     if isinstance(term, FrameInAnnulus):
         bounds = crocoddyl.ActivationBounds(np.array([term.inner]), np.array([term.outer]), 1.0)
-        res = ResidualModelFrameDistance(state, nu, term.kin.plant, term.frame, term.centre)
-        return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuadraticBarrier(bounds), res), (
-            term.weight * term.dt
+        res = ResidualModelFrameDistance(state, nu, ocp.plant, term.frame, term.centre)
+        return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuadraticBarrier(bounds), res), float(
+            w_eff
         )
     if isinstance(term, FrameInBox):
         bounds = crocoddyl.ActivationBounds(np.asarray(term.lower, float), np.asarray(term.upper, float), 1.0)
         act = crocoddyl.ActivationModelQuadraticBarrier(bounds)
-        res = ResidualModelFramePlanar(state, nu, term.kin.plant, term.frame)
-        return crocoddyl.CostModelResidual(state, act, res), term.weight * term.dt
+        res = ResidualModelFramePlanar(state, nu, ocp.plant, term.frame)
+        return crocoddyl.CostModelResidual(state, act, res), float(w_eff)
     if isinstance(term, FrameSpeed):
         res = ResidualModelFrameVelocityPlanar(state, nu, term.frame)
-        return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuad(2), res), term.weight * term.dt
+        return crocoddyl.CostModelResidual(state, crocoddyl.ActivationModelQuad(2), res), float(w_eff)
     raise NotImplementedError(f"no Crocoddyl translation for the pinsts term {type(term).__name__}")
 
 
@@ -333,16 +334,16 @@ def croco_problem(ocp: OCP) -> crocoddyl.ShootingProblem:
     Nodes with the same set of terms share one action model (node 0, nodes 1..T-1 and node T for the
     human problem).
     """
-    if ocp.u0 is not None or ocp.compensate is not None:
+    if ocp.u0 is not None or ocp.law.compensate is not None or ocp.law.tracking is not None:
         raise NotImplementedError(
             "u0 and force compensation are not translated (the human problem has neither)"
         )
     plant, T = ocp.plant, ocp.T
     state = crocoddyl.StateMultibody(plant.model)
-    mask = np.zeros(plant.nv) if ocp.gravity_mask is None else ocp.gravity_mask
+    mask = np.zeros(plant.nv) if ocp.law.gravity is None else ocp.law.gravity
     actuation = ActuationModelGravityForce(state, plant, mask)
     nu = actuation.nu
-    knots = [set(_term_knots(term, T).tolist()) for term in ocp.terms]
+    knots = [set(_term_knots(term, T).tolist()) for term in ocp.cost.terms]
     models: dict[tuple, crocoddyl.IntegratedActionModelEuler] = {}
     nodes = []
     for t in range(T + 1):
@@ -353,9 +354,9 @@ def croco_problem(ocp: OCP) -> crocoddyl.ShootingProblem:
             dt_node = 1.0 if terminal else plant.dt
             costs = crocoddyl.CostModelSum(state, nu)
             for i in active:
-                term = ocp.terms[i]
-                cost, s = _term_cost(term, state, nu, ocp)
-                costs.addCost(term.name, cost, 2.0 * s / dt_node)
+                name, term, weight = ocp.cost.items[i]
+                cost, s = _term_cost(term, weight, state, nu, ocp)
+                costs.addCost(name, cost, 2.0 * s / dt_node)
             models[key] = crocoddyl.IntegratedActionModelEuler(
                 free_fwd_dynamics(state, actuation, costs), 0.0 if terminal else plant.dt
             )
@@ -370,10 +371,10 @@ def applied_to_croco(ocp: OCP, X: np.ndarray, U: np.ndarray) -> np.ndarray:
     """Crocoddyl controls u (T, nu) of pinsts' applied controls U (T, nu) along states X (T+1, nx):
     ``u = U - [mask g(q_t), 0]``."""
     u = np.array(U, dtype=float)
-    if ocp.gravity_mask is not None:
+    if ocp.law.gravity is not None:
         model, data, nv = ocp.plant.model, ocp.plant.create_data(), ocp.plant.nv
         for t in range(ocp.T):
-            u[t, :nv] -= ocp.gravity_mask * pin.computeGeneralizedGravity(model, data, X[t, :nv])
+            u[t, :nv] -= ocp.law.gravity * pin.computeGeneralizedGravity(model, data, X[t, :nv])
     return u
 
 
@@ -385,16 +386,18 @@ def pinsts_rollout(ocp: OCP, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     U = np.array(u, dtype=float)
     X[0] = ocp.x0
     for t in range(ocp.T):
-        if ocp.gravity_mask is not None:
-            U[t, :nv] += ocp.gravity_mask * pin.computeGeneralizedGravity(plant.model, data, X[t, :nv])
+        if ocp.law.gravity is not None:
+            U[t, :nv] += ocp.law.gravity * pin.computeGeneralizedGravity(plant.model, data, X[t, :nv])
         X[t + 1] = step(plant, data, X[t], U[t])
     return X, U
 
 
-def pinsts_cost(ocp: OCP, u: np.ndarray, terms=None) -> float:
-    """pinsts' emulation cost (its own terms on its own rollout) of Crocoddyl controls u (T, nu)."""
+def pinsts_cost(ocp: OCP, u: np.ndarray, names=None) -> float:
+    """pinsts' emulation cost (its own terms, or those ``names``, on its own rollout) of Crocoddyl
+    controls u (T, nu)."""
     X, U = pinsts_rollout(ocp, u)
-    return float(sum(np.sum(term(X, U, False).r ** 2) for term in (ocp.terms if terms is None else terms)))
+    by_term = Solver(ocp).term_costs(X, U)
+    return float(sum(c for name, c in by_term.items() if names is None or name in names))
 
 
 def croco_cost(problem: crocoddyl.ShootingProblem, u: np.ndarray) -> tuple[float, np.ndarray]:

@@ -90,7 +90,8 @@ from __future__ import annotations
 import crocoddyl
 import numpy as np
 
-from pinsts.dynamics import PLANAR_ROWS, Plant, effective_torque, force_jacobians, force_torque_derivative
+from pinsts.dynamics import Plant, effective_torque, force_jacobians, force_torque_derivative
+from pinsts.kinematics import PLANAR
 
 
 class ActuationDataForce(crocoddyl.ActuationDataAbstract):
@@ -138,7 +139,7 @@ class ActuationModelForce(crocoddyl.ActuationModelAbstract):
         data.dtau_dx[:, :nv] = force_torque_derivative(J, self.signs[:, None] * u[None, nv:])
         data.dtau_dx[:, nv:] = -np.diag(self.plant.damping)
         data.dtau_du[:, :nv] = np.eye(nv)
-        data.dtau_du[:, nv:] = np.einsum("p,pcj->jc", self.signs, J[:, PLANAR_ROWS])
+        data.dtau_du[:, nv:] = np.einsum("p,pcj->jc", self.signs, J[:, PLANAR])
 
     def commands(self, data: ActuationDataForce, x: np.ndarray, tau: np.ndarray) -> None:
         """Controls producing ``tau`` with zero force: ``u = [tau + b v, 0]``."""

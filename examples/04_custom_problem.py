@@ -6,10 +6,11 @@ from the pieces ``pinsts.tasks.human.human_problem`` uses:
 
 - the dynamics: ``pinsts.models.human`` (the Table I URDF, damping in it) and ``human_plant``;
 - the control primitives: 6 RBFs per torque channel (``pinsts.primitives.basis``), on top of the
-  posture-holding gravity torque (``gravity_mask``);
-- the cost (``pinsts.tasks.costs``): torque effort weighted by R, an upright and still final state,
-  arms down, the joint ranges as hinge-squared penalties; no hand force (the two force channels are
-  not decision channels, so they stay at zero);
+  posture-holding gravity torque (``pinsts.control.ControlLaw(gravity=...)``);
+- the cost (``pinsts.cost.Cost`` of terms from ``pinsts.tasks.costs``, each with its name and
+  weight, as Crocoddyl's ``addCost(name, cost, weight)``): torque effort weighted by R, an upright
+  and still final state, arms down, the joint ranges as hinge-squared penalties; no hand force (the
+  two force channels are not decision channels, so they stay at zero);
 - the solver: ``pinsts.ilqr.solve`` (batch Gauss-Newton over the CP weights), from the cold start
   (zero weights: hold the initial posture).
 
@@ -22,6 +23,8 @@ import argparse
 
 import numpy as np
 
+from pinsts.control import ControlLaw
+from pinsts.cost import Cost
 from pinsts.ilqr import OCP, Settings, solve
 from pinsts.models import human, human_plant
 from pinsts.primitives import basis
@@ -39,20 +42,23 @@ def squat_to_stand(knee_weight: float, T: int = 60, dt: float = 0.02) -> OCP:
     S_up[:, :3] = np.tril(np.ones((3, 3)))  # shank, thigh, trunk angles from vertical
     S_still = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
     S_q = np.hstack([np.eye(nv), np.zeros((nv, nv))])
-    terms = (
-        ControlRegularisation("effort", effort, dt),
-        StateTarget("upright", S_up, np.zeros(3), np.full(3, 1e3), knots=-1),
-        StateTarget("arms_down", S_q[3:], np.zeros(2), np.full(2, 1e2), knots=-1),
-        StateTarget("still", S_still, np.zeros(nv), np.full(nv, 1e3), knots=-1),
-        BoxPenalty("limits", S_q, h.model.lowerPositionLimit, h.model.upperPositionLimit, 1e4, dt),
+    cost = Cost(
+        (  # (name, term, weight): running terms (effort, limits) are time integrals, scaled by dt
+            ("effort", ControlRegularisation(), effort),
+            ("upright", StateTarget(S_up, np.zeros(3)), 1e3),  # at the final knot
+            ("arms_down", StateTarget(S_q[3:], np.zeros(2)), 1e2),
+            ("still", StateTarget(S_still, np.zeros(nv)), 1e3),
+            ("limits", BoxPenalty(S_q, h.model.lowerPositionLimit, h.model.upperPositionLimit), 1e4),
+        ),
+        dt,
     )
     return OCP(
         plant=plant,
         x0=np.concatenate([q0, np.zeros(nv)]),
         Phi=basis("rbf", T, 6),
         channels=tuple(range(nv)),  # the torques are decided; the force channels stay at u0 = 0
-        terms=terms,
-        gravity_mask=np.ones(nv),
+        cost=cost,
+        law=ControlLaw(gravity=np.ones(nv)),
     )
 
 

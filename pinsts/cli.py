@@ -104,6 +104,7 @@ def cmd_solve(args) -> dict:
     from .ilqr import Settings
     from .memory import default_library, load_library, settings_signature
     from .plan import Method, plan
+    from .scene import Scene
     from .solution import save
     from .tasks.human import HumanTask, Situation
     from .tasks.robot import RobotTask
@@ -111,12 +112,12 @@ def cmd_solve(args) -> dict:
     situation = Situation(args.mass, args.height, args.weights)
     method = Method(args.method, **_imitation_weights(args))
     check_writable(args.output)
-    human_task = HumanTask(base_distance=args.base_distance)
-    robot_task, settings = RobotTask(base_distance=args.base_distance), Settings(max_iter=args.max_iter)
+    scene, settings = Scene(base_distance=args.base_distance), Settings(max_iter=args.max_iter)
+    human_task, robot_task = HumanTask(), RobotTask()
     predictor, library_path = None, None
     if method.needs_demos or args.library:  # a --library given with std is checked all the same
         library_path = args.library or default_library(situation)
-        library = load_library(library_path, expect=settings_signature(human_task, robot_task, settings))
+        library = load_library(library_path, expect=settings_signature(human_task, robot_task, settings, scene))
         predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
     try:
@@ -128,6 +129,7 @@ def cmd_solve(args) -> dict:
             robot_task,
             settings,
             callback=callback,
+            scene=scene,
         )
     finally:
         close()

@@ -32,9 +32,8 @@ from functools import cache
 import numpy as np
 import pinocchio as pin
 
-WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-PLANAR_ROWS = [0, 2]  # x and z of a 3-vector or of a Jacobian's linear rows
-PLANAR = slice(0, 3, 2)  # the same rows as a slice: a view, no copy (for the per-step code)
+from .kinematics import PLANAR, WORLD, Kinematics
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,7 +102,7 @@ def _frame_jacobians_into(plant: Plant, data: pin.Data, q: np.ndarray, out: np.n
     model = plant.model
     pin.computeJointJacobians(model, data, q)
     for i, (frame_id, _) in enumerate(plant.force_points):
-        out[i] = pin.getFrameJacobian(model, data, frame_id, WORLD_ALIGNED)
+        out[i] = pin.getFrameJacobian(model, data, frame_id, WORLD)
     return out
 
 
@@ -206,8 +205,11 @@ def point_velocity_derivative(J: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.cross(J[..., 3:, :], after, **cross) + np.cross(before, J[..., :3, :], **cross)
 
 
-def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray):
+def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None):
     """Exact Jacobians of ``f`` along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t]) (eq. 1).
+
+    ``kin``: the trajectory's kinematics with the force points' frames, if a pass has computed them
+    (``kinematics.Workspace``); else this function runs its own.
 
     Per step, Pinocchio's kinematics (the force points' Jacobians), then its analytical ABA derivatives
     at the effective torque; for all steps at once, the force's generalised torque, the world-force
@@ -220,10 +222,14 @@ def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.nd
     frames = [frame_id for frame_id, _ in plant.force_points]
     Q, V, tau, F = X[:T, :nv], X[:T, nv:], U[:, :nv], U[:, nv:]
     J = np.empty((T, len(frames), 6, nv))
-    for t in range(T):
-        pin.computeJointJacobians(model, data, Q[t])
+    if kin is None:
+        for t in range(T):
+            pin.computeJointJacobians(model, data, Q[t])
+            for i, frame_id in enumerate(frames):
+                J[t, i] = pin.getFrameJacobian(model, data, frame_id, WORLD)
+    else:
         for i, frame_id in enumerate(frames):
-            J[t, i] = pin.getFrameJacobian(model, data, frame_id, WORLD_ALIGNED)
+            J[:, i] = kin.J[frame_id][:T]
     signs = plant.signs
     JF = signs[0] * J[:, 0, PLANAR]  # (T, 2, nv): sum_p sign_p J_p, the (x, z) rows
     for i in range(1, len(frames)):
@@ -285,13 +291,13 @@ def motion_torques(model: pin.Model, Q: np.ndarray, dt: float) -> tuple[np.ndarr
 def frame_position(plant: Plant, data: pin.Data, q: np.ndarray, frame_id: int) -> np.ndarray:
     """World (x, z) position (2,) [m] of a frame."""
     pin.forwardKinematics(plant.model, data, q)
-    return pin.updateFramePlacement(plant.model, data, frame_id).translation[PLANAR_ROWS]
+    return pin.updateFramePlacement(plant.model, data, frame_id).translation[PLANAR].copy()
 
 
 def frame_jacobian(plant: Plant, data: pin.Data, q: np.ndarray, frame_id: int) -> np.ndarray:
     """World-aligned (x, z) Jacobian (2, nv) [m/rad] of a frame's origin."""
-    J = pin.computeFrameJacobian(plant.model, data, q, frame_id, WORLD_ALIGNED)
-    return J[PLANAR_ROWS].copy()
+    J = pin.computeFrameJacobian(plant.model, data, q, frame_id, WORLD)
+    return J[PLANAR].copy()
 
 
 def center_of_mass(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -306,4 +312,4 @@ def center_of_mass(model: pin.Model, data: pin.Data, q: np.ndarray) -> tuple[np.
     root = model.inertias[0]
     total = m_moving + root.mass
     com = (m_moving * c + root.mass * root.lever) / total
-    return com[PLANAR_ROWS].copy(), (m_moving / total) * Jc[PLANAR_ROWS]
+    return com[PLANAR].copy(), (m_moving / total) * Jc[PLANAR]

@@ -28,9 +28,9 @@ from .checks import check_fields, first_difference, is_int, is_number
 from .errors import PinstsError
 from .ilqr import Settings
 from .memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
-from .models import human as make_human
 from .plan import CANDIDATES, METHODS, Method, demonstration, plan, plan_robot
-from .tasks.human import HumanTask, Situation, joint_damping
+from .scene import Scene
+from .tasks.human import HumanTask, Situation
 from .tasks.robot import RobotTask
 
 R_LEVELS = (1.0, 10.0, 100.0, 1000.0, 10000.0)
@@ -194,7 +194,7 @@ def _run_test(args) -> dict:
     record["neighbour"] = library.demos.index(plans["combined"].demo)  # the chosen one (plan.choose_neighbour)
     # every robot method once more, on the robot problem that follows std's human solution
     base = plans["std"]
-    body = make_human(situation.mass, situation.height, damping=joint_damping(human_task))
+    body = Scene().human(situation.mass, situation.height)
     record[SHARED] = {"std": record["methods"]["std"]["robot"]}
     for name in METHODS[1:]:
         p = plans[name]

@@ -1,15 +1,13 @@
 """Batch iLQR over control primitives (paper Section II-B and III-E, eqs. 1-6, 10, 11).
 
-The decision is the vector ``w`` of control-primitive weights. Controls follow a control law::
+The decision is the vector ``w`` of control-primitive weights. Controls are an open-loop part and a
+control law's bias (``control.ControlLaw``)::
 
-    u_t = u0_t + Kg * g(q_t) + E Phi_t w  [ - sign J_c(q_t)^T F_t ]   (eq. 10, with a bias)
+    u_t = u0_t + E Phi_t w  + bias(x_t)                                  (eq. 10, with a bias)
 
-where ``u0`` (T, nu) is a fixed open-loop part, ``g(q)`` Pinocchio's generalised gravity applied on the
-torque channels selected by ``gravity_mask`` (an optional posture-holding feed-forward, see
-``tasks.human``), and ``E Phi_t`` places the basis functions on the decision channels. Optionally
-the joints of one force point ``c`` also compensate the force that acts there (``compensate``: the
-robot's controller cancels the interaction force it feels, ``tasks.robot``). With no bias this is
-exactly the paper's ``u = Psi w``.
+where ``u0`` (T, nu) is a fixed open-loop part and ``E Phi_t`` places the basis functions on the
+decision channels. With no bias this is exactly the paper's ``u = Psi w``. The solver sees the plant,
+the law (its rollout and Jacobians) and the cost (``cost.Cost``) only.
 
 Legend (T steps, K = T + 1 knots)::
 
@@ -37,40 +35,15 @@ converged; so is reaching ``max_iter``.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import Protocol
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
-from .dynamics import Plant, force_torque_derivative, point_velocity_derivative, step, trajectory_derivatives
-
-
-@dataclass(frozen=True, eq=False)
-class Residual:
-    """Residuals of one cost term at some knots; the term's cost is ``sum(r**2)``.
-
-    Attributes
-    ----------
-    knots : (K,) int, time indices in 0..T
-    r : (K, m) residuals
-    Jx : (K, m, nx) dr/dx, or None
-    Ju : (K, m, nu) dr/du (knots < T only), or None
-    """
-
-    knots: np.ndarray
-    r: np.ndarray
-    Jx: np.ndarray | None = None
-    Ju: np.ndarray | None = None
-
-
-class Term(Protocol):
-    """A cost term: ``term(X, U, derivatives) -> Residual``; X (T+1, nx), U (T, nu)."""
-
-    name: str
-
-    def __call__(self, X: np.ndarray, U: np.ndarray, derivatives: bool) -> Residual: ...
+from .control import ControlLaw, rollout
+from .cost import Cost, Residual, Term  # noqa: F401 (Residual and Term: the cost API, importable here)
+from .dynamics import Plant, trajectory_derivatives
+from .kinematics import Workspace
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,24 +56,18 @@ class OCP:
     x0 : (nx,) initial state
     Phi : (T, n_basis) basis functions at the control steps
     channels : indices into u of the decision channels (w has n_basis * len(channels) entries)
-    terms : the emulation cost terms (their sum is the task cost c)
+    cost : the emulation cost (``cost.Cost``: named, weighted terms; its sum is the task cost c)
     u0 : (T, nu) fixed open-loop part of the controls, or None for zeros
-    gravity_mask : (nv,) 1 where the control law adds g(q) to the joint torque, or None
-    compensate : index into ``plant.force_points`` whose force the joint torques cancel, or None
-    tracking : (follower frame, target frame, Kp [N/m], Kd [N s/m], joint mask (nv,)) or None: the
-        masked joints add ``J_f^T (Kp (p_target - p_f) + Kd (pdot_target - pdot_f))``, a Cartesian
-        spring-damper that keeps the follower on the target (the robot's hand on the human's)
+    law : the control law adding its bias to the controls (``control.ControlLaw``; none by default)
     """
 
     plant: Plant
     x0: np.ndarray
     Phi: np.ndarray
     channels: tuple[int, ...]
-    terms: tuple
+    cost: Cost
     u0: np.ndarray | None = None
-    gravity_mask: np.ndarray | None = None
-    compensate: int | None = None
-    tracking: tuple | None = None
+    law: ControlLaw = field(default_factory=ControlLaw)
 
     @property
     def T(self) -> int:
@@ -132,21 +99,39 @@ class Settings:
     mu0 : initial Levenberg-Marquardt damping (relative to diag(Hw))
     mu_min : smallest damping; far below the conditioning of Hw, or the steps crawl along its sloppy
         directions (a floor of 1e-9 made 6% of cold starts crawl to max_iter at 0.001% per iteration)
+    mu_max : largest damping
+    mu_raise : factor on the damping when no step length is accepted; ``mu_after_raise``: the least
+        damping after a raise
+    mu_shrink : divisor of the damping after a full step; ``mu_grow``: its factor after a shortened one
     alpha_min : smallest line-search step before the damping is raised
+    backtrack : factor on the step length at each line-search trial
     max_damping_raises : how many times the damping may be raised in one iteration before a stall
     armijo : sufficient-decrease constant of the line search
+    diag_floor : D = diag(Hw), each entry at least diag_floor times the largest (the scaling of the
+        damping); the convergence test's step is damped by diag_floor D too
     geodesic : add the geodesic acceleration to each step (Transtrum and Sethna 2012): one extra
         rollout per iteration buys steps that follow the curved valleys the terminal penalties carve
+    geodesic_h : finite-difference step of the geodesic probe, relative to the step v
+    geodesic_ratio : the acceleration a is used only when 2 |a| <= geodesic_ratio |v|
     """
 
     max_iter: int = 1000
     tol: float = 1e-5
     mu0: float = 1e-6
     mu_min: float = 1e-15
+    mu_max: float = 1e9
+    mu_raise: float = 10.0
+    mu_after_raise: float = 1e-6
+    mu_shrink: float = 3.0
+    mu_grow: float = 2.0
     alpha_min: float = 1.0 / 64
+    backtrack: float = 0.5
     max_damping_raises: int = 8
     armijo: float = 1e-4
+    diag_floor: float = 1e-12
     geodesic: bool = True
+    geodesic_h: float = 0.1
+    geodesic_ratio: float = 0.75
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,14 +183,34 @@ class _Eval:
     r: np.ndarray | None = None  # all residuals stacked, emulation terms first
 
 
-class Solver:
-    """Batch iLQR (Gauss-Newton over CP weights) for one ``OCP``; keeps its own Pinocchio data."""
+@dataclass
+class _Direction:
+    """The Gauss-Newton model at the current weights (eq. 11): gw (nw,), Hw (nw, nw), the stacked
+    residual Jacobian Jw (m, nw) and the damping's scaling D (nw, nw)."""
 
-    def __init__(self, ocp: OCP, extra_terms: Sequence = (), settings: Settings = Settings()):
+    gw: np.ndarray
+    Hw: np.ndarray
+    Jw: np.ndarray
+    D: np.ndarray
+
+
+_TINY = 1e-300  # keeps D's floor positive when Hw is zero
+
+
+class Solver:
+    """Batch iLQR (Gauss-Newton over CP weights) for one ``OCP``, with an optional ``extra`` cost
+    (e.g. imitation, eq. 9) added to the emulation cost; keeps its own Pinocchio workspace."""
+
+    def __init__(self, ocp: OCP, extra: Cost | None = None, settings: Settings = Settings()):
         self.ocp = ocp
-        self.extra_terms = tuple(extra_terms)
+        self.extra = extra
         self.settings = settings
-        self.data = ocp.plant.create_data()
+        self.workspace = Workspace(ocp.plant.model)
+        self.data = self.workspace.data
+        costs = (ocp.cost,) if extra is None else (ocp.cost, extra)
+        self.cost_frames = tuple(dict.fromkeys(f for c in costs for f in c.frames))
+        force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
+        self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + self.cost_frames))
         T, nu = ocp.T, ocp.plant.nu
         nb, nc = ocp.Phi.shape[1], len(ocp.channels)
         # E Phi_t (T, nu, nw): basis k of channel c at w[k * nc + c]
@@ -216,131 +221,68 @@ class Solver:
     # --- rollout and cost ----------------------------------------------------------------------
     def rollout(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States X (T+1, nx) and applied controls U (T, nu) of the control law with weights w."""
-        ocp, plant, data = self.ocp, self.ocp.plant, self.data
-        nv = plant.nv
-        U = ocp.weights_to_controls(w)
-        X = np.empty((ocp.T + 1, plant.nx))
-        X[0] = ocp.x0
-        mask = ocp.gravity_mask
-        for t in range(ocp.T):
-            q = X[t, :nv]
-            if mask is not None:
-                U[t, :nv] += mask * pin.computeGeneralizedGravity(plant.model, data, q)
-            if ocp.compensate is not None:
-                U[t, :nv] -= self._compensation_jacobian(q).T @ U[t, nv:]
-            if ocp.tracking is not None:
-                U[t, :nv] += self._tracking(X[t])
-            X[t + 1] = step(plant, data, X[t], U[t])
-        return X, U
+        ocp = self.ocp
+        return rollout(ocp.plant, ocp.law, self.data, ocp.x0, ocp.weights_to_controls(w))
 
-    def _tracking(self, x: np.ndarray) -> np.ndarray:
-        """Torque (nv,) of the Cartesian spring-damper of ``ocp.tracking`` at state x (its Jacobian is
-        in ``control_law_jacobians``)."""
-        model, data = self.ocp.plant.model, self.data
-        follower, target, Kp, Kd, mask = self.ocp.tracking
-        nv = model.nv
-        q, v = x[:nv], x[nv:]
-        LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        Jf = pin.getFrameJacobian(model, data, follower, LWA)[[0, 2]]
-        Jt = pin.getFrameJacobian(model, data, target, LWA)[[0, 2]]
-        gap = data.oMf[target].translation[[0, 2]] - data.oMf[follower].translation[[0, 2]]
-        return mask * (Jf.T @ (Kp * gap + Kd * (Jt @ v - Jf @ v)))
-
-    def _compensation_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """sign * (x, z) rows of the compensated force point's world-aligned Jacobian (2, nv)."""
-        frame, sign = self.ocp.plant.force_points[self.ocp.compensate]
-        J = pin.computeFrameJacobian(
-            self.ocp.plant.model, self.data, q, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
-        return sign * J[[0, 2]]
+    def residuals(self, kin, X: np.ndarray, U: np.ndarray, derivatives: bool) -> list[Residual]:
+        """Every weighted residual at (X, U), the emulation cost's terms first; ``kin`` the kinematics
+        of X (at least the costs' frames)."""
+        out = self.ocp.cost.residuals(kin, X, U, derivatives)
+        if self.extra is not None:
+            out += self.extra.residuals(kin, X, U, derivatives)
+        return out
 
     def evaluate(self, w: np.ndarray) -> _Eval:
         X, U = self.rollout(w)
         if not np.all(np.isfinite(X)):
             return _Eval(w, X, U, np.inf, np.inf)
-        r_emulation = [term(X, U, False).r.reshape(-1) for term in self.ocp.terms]
-        r_extra = [term(X, U, False).r.reshape(-1) for term in self.extra_terms]
+        n = len(self.ocp.cost.items)
+        kin = self.workspace.kinematics(X, self.cost_frames)
+        r = [res.r.reshape(-1) for res in self.residuals(kin, X, U, False)]
         with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial is simply rejected
-            cost = float(sum(np.sum(r**2) for r in r_emulation))
-            total = cost + float(sum(np.sum(r**2) for r in r_extra))
+            cost = float(sum(np.sum(ri**2) for ri in r[:n]))
+            total = cost + float(sum(np.sum(ri**2) for ri in r[n:]))
         if not np.isfinite(total):
             return _Eval(w, X, U, np.inf, np.inf)
-        return _Eval(w, X, U, cost, total, np.concatenate(r_emulation + r_extra))
+        return _Eval(w, X, U, cost, total, np.concatenate(r))
 
     def emulation_cost(self, w: np.ndarray) -> float:
         return self.evaluate(w).cost
 
+    def term_costs(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
+        """{name: that term's weighted cost} at (X, U), the emulation cost's terms and the extra's."""
+        kin = self.workspace.kinematics(X, self.cost_frames)
+        out = self.ocp.cost.by_name(kin, X, U)
+        return out if self.extra is None else {**out, **self.extra.by_name(kin, X, U)}
+
     # --- linearisation ---------------------------------------------------------------------------
-    def control_law_jacobians(self, X: np.ndarray, U: np.ndarray):
-        """How the control law's bias moves the torques: Kx (T, nv, nx) = dtau/dx and KF (T, nv, 2) =
-        dtau/dF (through the force compensation), for all steps at once (zeros without a bias)."""
-        ocp, plant, data = self.ocp, self.ocp.plant, self.data
-        model, nv, T = plant.model, plant.nv, ocp.T
-        Kx = np.zeros((T, nv, plant.nx))
-        KF = np.zeros((T, nv, 2))
-        if ocp.gravity_mask is not None:  # g(q)
-            for t in range(T):
-                Kx[t, :, :nv] = ocp.gravity_mask[:, None] * pin.computeGeneralizedGravityDerivatives(
-                    model, data, X[t, :nv]
-                )
-        frames = []
-        if ocp.compensate is not None:
-            frames.append(plant.force_points[ocp.compensate][0])
-        if ocp.tracking is not None:
-            frames += [ocp.tracking[0], ocp.tracking[1]]
-        if not frames:
-            return Kx, KF
-        J = np.empty((len(frames), T, 6, nv))
-        P = np.empty((len(frames), T, 2))
+    def linearise(self, X: np.ndarray, U: np.ndarray):
+        """Su (T+1, nx, nw) = dx_t/dw, Uw (T, nu, nw) = du_t/dw (forward recursion, eqs. 2-3) and the
+        weighted residuals with their Jacobians, all from one kinematics pass over X."""
+        ocp, plant = self.ocp, self.ocp.plant
+        nv, T = plant.nv, ocp.T
+        kin = self.workspace.kinematics(X, self.frames)
+        A, B = trajectory_derivatives(plant, self.data, X, U, kin)
+        Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin)
+        biased = ocp.law.biased
+        Su = np.zeros((T + 1, plant.nx, ocp.nw))
+        Uw = self.EPhi.copy()
         for t in range(T):
-            pin.computeJointJacobians(model, data, X[t, :nv])
-            for i, f in enumerate(frames):
-                P[i, t] = pin.updateFramePlacement(model, data, f).translation[[0, 2]]
-                J[i, t] = pin.getFrameJacobian(model, data, f, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        F = U[:, nv:]
-        if ocp.compensate is not None:  # -sign J_c(q)^T F
-            sign = plant.force_points[ocp.compensate][1]
-            Kx[:, :, :nv] -= force_torque_derivative(J[0][:, None], sign * F[:, None])
-            KF -= sign * np.swapaxes(J[0][:, [0, 2]], 1, 2)
-        if ocp.tracking is not None:  # J_f^T (Kp gap + Kd gap_dot), masked
-            _, _, Kp, Kd, mask = ocp.tracking
-            Jf6, Jt6 = J[-2], J[-1]
-            Jf, Jt = Jf6[:, [0, 2]], Jt6[:, [0, 2]]
-            V = X[:T, nv:]
-            force = Kp * (P[-1] - P[-2]) + Kd * np.einsum("tcj,tj->tc", Jt - Jf, V)
-            dvf = point_velocity_derivative(Jf6, V)[:, [0, 2]]
-            dvt = point_velocity_derivative(Jt6, V)[:, [0, 2]]
-            JfT = np.swapaxes(Jf, 1, 2)
-            dtau_dq = force_torque_derivative(Jf6[:, None], force[:, None]) + JfT @ (Kp * (Jt - Jf) + Kd * (dvt - dvf))
-            dtau_dv = JfT @ (Kd * (Jt - Jf))
-            Kx[:, :, :nv] += mask[:, None] * dtau_dq
-            Kx[:, :, nv:] += mask[:, None] * dtau_dv
-        return Kx, KF
+            if biased:  # du/dw through the control law's bias: K_t Su_t (+ its force dependence)
+                Uw[t, :nv] += Kx[t] @ Su[t] + KF[t] @ Uw[t, nv:]
+            Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
+        return Su, Uw, self.residuals(kin, X, U, True)
 
     def sensitivities(self, X: np.ndarray, U: np.ndarray):
         """Su (T+1, nx, nw) = dx_t/dw and Uw (T, nu, nw) = du_t/dw by forward recursion (eqs. 2-3)."""
-        ocp, plant = self.ocp, self.ocp.plant
-        nv, T = plant.nv, ocp.T
-        A, B = trajectory_derivatives(plant, self.data, X, U)
-        Kx, KF = self.control_law_jacobians(X, U)
-        has_bias = ocp.gravity_mask is not None or ocp.compensate is not None or ocp.tracking is not None
-        Su = np.zeros((T + 1, plant.nx, self.ocp.nw))
-        Uw = self.EPhi.copy()
-        for t in range(T):
-            if has_bias:  # du/dw through the control law's bias: K_t Su_t (+ its force dependence)
-                Uw[t, :nv] += Kx[t] @ Su[t] + KF[t] @ Uw[t, nv:]
-            Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
-        return Su, Uw
+        return self.linearise(X, U)[:2]
 
-    def gauss_newton(self, X, U, Su, Uw, terms):
+    def gauss_newton(self, Su, Uw, residuals):
         """Gradient gw (nw,) and Gauss-Newton Hessian Hw (nw, nw) of sum ||r||^2 / 2 (eq. 11), with the
         stacked residual Jacobian Jw (m, nw) and residuals r (m,)."""
         nw = self.ocp.nw
         blocks = []
-        for term in terms:
-            res = term(X, U, True)
+        for res in residuals:
             if res.r.size == 0:
                 continue
             Jw = np.zeros(res.r.shape + (nw,))
@@ -353,67 +295,90 @@ class Solver:
         r = np.concatenate([b[1] for b in blocks])
         return J.T @ r, J.T @ J, J, r
 
-    def _geodesic_acceleration(
-        self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M: np.ndarray, h: float = 0.1
-    ):
+    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M: np.ndarray):
         """Second-order correction along the valley (Transtrum and Sethna's geodesic acceleration).
 
         r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) is the residuals' second directional derivative;
-        a = -M^-1 Jw^T r_vv. Returned only when it is small beside v (2|a| <= 0.75 |v|), else None.
+        a = -M^-1 Jw^T r_vv. Returned only when it is small beside v (2|a| <= ratio |v|), else None.
         """
+        h = self.settings.geodesic_h
         probe = self.evaluate(cur.w + h * v)
         if probe.r is None:
             return None
         r_vv = (2.0 / h) * ((probe.r - cur.r) / h - Jw @ v)
         a = _solve_spd(M, -(Jw.T @ r_vv))
-        return a if 2.0 * np.linalg.norm(a) <= 0.75 * np.linalg.norm(v) else None
+        return a if 2.0 * np.linalg.norm(a) <= self.settings.geodesic_ratio * np.linalg.norm(v) else None
 
     # --- the iterations --------------------------------------------------------------------------
+    def direction(self, cur: _Eval) -> _Direction:
+        """The Gauss-Newton model at ``cur`` (eq. 11) and the scaling D of its damping."""
+        s = self.settings
+        Su, Uw, residuals = self.linearise(cur.X, cur.U)
+        gw, Hw, Jw, _ = self.gauss_newton(Su, Uw, residuals)
+        diag = np.diag(Hw)
+        D = np.diag(np.maximum(diag, s.diag_floor * max(np.max(diag), _TINY)))
+        return _Direction(gw, Hw, Jw, D)
+
+    def converged(self, d: _Direction, cur: _Eval) -> bool:
+        """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
+        at most ``tol``."""
+        dw_gn = _solve_spd(d.Hw + self.settings.diag_floor * d.D, -d.gw)
+        return -d.gw @ dw_gn <= self.settings.tol * cur.total
+
+    def line_search(self, d: _Direction, cur: _Eval, mu: float):
+        """The step of damping mu (eq. 11, Levenberg-Marquardt), with its geodesic correction,
+        backtracked until the Armijo condition holds. Returns (accepted _Eval or None, last alpha)."""
+        s = self.settings
+        v = _solve_spd(d.Hw + mu * d.D, -d.gw)
+        a = self._geodesic_acceleration(cur, d.Jw, v, d.Hw + mu * d.D) if s.geodesic else None
+        slope = 2.0 * d.gw @ v  # d c / d alpha at alpha = 0 (c = sum r^2)
+        alpha = 1.0
+        while alpha >= s.alpha_min:
+            step = alpha * v if a is None else alpha * v + 0.5 * alpha**2 * a
+            trial = self.evaluate(cur.w + step)
+            if trial.total <= cur.total + s.armijo * alpha * slope:
+                return trial, alpha
+            alpha *= s.backtrack
+        return None, alpha
+
+    def damped_step(self, d: _Direction, cur: _Eval, mu: float):
+        """A line search at damping mu, the damping raised until one is accepted (at most
+        ``max_damping_raises`` times). Returns (accepted _Eval or None, alpha, the damping used)."""
+        s = self.settings
+        for _ in range(s.max_damping_raises + 1):
+            accepted, alpha = self.line_search(d, cur, mu)
+            if accepted is not None:
+                return accepted, alpha, mu
+            mu = max(mu * s.mu_raise, s.mu_after_raise)
+        return None, alpha, mu
+
+    def next_damping(self, mu: float, alpha: float) -> float:
+        """Less damping after a full step, more after a shortened one, within [mu_min, mu_max]."""
+        s = self.settings
+        mu = mu / s.mu_shrink if alpha == 1.0 else mu * s.mu_grow
+        return min(max(mu, s.mu_min), s.mu_max)
+
     def solve(self, w0: np.ndarray | None = None, callback: Callable | None = None) -> ILQRResult:
         """Iterate from ``w0`` (zeros by default) until the convergence rule, a stall or max_iter."""
-        s = self.settings
         start = time.perf_counter()
         w = np.zeros(self.ocp.nw) if w0 is None else np.array(w0, dtype=float)
         if w.shape != (self.ocp.nw,):
             raise ValueError(f"initial weights must have shape ({self.ocp.nw},), got {w.shape}")
         cur = self.evaluate(w)
         costs = [cur.cost]
-        terms = self.ocp.terms + self.extra_terms
-        mu = s.mu0
-        status, iterations = "max_iterations", 0
-        if not np.isfinite(cur.total):
-            status = "stalled"
-        while iterations < s.max_iter and status == "max_iterations":
-            Su, Uw = self.sensitivities(cur.X, cur.U)
-            gw, Hw, Jw, _ = self.gauss_newton(cur.X, cur.U, Su, Uw, terms)
-            D = np.diag(np.maximum(np.diag(Hw), 1e-12 * max(np.max(np.diag(Hw)), 1e-300)))
-            # convergence rule: decrease predicted by the full, undamped Gauss-Newton step
-            dw_gn = _solve_spd(Hw + 1e-12 * D, -gw)
-            if -gw @ dw_gn <= s.tol * cur.total:
+        mu = self.settings.mu0
+        status, iterations = ("max_iterations" if np.isfinite(cur.total) else "stalled"), 0
+        while iterations < self.settings.max_iter and status == "max_iterations":
+            d = self.direction(cur)
+            if self.converged(d, cur):
                 status = "converged"
                 break
-            accepted = None
-            for _ in range(s.max_damping_raises + 1):
-                v = _solve_spd(Hw + mu * D, -gw)  # eq. (11), Levenberg-Marquardt damped
-                a = self._geodesic_acceleration(cur, Jw, v, Hw + mu * D) if s.geodesic else None
-                slope = 2.0 * gw @ v  # d c / d alpha at alpha = 0 (c = sum r^2)
-                alpha = 1.0
-                while alpha >= s.alpha_min:
-                    step = alpha * v if a is None else alpha * v + 0.5 * alpha**2 * a
-                    trial = self.evaluate(w + step)
-                    if trial.total <= cur.total + s.armijo * alpha * slope:
-                        accepted = trial
-                        break
-                    alpha *= 0.5
-                if accepted is not None:
-                    break
-                mu = max(mu * 10.0, 1e-6)
+            accepted, alpha, mu = self.damped_step(d, cur, mu)
             if accepted is None:
                 status = "stalled"
                 break
-            mu = mu / 3.0 if alpha == 1.0 else mu * 2.0
-            mu = min(max(mu, s.mu_min), 1e9)
-            w, cur = accepted.w, accepted
+            mu = self.next_damping(mu, alpha)
+            cur = accepted
             iterations += 1
             costs.append(cur.cost)
             if callback is not None:
@@ -441,6 +406,6 @@ def _solve_spd(H: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.lstsq(H, b, rcond=None)[0]
 
 
-def solve(ocp: OCP, w0=None, extra_terms: Sequence = (), settings: Settings = Settings(), callback=None):
-    """Solve ``ocp`` from ``w0`` with optional ``extra_terms`` (e.g. imitation); returns ILQRResult."""
-    return Solver(ocp, extra_terms, settings).solve(w0, callback)
+def solve(ocp: OCP, w0=None, extra: Cost | None = None, settings: Settings = Settings(), callback=None):
+    """Solve ``ocp`` from ``w0`` with an optional ``extra`` cost (e.g. imitation); returns ILQRResult."""
+    return Solver(ocp, extra, settings).solve(w0, callback)

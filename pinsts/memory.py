@@ -27,6 +27,7 @@ import numpy as np
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, first_difference, is_int, read_npz
 from .errors import PinstsError
+from .scene import Scene
 from .tasks.human import Situation
 
 FORMAT = "pinsts-demos"
@@ -135,9 +136,11 @@ def default_library(situation: Situation) -> str:
     return SHIPPED[1 if reference else 2]
 
 
-def settings_signature(human_task, robot_task, settings) -> dict:
-    """The settings a library must share with a problem to be usable for it."""
-    return {"human_task": asdict(human_task), "robot_task": asdict(robot_task), "solver": asdict(settings)}
+def settings_signature(human_task, robot_task, settings, scene=None) -> dict:
+    """The settings a library must share with a problem to be usable for it: the scene (``Scene()``
+    for None), both tasks and the solver's."""
+    scene = asdict(scene) if scene is not None else asdict(Scene())
+    return {"scene": scene, "human_task": asdict(human_task), "robot_task": asdict(robot_task), "solver": asdict(settings)}
 
 
 def save_library(path, library: Library) -> str:
@@ -183,6 +186,7 @@ META_TYPES = {  # every meta field a library must hold, and what its value must 
     "count": lambda v: is_int(v) and v >= 1,
     "failed_candidates": lambda v: is_int(v) and v >= 0,
     "metric": lambda v: v in ("log", "normalised"),
+    "scene": (dict,),
     "human_task": _task_settings,
     "robot_task": _task_settings,
     "solver": (dict,),

@@ -23,15 +23,15 @@ from .errors import PinstsError
 from .ilqr import OCP, ILQRResult, Settings, Solver, solve
 from .memory import Demonstration, NearestNeighbour
 from .models import Agent
-from .models import human as make_human
-from .models import robot as make_robot
 from .outcome import Outcome, assess
 from .primitives import basis, controls, project
 from .solution import Solution
 from .tasks import human as human_task_module
 from .tasks import robot as robot_task_module
+from .cost import Cost
+from .scene import Scene
 from .tasks.costs import Imitation
-from .tasks.human import HumanTask, Situation, human_problem, joint_damping
+from .tasks.human import HumanTask, Situation, human_problem
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
@@ -118,6 +118,7 @@ class Plan:
     human_task: HumanTask
     robot_task: RobotTask
     lambda_human: float | None = None  # the human's imitation weight used [1/(rad^2 s)], None without
+    scene: Scene = Scene()
 
     @property
     def converged(self) -> bool:
@@ -161,6 +162,7 @@ class Plan:
             "human_costs": self.human.costs.tolist(),
             "robot_costs": None if self.robot is None else self.robot.costs.tolist(),
             "human_damping": self.human_ocp.plant.damping.tolist(),
+            "scene": asdict(self.scene),
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
             "lambda": [self.lambda_human, self.method.lambda_robot if self.method.imitation else None],
@@ -185,8 +187,8 @@ class Plan:
             X, U = self.robot.X, self.robot.U
             nv = 10
             meta["robot_damping"] = float(self.robot_ocp.plant.damping[-1])
-            meta["base_distance"] = self.robot_task.base_distance
-            base = make_robot(self.robot_task.base_distance).base
+            meta["base_distance"] = self.scene.base_distance
+            base = self.scene.robot().base
             fields.update(
                 robot_q=X[:, nh:nv],
                 robot_v=X[:, nv + nh :],
@@ -205,16 +207,21 @@ def joint_angle_weights(Phi_states: np.ndarray, q: np.ndarray) -> np.ndarray:
     return project(Phi_states, q)
 
 
-def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis: int) -> Imitation:
-    Phi_states = basis(kind, ocp.T + 1, n_basis)
-    q_desired = controls(Phi_states, qw)
-    return Imitation("imitation", q_desired, np.asarray(q_index), lam, ocp.plant.dt, ocp.plant.nx)
+def imitation_cost(q_desired: np.ndarray, q_index, lam: float, dt: float) -> Cost:
+    """The imitation term of eq. (9) as an added cost: ``lam sum_t dt ||q_t - q_desired_t||^2`` on the
+    joints ``q_index`` of the state, ``q_desired`` (T+1, n) [rad], ``lam`` [1/(rad^2 s)]."""
+    return Cost((("imitation", Imitation(q_desired, np.asarray(q_index)), lam),), dt)
 
 
-def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask()) -> float:
+def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis: int) -> Cost:
+    q_desired = controls(basis(kind, ocp.T + 1, n_basis), qw)
+    return imitation_cost(q_desired, q_index, lam, ocp.plant.dt)
+
+
+def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask(), scene: Scene = Scene()) -> float:
     """The neighbour's emulation cost c_d on its own human problem (eq. 7): its weights rolled out."""
     s = demo.situation
-    ocp = human_problem(s, human_task, agent=make_human(s.mass, s.height, damping=joint_damping(human_task)))
+    ocp = human_problem(s, human_task, scene, agent=scene.human(s.mass, s.height))
     return Solver(ocp).emulation_cost(demo.human_w)
 
 
@@ -227,37 +234,37 @@ def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray
     return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
 
 
-def _warm_starts(ocp: OCP, agent: Agent, candidates, human_task: HumanTask) -> list[tuple]:
+def _warm_starts(ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene()) -> list[tuple]:
     """(demonstration, its warm start ``warm_start`` on ``ocp``, that start's emulation cost) for each
     candidate (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer one
     first."""
     solver = Solver(ocp)
-    starts = [(d, human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
+    starts = [(d, human_task_module.warm_start(ocp, d, agent, human_task, scene)) for d in candidates]
     costs = [solver.emulation_cost(w) for _, w in starts]
     return [(*starts[i], costs[i]) for i in np.argsort(costs, kind="stable")]
 
 
 def rank_neighbours(
-    ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask()
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask(), scene: Scene = Scene()
 ) -> list[Demonstration]:
     """The candidate demonstrations (nearest first) ordered by the emulation cost of their warm starts
     (``warm_start``) on ``ocp``, cheapest first: one rollout each, no iteration (ours); ties keep the
     nearer one first."""
-    return [d for d, _, _ in _warm_starts(ocp, agent, candidates, human_task)]
+    return [d for d, _, _ in _warm_starts(ocp, agent, candidates, human_task, scene)]
 
 
 def choose_neighbour(
-    ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask()
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask = HumanTask(), scene: Scene = Scene()
 ) -> Demonstration:
     """Of the candidate demonstrations (nearest first), the one whose warm start has the lowest emulation
     cost on ``ocp`` (``rank_neighbours``). Measured on 20 Experiment 2 tests (seed 1): the 1-NN's
     combined solves took 24.5 iterations on average (one 219), the cheapest of the 15 demonstrations'
     9.4 (at most 24)."""
-    return rank_neighbours(ocp, agent, candidates, human_task)[0]
+    return rank_neighbours(ocp, agent, candidates, human_task, scene)[0]
 
 
 def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | None, callback=None):
-    """Solve ``ocp`` from each of ``attempts`` in turn, ``(w0, extra_terms)`` pairs, until one
+    """Solve ``ocp`` from each of ``attempts`` in turn, ``(w0, extra cost or None)`` pairs, until one
     converges: each attempt but the last is given ``patience`` iterations, the last
     every iteration left of ``settings.max_iter``. Returns (index of the attempt kept, ILQRResult) where
     the result is the last attempt's with every attempt's iterations, time and cost curve counted
@@ -288,16 +295,18 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
     return [predictor.predict(situation)]
 
 
-def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask):
-    """(w0, extra terms, lambda_H) of the human problem learning from the neighbour of ``start``
+def _human_attempt(
+    hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask, scene: Scene
+):
+    """(w0, extra cost or None, lambda_H) of the human problem learning from the neighbour of ``start``
     (``_warm_starts``: demonstration, warm start, its cost) with ``method``; the warm start only when
     it costs no more than the cold start (``better_start``)."""
     demo, w_warm, warm_cost = start
     w0 = w_warm if method.warm and warm_cost <= cold_cost else cold
     if not method.imitation:
-        return w0, (), None
-    lam = method.human_lambda(demonstration_cost(demo, task))
-    return w0, (_imitation(hocp, demo.human_qw, range(5), lam, task.basis, task.n_basis),), lam
+        return w0, None, None
+    lam = method.human_lambda(demonstration_cost(demo, task, scene))
+    return w0, _imitation(hocp, demo.human_qw, range(5), lam, task.basis, task.n_basis), lam
 
 
 def plan(
@@ -309,8 +318,9 @@ def plan(
     settings: Settings = Settings(),
     with_robot: bool = True,
     callback=None,
+    scene: Scene = Scene(),
 ) -> Plan:
-    """Solve eq. (7) and then eq. (8) for ``situation`` with ``method``.
+    """Solve eq. (7) and then eq. (8) for ``situation`` with ``method`` on ``scene``.
 
     ``predictor`` (fitted, e.g. ``Library.predictor()``) is needed by every method but ``std``.
     ``callback(problem, iteration, state)`` is called at every iteration ('human' or 'robot').
@@ -321,26 +331,26 @@ def plan(
         if predictor is None:
             raise PinstsError(f"method {method.name!r} needs demonstrations (a library)")
 
-    h = make_human(situation.mass, situation.height, damping=joint_damping(human_task))
-    hocp = human_problem(situation, human_task, agent=h)
+    h = scene.human(situation.mass, situation.height)
+    hocp = human_problem(situation, human_task, scene, agent=h)
     cold = human_task_module.cold_start(hocp)
     cb = None if callback is None else (lambda i, s: callback("human", i, s))
     lambda_human = None
     if not method.needs_demos:
-        hres = solve(hocp, cold, (), settings, cb)
+        hres = solve(hocp, cold, None, settings, cb)
     else:  # the cheapest warm starts first, each given `patience` iterations (Method)
         candidates = neighbour_candidates(predictor, situation, method.candidates)
-        starts = _warm_starts(hocp, h, candidates, human_task)[: method.attempts]
+        starts = _warm_starts(hocp, h, candidates, human_task, scene)[: method.attempts]
         cold_cost = Solver(hocp).emulation_cost(cold)
-        prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
+        prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task, scene) for start in starts]
         k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
         demo, lambda_human = starts[k][0], prepared[k][2]
 
     rocp = rres = None
     if with_robot:
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
-        rocp, rres = plan_robot(h, hocp, hres, method, demo, human_task, robot_task, settings, cb)
-    return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task, lambda_human)
+        rocp, rres = plan_robot(h, hocp, hres, method, demo, human_task, robot_task, settings, cb, scene)
+    return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task, lambda_human, scene)
 
 
 def plan_robot(
@@ -353,26 +363,27 @@ def plan_robot(
     robot_task: RobotTask = RobotTask(),
     settings: Settings = Settings(),
     callback=None,
+    scene: Scene = Scene(),
 ) -> tuple[OCP, ILQRResult]:
     """The robot controller (eq. 8) that follows the human solution ``hres`` of ``hocp`` (body ``h``),
     solved with ``method`` and the neighbour ``demo`` (None for ``std``); ``callback(iteration, state)``."""
-    r = make_robot(robot_task.base_distance, damping=robot_task.damping)
+    r = scene.robot()
     Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
-    rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
+    rocp = robot_problem(h, hocp, hres, robot_task, scene, r=r, robot_motion=Q_plan)
     cold = robot_task_module.cold_start(rocp)
     w0 = cold
     if demo is not None and method.warm:
         w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), cold)
-    extra = ()
+    extra = None
     if demo is not None and method.imitation:
-        demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
+        demo_h, demo_X, _ = human_task_module.replay(demo, human_task, scene)
         demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), demo.robot_qw)
         q_desired = robot_task_module.imitation_target(r, Q_plan, demo_h, demo_X[:, :5], demo_Q_R)
         lam, dt = method.lambda_robot, rocp.plant.dt
-        extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
+        extra = imitation_cost(q_desired, np.arange(5, 10), lam, dt)
     attempts = [(w0, extra)]
     if demo is not None:  # a neighbour that has not helped within `patience`: the cold start
-        attempts.append((cold, ()))
+        attempts.append((cold, None))
     return rocp, solve_with_patience(rocp, attempts, settings, method.patience, callback)[1]
 
 

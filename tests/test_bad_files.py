@@ -108,7 +108,7 @@ def issue_runs(tmp_path_factory):
     _rewrite_npz(SHIPPED[1], list_meta, meta=np.array(json.dumps([1, 2, 3])))
     other = root / "other_settings.npz"
     meta = _meta(SHIPPED[1])
-    meta["human_task"]["T"] = 50
+    meta["scene"]["T"] = 50
     _rewrite_npz(SHIPPED[1], other, meta=np.array(json.dumps(meta)))
     solution = _solution(root / "solution.npz")
     sol_list = root / "sol_list.npz"
@@ -149,7 +149,7 @@ def issue_runs(tmp_path_factory):
             None,
         ),
         "experiment, library of other settings": (
-            ["experiment", "--experiment", "1", "--library", other, "--output", "e"], "human_task.T = 50", None),
+            ["experiment", "--experiment", "1", "--library", other, "--output", "e"], "scene.T = 50", None),
     }  # fmt: skip
     folders, runs, here = {}, {}, os.getcwd()
     for i, (name, (args, _, _)) in enumerate(cases.items()):

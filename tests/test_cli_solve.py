@@ -116,11 +116,12 @@ def test_kappa_sets_the_human_imitation_weight_relative_to_the_neighbours_cost(r
     meta = load(output).meta
     from pinsts.models import human
     from pinsts.plan import choose_neighbour
-    from pinsts.tasks.human import HumanTask, human_problem, joint_damping
+    from pinsts.scene import Scene
+    from pinsts.tasks.human import human_problem
 
     subject = Situation(80.0, 1.8, (1.0, 1.0, 1.0))
     library = load_library(default_library(subject))
-    body = human(80.0, 1.8, damping=joint_damping(HumanTask()))
+    body = Scene().human(80.0, 1.8)
     # the neighbour: of all the library's demonstrations, the cheapest warm start for this problem
     demo = choose_neighbour(human_problem(subject, agent=body), body, library.demos)
     assert meta["lambda"][0] == pytest.approx(0.8 * demonstration_cost(demo), rel=1e-9)

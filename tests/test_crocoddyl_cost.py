@@ -22,9 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from croco_human import applied_to_croco, croco_cost, croco_problem, pinsts_cost, term_costs
 
 from pinsts.ilqr import Settings, Solver, solve
+from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 
-TASK = HumanTask(T=60, dt=0.02)
+TASK, SCENE = HumanTask(), Scene(T=60, dt=0.02)
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +33,7 @@ def problems():
     """pinsts OCPs of two situations and their Crocoddyl twins."""
     out = []
     for s in (Situation(80.0, 1.8, (1.0, 1.0, 1.0)), Situation(67.0, 1.66, (300.0, 3.0, 30.0))):
-        ocp = human_problem(s, TASK)
+        ocp = human_problem(s, TASK, SCENE)
         out.append((ocp, croco_problem(ocp)))
     return out
 
@@ -62,17 +63,12 @@ def test_crocoddyl_cost_equals_pinsts_cost(problems, rng):
             assert abs(c - ev.cost) <= 1e-8 * ev.cost, f"{label}: croco {c!r} vs pinsts {ev.cost!r}"
             assert abs(pinsts_cost(ocp, u) - ev.cost) <= 1e-12 * ev.cost
             by_term = term_costs(problem)
-            for term in ocp.terms:
-                ref = float(np.sum(term(ev.X, ev.U, False).r ** 2))
-                got = by_term.get(term.name, 0.0)
-                assert abs(got - ref) <= 1e-8 * max(ev.cost, 1e-300), (
-                    f"{label}, {term.name}: {got!r} vs {ref!r}"
-                )
+            for name, ref in solver.term_costs(ev.X, ev.U).items():
+                got = by_term.get(name, 0.0)
+                assert abs(got - ref) <= 1e-8 * max(ev.cost, 1e-300), f"{label}, {name}: {got!r} vs {ref!r}"
                 if ref > 1e-6 * ev.cost:
-                    seen.add(term.name)
-    weighted = {
-        t.name for t in problems[0][0].terms if np.any(getattr(t, "weights", getattr(t, "weight", 1.0)))
-    }
+                    seen.add(name)
+    weighted = {name for name, _, weight in problems[0][0].cost.items if np.any(weight)}
     missing = weighted - seen
     assert not missing, f"weighted terms never active in the check: {missing}"
 

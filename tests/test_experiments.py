@@ -333,7 +333,7 @@ def test_build_library_replaces_candidates_that_do_not_converge(monkeypatch):
     meta = library.meta
     assert (meta["experiment"], meta["seed"], meta["count"], meta["failed_candidates"]) == (1, 0, 3, 2)
     assert meta["metric"] == "log" and library.metric == "log"
-    assert {k: meta[k] for k in ("human_task", "robot_task", "solver")} == settings_signature(
+    assert {k: meta[k] for k in ("scene", "human_task", "robot_task", "solver")} == settings_signature(
         HumanTask(), RobotTask(), Settings()
     )
     monkeypatch.setattr(sys.modules[__name__], "FAILING", set(range(1, 15)))  # only candidate 0 converges
@@ -372,7 +372,7 @@ def test_an_experiment_builds_its_library_into_its_folder_and_reads_it_back(tmp_
     run_experiment(1, str(out), **kwargs)
     library = load_library(out / "demos.npz")
     assert [d.situation for d in library.demos] == demo_situations(1, 2, 0)
-    assert library.meta["solver"]["max_iter"] == 2 and library.meta["human_task"]["T"] == 100
+    assert library.meta["solver"]["max_iter"] == 2 and library.meta["scene"]["T"] == 100
     monkeypatch.setattr(experiments, "_solve_demo", _no_solve)
     assert run_experiment(1, str(out), **kwargs)["finished"] == 1
     with pytest.raises(PinstsError, match="holds 2 demonstrations of seed 0, this run asks for 3"):

@@ -42,7 +42,7 @@ def test_bench_ilqr_iterations_match_the_readme(weights):
     h = human(situation.mass, situation.height)
     hocp = human_task.human_problem(situation, HumanTask(), agent=h)
     hres = solve(hocp, human_task.cold_start(hocp), settings=Settings())
-    rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=robot(RobotTask().base_distance))
+    rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=robot())
     rres = solve(rocp, robot_task.cold_start(rocp), settings=Settings())
     assert hres.converged and rres.converged
     assert (hres.iterations, rres.iterations) == BENCH_ILQR[weights]
@@ -76,7 +76,7 @@ def test_an_experiment_record_is_reproduced(experiment):
     config = json.loads((folder / "config.json").read_text())
     tasks = (HumanTask(), RobotTask(), Settings())
     library = load_library(folder / "demos.npz", expect=settings_signature(*tasks))
-    assert {k: config[k] for k in ("human_task", "robot_task", "solver")} == json.loads(
+    assert {k: config[k] for k in ("scene", "human_task", "robot_task", "solver")} == json.loads(
         json.dumps(settings_signature(*tasks))
     )
     golden = _cheapest_record(folder)

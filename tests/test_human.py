@@ -68,7 +68,7 @@ GRID = [(80.0, 1.8, R) for R in R_SET] + [
 SLOW_CASES = {(80.0, 1.8, (1.0, 1.0, 1.0)), (80.0, 1.8, CORNER_R[1]), (100.0, 1.6, CORNER_R[1]), (100.0, 2.0, CORNER_R[1])}
 
 
-# measured since the held arms' speed is penalised (HumanTask.w_arm_speed = 1): the tall, heavy person
+# measured since the held arms' speed is penalised (HumanWeights.arms = 1): the tall, heavy person
 # with a severe knee ends 3.8 deg from vertical at the shank (the effort outweighs the final posture
 # terms), a plan `Plan.outcome` reports as not holding; strict, so that a fix is seen
 KNOWN = {(100.0, 2.0, CORNER_R[1]): "ends 3.8 deg from vertical (> 3) with the arm-speed term"}
@@ -128,7 +128,7 @@ def test_warm_start_is_retargeted_to_another_body():
     task = HumanTask()
     demo_situation = Situation(100.0, 2.0, (10.0, 10.0, 10.0))
     demo_ocp, demo_result = solve_human(demo_situation)
-    qw = joint_angle_weights(basis(task.basis, task.T + 1, task.n_basis), demo_result.X[:, :5])
+    qw = joint_angle_weights(basis(task.basis, demo_ocp.T + 1, task.n_basis), demo_result.X[:, :5])
     demo = Demonstration(demo_situation, demo_result.w, np.zeros(1), qw, np.zeros(1))
     Q = demo_result.X[:, :5]
 

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from helpers import assert_numdiff, numdiff
 
-from pinsts.ilqr import OCP, Residual, Settings, Solver, solve
+from pinsts.cost import Cost, Residual, Term
+from pinsts.ilqr import OCP, Settings, Solver, solve
 from pinsts.primitives import psi, rbf
-from pinsts.tasks.costs import ControlRegularisation, Imitation, StateTarget
+from pinsts.tasks.costs import BoxPenalty, ControlRegularisation, Imitation, StateTarget
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 from pinsts.tasks.robot import cold_start as robot_cold_start
 from pinsts.tasks.robot import robot_problem
@@ -22,10 +23,21 @@ from pinsts.tasks.robot import robot_problem
 # --- a linear-quadratic problem ------------------------------------------------------------------
 #
 # The solver reaches the dynamics only through ``Solver.rollout`` (the states and applied controls of
-# the control law) and ``Solver.sensitivities`` (Su = dx_t/dw, Uw = du_t/dw); ``Solver.__init__`` asks
-# the plant for ``create_data()`` and ``nu``. So a linear plant x+ = A x + B u is a stub plant plus a
-# Solver subclass overriding those two methods; everything else (the residual Jacobians, the Gauss-Newton
-# step, the damping, the geodesic acceleration, the line search, the convergence rule) is the real code.
+# the control law) and ``Solver.linearise`` (Su = dx_t/dw, Uw = du_t/dw and the residuals with their
+# Jacobians); ``Solver.__init__`` asks the plant for its ``model`` (a workspace: no frame is read here, so
+# no kinematics pass runs), ``force_points`` and ``nu``. So a linear plant x+ = A x + B u is a stub plant
+# plus a Solver subclass overriding those two methods; everything else (the residual Jacobians, the
+# Gauss-Newton step, the damping, the geodesic acceleration, the line search, the convergence rule) is the
+# real code.
+
+
+class _NoModel:
+    """Stands for a pin.Model where none is needed (no frame kinematics)."""
+
+    nv = 0
+
+    def createData(self):  # noqa: N802 (Pinocchio's name)
+        return None
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,6 +46,8 @@ class LinearPlant:
 
     A: np.ndarray
     B: np.ndarray
+    force_points: tuple = ()
+    model: object = _NoModel()
 
     @property
     def nx(self) -> int:
@@ -63,13 +77,13 @@ class LinearSolver(Solver):
             X[t + 1] = p.A @ X[t] + p.B @ U[t]
         return X, U
 
-    def sensitivities(self, X, U):
+    def linearise(self, X, U):
         p = self.ocp.plant
         Su = np.zeros((self.ocp.T + 1, p.nx, self.ocp.nw))
         Uw = self.EPhi.copy()
         for t in range(self.ocp.T):
             Su[t + 1] = p.A @ Su[t] + p.B @ Uw[t]
-        return Su, Uw
+        return Su, Uw, self.residuals(self.workspace.kinematics(X, ()), X, U, True)
 
 
 @pytest.fixture
@@ -86,15 +100,13 @@ def lq(rng):
     plant = LinearPlant(A, B)
     S_final = np.eye(4)
     S_pos = np.hstack([np.eye(2), np.zeros((2, 2))])
-    terms = (
-        StateTarget(
-            "final", S_final, np.array([1.0, -0.5, 0.0, 0.0]), np.array([1e3, 1e3, 1e2, 1e2]), knots=-1
-        ),
-        StateTarget("mid", S_pos, np.array([0.4, 0.3]), np.array([10.0, 10.0]), knots=[T // 2]),
-        ControlRegularisation("effort", np.array([1.0, 2.0]), dt),
+    items = (
+        ("final", StateTarget(S_final, np.array([1.0, -0.5, 0.0, 0.0]), knots=-1), np.array([1e3, 1e3, 1e2, 1e2])),
+        ("mid", StateTarget(S_pos, np.array([0.4, 0.3]), knots=[T // 2]), np.array([10.0, 10.0])),
+        ("effort", ControlRegularisation(), np.array([1.0, 2.0])),
     )
     x0 = rng.normal(size=4) * 0.1
-    ocp = OCP(plant=plant, x0=x0, Phi=rbf(T, n_basis), channels=(0, 1), terms=terms)
+    ocp = OCP(plant=plant, x0=x0, Phi=rbf(T, n_basis), channels=(0, 1), cost=Cost(items, dt))
     return ocp
 
 
@@ -112,16 +124,16 @@ def lq_optimum(ocp):
     Psi = psi(ocp.Phi, nu)
     Xw, X0 = Su @ Psi, Sx @ ocp.x0  # x = X0 + Xw w, stacked over knots 0..T
     rows, offsets = [], []
-    for term in ocp.terms:
+    for _, term, weight in ocp.cost.items:
         if isinstance(term, StateTarget):
             knots = np.atleast_1d(np.arange(T + 1)[term.knots])
-            sw = np.sqrt(term.weights)
+            sw = np.sqrt(weight)
             for k in knots:
                 block = slice(k * nx, (k + 1) * nx)
                 rows.append(sw[:, None] * (term.S @ Xw[block]))
                 offsets.append(sw * (term.S @ X0[block] - term.target))
         else:  # ControlRegularisation: sqrt(w dt) u_t, u_t = Psi_t w
-            sw = np.sqrt(term.weights * term.dt)
+            sw = np.sqrt(weight * ocp.cost.dt)
             for t in range(T):
                 rows.append(sw[:, None] * Psi[t * nu : (t + 1) * nu])
                 offsets.append(np.zeros(nu))
@@ -170,9 +182,8 @@ def test_linear_solver_stub_matches_the_dense_model(lq, rng):
 def _gradient_and_fd(solver: Solver, w: np.ndarray, eps: float = 1e-6):
     """(2 gw, FD of evaluate(w).total): the solver's dc/dw (c = sum r^2) and central differences."""
     cur = solver.evaluate(w)
-    terms = solver.ocp.terms + solver.extra_terms
-    Su, Uw = solver.sensitivities(cur.X, cur.U)
-    gw, Hw, _Jw, r = solver.gauss_newton(cur.X, cur.U, Su, Uw, terms)
+    Su, Uw, residuals = solver.linearise(cur.X, cur.U)
+    gw, Hw, _Jw, r = solver.gauss_newton(Su, Uw, residuals)
     assert np.isclose(np.sum(r**2), cur.total, rtol=1e-12), "gauss_newton's residuals are not the cost's"
     fd = numdiff(lambda ww: np.array([solver.evaluate(ww).total]), w, eps=eps)[0]
     return 2.0 * gw, fd, (cur, Su, Uw, gw, Hw)
@@ -206,13 +217,13 @@ def robot_setup():
 def _inactive_terms(solver: Solver, w: np.ndarray) -> list[str]:
     """The names of the cost terms whose residuals are all zero at w (their Jacobians go unchecked)."""
     X, U = solver.rollout(w)
-    return [t.name for t in solver.ocp.terms + solver.extra_terms if not np.any(t(X, U, False).r)]
+    return [name for name, c in solver.term_costs(X, U).items() if c == 0.0]
 
 
 def test_human_reduced_gradient_matches_finite_differences(human_ocp):
     """Real human problem, gravity feed-forward in the control law, two random w around the cold start,
     drawn so that every weighted term is active (the hinge terms, the CoM and the hand's box included)."""
-    assert human_ocp.gravity_mask is not None
+    assert human_ocp.law.gravity is not None
     solver = Solver(human_ocp)
     w_cold = cold_start(human_ocp)
     scale = np.tile([10.0] * 5 + [40.0, 40.0], human_ocp.Phi.shape[1])  # N m, N
@@ -227,8 +238,8 @@ def test_human_reduced_gradient_with_imitation_term(human_ocp, rng):
     """The imitation term of eq. (9) as an extra term: part of the cost the gradient differentiates."""
     T = human_ocp.T
     q_desired = np.linspace(human_ocp.x0[:5], np.zeros(5), T + 1) + 0.05 * rng.normal(size=(T + 1, 5))
-    imitation = Imitation("imitation", q_desired, np.arange(5), 1.0, human_ocp.plant.dt, human_ocp.plant.nx)
-    solver = Solver(human_ocp, extra_terms=(imitation,))
+    imitation = Cost((("imitation", Imitation(q_desired, np.arange(5)), 1.0),), human_ocp.plant.dt)
+    solver = Solver(human_ocp, extra=imitation)
     w = cold_start(human_ocp) + np.tile([5.0] * 5 + [20.0, 20.0], 5) * rng.normal(size=human_ocp.nw)
     g, fd, (cur, *_) = _gradient_and_fd(solver, w)
     assert cur.total > cur.cost  # the imitation term is active
@@ -240,7 +251,7 @@ def test_robot_reduced_gradient_matches_finite_differences(robot_setup):
     (g_R(q_R) + J_ee^T F' + Psi w) and -F' at the end-effector (issue 4's coupled Jacobians); at two
     samples where every weighted term is active (both CoM hinges included)."""
     ocp = robot_setup
-    assert ocp.gravity_mask is not None and ocp.compensate is not None
+    assert ocp.law.gravity is not None and ocp.law.compensate is not None
     solver = Solver(ocp)
     w0 = robot_cold_start(ocp)
     scale = np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1])
@@ -256,7 +267,7 @@ CONTROL_LAWS = {  # the robot problem's control law, and variants of its bias: (
     # not a physical controller: its rollout is chaotic (|dX/dw| ~ 1e5), so central differences are
     # good to about 1e-5 here; a swapped frame in the Jacobians is an O(1) error
     "compensating at the hand": ({"compensate": 0}, 0, 1e-4),
-    "tracking alone": ({"gravity_mask": None, "compensate": None}, 1, 1e-6),
+    "tracking alone": ({"gravity": None, "compensate": None}, 1, 1e-6),
 }
 
 
@@ -268,7 +279,7 @@ def test_robot_forward_sensitivities_match_finite_differences(robot_setup, law):
     (force point 0) keeps the three frames of the control law's Jacobians apart, and the tracking
     spring alone is a bias of its own."""
     changes, seed, rtol = CONTROL_LAWS[law]
-    ocp = replace(robot_setup, **changes)
+    ocp = replace(robot_setup, law=replace(robot_setup.law, **changes))
     solver = Solver(ocp)
     rng = np.random.default_rng(seed)  # a sample whose rollout stays finite under the law
     w = robot_cold_start(ocp) + np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1]) * rng.normal(size=ocp.nw)
@@ -323,30 +334,28 @@ def test_box_penalty_residual_and_jacobian(smoothing, rng):
     """The joint-limit penalty: hinge values by hand, softplus tends to the hinge far outside the box and
     to zero far inside, and its Jacobian matches finite differences wherever y is (inside, near a
     bound, outside)."""
-    from pinsts.tasks.costs import BoxPenalty
-
-    nx, T, dt, w = 4, 6, 0.02, 100.0
+    nx, T = 4, 6
     S = np.eye(nx)[:2]
-    term = BoxPenalty("limits", S, np.array([-1.0, 0.0]), np.array([1.0, 2.0]), w, dt, smoothing)
+    term = BoxPenalty(S, np.array([-1.0, 0.0]), np.array([1.0, 2.0]), smoothing)
     U = np.zeros((T, 1))
     X = np.zeros((T + 1, nx))
     X[1:, 0] = np.linspace(-2.0, 2.0, T)  # crosses both bounds
     X[1:, 1] = np.linspace(-0.3, 2.4, T) + 0.01 * rng.standard_normal(T)
-    res = term(X, U, True)
-    hinge = np.sqrt(w * dt) * (X[1:, :2] - np.clip(X[1:, :2], [-1.0, 0.0], [1.0, 2.0]))
+    res = term.calcDiff(None, X, U)
+    hinge = X[1:, :2] - np.clip(X[1:, :2], [-1.0, 0.0], [1.0, 2.0])
     if smoothing == 0.0:
         np.testing.assert_allclose(res.r, hinge, rtol=0, atol=1e-15)
     else:
-        far = np.abs(hinge) > 20 * smoothing * np.sqrt(w * dt)
+        far = np.abs(hinge) > 20 * smoothing
         np.testing.assert_allclose(res.r[far], hinge[far], rtol=1e-6)
-        deep = BoxPenalty("limits", S, np.array([-10.0, -10.0]), np.array([10.0, 10.0]), w, dt, smoothing)
-        assert np.abs(deep(X, U, False).r).max() < 1e-12
+        deep = BoxPenalty(S, np.array([-10.0, -10.0]), np.array([10.0, 10.0]), smoothing)
+        assert np.abs(deep.calc(None, X, U).r).max() < 1e-12
     knots = res.knots
 
     def r_of(x_flat):
         Xp = X.copy()
         Xp[knots] = x_flat.reshape(len(knots), nx)
-        return term(Xp, U, False).r.reshape(-1)
+        return term.calc(None, Xp, U).r.reshape(-1)
 
     J = np.zeros((len(knots) * 2, len(knots) * nx))
     for i in range(len(knots)):
@@ -362,14 +371,14 @@ def test_box_penalty_residual_and_jacobian(smoothing, rng):
 
 
 @dataclass(frozen=True, eq=False)
-class WeightResidual:
+class WeightResidual(Term):
     """A cost term ``r(w)`` of the decision itself (u_0 = w): ``fun`` (n,) -> (m,), ``jac`` -> (m, n)."""
 
     fun: object
     jac: object
-    name: str = "toy"
+    running: bool = False
 
-    def __call__(self, X, U, derivatives):
+    def residual(self, kin, X, U, derivatives):
         w = U[0]
         r = np.atleast_1d(self.fun(w))[None]
         Ju = np.atleast_2d(self.jac(w))[None] if derivatives else None
@@ -380,7 +389,7 @@ def toy_solver(fun, jac, n, **settings) -> LinearSolver:
     """The real solver on ``sum r(w)**2`` (w of size n), no damping unless asked for."""
     plant = LinearPlant(np.eye(2), np.zeros((2, n)))
     ocp = OCP(plant=plant, x0=np.zeros(2), Phi=np.ones((1, 1)), channels=tuple(range(n)),
-              terms=(WeightResidual(fun, jac),))
+              cost=Cost((("toy", WeightResidual(fun, jac), 1.0),), 1.0))
     return LinearSolver(ocp, settings=Settings(**{"mu0": 0.0, **settings}))
 
 

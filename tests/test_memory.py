@@ -162,8 +162,8 @@ def test_library_errors_are_one_line(tmp_path, rng):
         with pytest.raises(PinstsError) as e:
             load_library(path)
         assert "\n" not in str(e.value), label
-    with pytest.raises(PinstsError, match=r"made with human_task.T = 100, this problem has 50"):
-        load_library(good, expect={"human_task": {**_meta()["human_task"], "T": 50}})
+    with pytest.raises(PinstsError, match=r"made with scene.T = 100, this problem has 50"):
+        load_library(good, expect={"scene": {**_meta()["scene"], "T": 50}})
     assert zipfile.is_zipfile(good)
 
 

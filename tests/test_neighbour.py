@@ -11,7 +11,8 @@ from pinsts.ilqr import Settings, Solver
 from pinsts.memory import Demonstration, NearestNeighbour
 from pinsts.models import human
 from pinsts.plan import Method, choose_neighbour, neighbour_candidates, plan
-from pinsts.tasks.human import HumanTask, Situation, human_problem, joint_damping
+from pinsts.scene import Scene
+from pinsts.tasks.human import HumanTask, Situation, human_problem
 
 SITUATION = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
 
@@ -23,7 +24,7 @@ def _demo(weights, human_w) -> Demonstration:
 @pytest.fixture(scope="module")
 def problem():
     task = HumanTask()
-    h = human(80.0, 1.8, damping=joint_damping(task))
+    h = human(80.0, 1.8, damping=Scene().human_joint_damping)
     return task, h, human_problem(SITUATION, task, agent=h)
 
 
@@ -91,15 +92,15 @@ def test_a_neighbour_that_does_not_help_in_time_is_given_up_and_every_iteration_
     alone = solve(ocp, cold)
     first = solve(ocp, wild, settings=Settings(max_iter=3))
     assert first.iterations == 3 and not first.converged and alone.converged  # the set-up
-    k, result = solve_with_patience(ocp, [(wild, ()), (cold, ())], Settings(), patience=3)
+    k, result = solve_with_patience(ocp, [(wild, None), (cold, None)], Settings(), patience=3)
     assert k == 1 and result.converged and result.status == "converged"
     assert result.iterations == 3 + alone.iterations
     np.testing.assert_array_equal(result.costs, np.concatenate([first.costs, alone.costs[1:]]))
     np.testing.assert_array_equal(result.X, alone.X)
     # the last attempt gets what is left of max_iter, and the cap is reported as such
-    k, capped = solve_with_patience(ocp, [(wild, ()), (cold, ())], Settings(max_iter=5), patience=3)
+    k, capped = solve_with_patience(ocp, [(wild, None), (cold, None)], Settings(max_iter=5), patience=3)
     assert k == 1 and capped.iterations == 5 and capped.status == "max_iterations" and not capped.converged
     assert capped.costs.shape == (6,)
     # without patience the first attempt runs to the end
-    k, kept = solve_with_patience(ocp, [(cold, ()), (wild, ())], Settings(), patience=None)
+    k, kept = solve_with_patience(ocp, [(cold, None), (wild, None)], Settings(), patience=None)
     assert k == 0 and kept.iterations == alone.iterations

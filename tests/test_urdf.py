@@ -104,14 +104,14 @@ def test_committed_reference_models_are_up_to_date(name):
 def test_every_joint_has_the_damping_the_dynamics_use():
     """The plants read the damping from the model (the URDF): a task's damping is the file's."""
     from pinsts.models import coupled_plant, human, robot
-    from pinsts.tasks.human import HumanTask, Situation, human_problem, joint_damping
-    from pinsts.tasks.robot import RobotTask
+    from pinsts.scene import Scene
+    from pinsts.tasks.human import HumanTask, Situation, human_problem
 
-    task = HumanTask(damping=2.0, arm_damping=0.5)
-    ocp = human_problem(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), task)
+    scene = Scene(human_damping=2.0, arm_damping=0.5, robot_damping=1.5)
+    ocp = human_problem(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), HumanTask(), scene)
     assert ocp.plant.damping.tolist() == [2.0, 2.0, 2.0, 0.5, 0.5]
-    h = human(80.0, 1.8, damping=joint_damping(task))
-    r = robot(damping=RobotTask(damping=1.5).damping)
+    h = human(80.0, 1.8, damping=scene.human_joint_damping)
+    r = robot(damping=scene.robot_damping)
     xml = h.urdf
     assert xml.count('<dynamics damping="2.0"') == 3 and xml.count('<dynamics damping="0.5"') == 2
     assert pin.buildModelFromXML(xml).damping.tolist() == ocp.plant.damping.tolist()

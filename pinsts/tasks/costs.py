@@ -1,8 +1,11 @@
-"""Cost terms as residuals, ``c_term = sum ||r||^2`` (least squares, so Gauss-Newton applies).
+"""The cost terms of the two problems, as unweighted residuals (``cost.Term``).
 
-Running terms are scaled by ``dt`` (a time integral); penalties for constraints are hinge-squared,
-``r = sqrt(w) (y - clip(y, lower, upper))`` (Section II-B: constraints as heavily weighted costs).
-Each term is a small callable object ``term(X, U, derivatives) -> Residual``.
+A problem's ``cost.Cost`` names each term and applies its weight where the terms are summed,
+``c = sum ||sqrt(weight dt) r||^2`` for a running term (a time integral over knots 1..T, or the steps
+0..T-1 for controls) and ``||sqrt(weight) r||^2`` for a term at some knots. Penalties for constraints
+are hinge-squared, ``r = y - clip(y, lower, upper)`` (Section II-B: constraints as heavily weighted
+costs), or their softplus smoothing. Every term is frozen; the frame terms read their frame's
+position and Jacobian from the trajectory's ``kinematics.Kinematics`` (one pass shared by all).
 """
 
 from __future__ import annotations
@@ -10,127 +13,85 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
-from ..dynamics import PLANAR_ROWS as PLANAR
-from ..dynamics import WORLD_ALIGNED, center_of_mass, point_velocity_derivative
-from ..ilqr import Residual
-
-
-class FrameKinematics:
-    """World-aligned positions (K, 3) and Jacobians (K, 6, nv) of some frames at every knot of a
-    trajectory, computed in one Pinocchio pass per knot and shared by the terms that read them.
-
-    The last trajectory is remembered by identity (``X is last``): the solver never changes a state
-    array after its rollout, so the terms of one evaluation reuse a single pass.
-    """
-
-    def __init__(self, plant, frames):
-        self.plant, self.frames = plant, tuple(frames)
-        self._data = plant.create_data()
-        self._X = None
-        self._out = None
-
-    def __call__(self, X: np.ndarray) -> dict:
-        """{frame: (P (T+1, 3), J (T+1, 6, nv))} for the states X (T+1, nx)."""
-        if X is self._X:
-            return self._out
-        model, data, nv = self.plant.model, self._data, self.plant.nv
-        K = X.shape[0]
-        out = {f: (np.empty((K, 3)), np.empty((K, 6, nv))) for f in self.frames}
-        for t in range(K):
-            pin.computeJointJacobians(model, data, X[t, :nv])
-            for f in self.frames:
-                P, J = out[f]
-                P[t] = pin.updateFramePlacement(model, data, f).translation
-                J[t] = pin.getFrameJacobian(model, data, f, WORLD_ALIGNED)
-        self._X, self._out = X, out
-        return out
+from ..cost import Residual, Term
+from ..dynamics import center_of_mass, point_velocity_derivative
+from ..kinematics import PLANAR
 
 
 def _knots(knots, T: int) -> np.ndarray:
     return np.arange(T + 1)[knots] if isinstance(knots, slice) else np.asarray(knots, dtype=int)
 
 
+def _running_knots(U: np.ndarray) -> np.ndarray:
+    """Knots 1..T of a running state term, T = len(U)."""
+    return np.arange(1, U.shape[0] + 1)
+
+
 @dataclass(frozen=True, eq=False)
-class StateTarget:
-    """``sqrt(weights) * (S x_t - target)`` at the given knots.
+class StateTarget(Term):
+    """``S x_t - target`` at the given knots; S (m, nx) selects or combines state entries, target (m,)
+    or (K, m). At the final knot by default; ``running=True`` for a time integral (e.g. knots 1..T)."""
 
-    S (m, nx) selects/combines state entries; weights (m,); target (m,) or (K, m).
-    """
-
-    name: str
     S: np.ndarray
     target: np.ndarray
-    weights: np.ndarray
     knots: object = -1  # index, list of indices, or slice into 0..T
+    running: bool = False
 
-    def __call__(self, X, U, derivatives):
+    def residual(self, kin, X, U, derivatives):
         T = U.shape[0]
         k = np.atleast_1d(_knots(self.knots, T) % (T + 1))
-        sw = np.sqrt(self.weights)
-        r = sw * (X[k] @ self.S.T - self.target)
-        Jx = np.broadcast_to(sw[:, None] * self.S, (len(k),) + self.S.shape) if derivatives else None
+        r = X[k] @ self.S.T - self.target
+        Jx = np.broadcast_to(self.S, (len(k),) + self.S.shape) if derivatives else None
         return Residual(k, r, Jx, None)
 
 
 @dataclass(frozen=True, eq=False)
-class ControlRegularisation:
-    """``sqrt(weights * dt) * (u_t - reference_t)`` on all steps; weights (nu,), reference (T, nu) or None."""
+class ControlRegularisation(Term):
+    """``u_t - reference_t`` on all steps 0..T-1; reference (T, nu) or None (zero). Its weight, one per
+    control channel (nu,), is the effort weight of each channel."""
 
-    name: str
-    weights: np.ndarray
-    dt: float
     reference: np.ndarray | None = None
 
-    def __call__(self, X, U, derivatives):
-        T = U.shape[0]
-        sw = np.sqrt(self.weights * self.dt)
-        d = U if self.reference is None else U - self.reference
-        r = sw * d
-        Ju = np.broadcast_to(np.diag(sw), (T,) + (len(sw), len(sw))) if derivatives else None
+    def residual(self, kin, X, U, derivatives):
+        T, nu = U.shape
+        r = U if self.reference is None else U - self.reference
+        Ju = np.broadcast_to(np.eye(nu), (T, nu, nu)) if derivatives else None
         return Residual(np.arange(T), r, None, Ju)
 
 
 @dataclass(frozen=True, eq=False)
-class BoxPenalty:
-    """Penalty keeping ``S x_t`` inside [lower, upper] at knots 1..T, scaled by dt.
+class BoxPenalty(Term):
+    """Penalty keeping ``S x_t`` inside [lower, upper] at knots 1..T (a running term).
 
     Used for joint limits: S selects q. With ``smoothing = 0`` the residual is the hinge
-    ``sqrt(w dt) (y - clip(y, lower, upper))``; with ``smoothing = eps > 0`` [units of y] it is the
-    softplus hinge ``sqrt(w dt) eps (softplus((y - upper) / eps) - softplus((lower - y) / eps))``, smooth
-    everywhere (it tends to the hinge as eps -> 0, and inside the box decays like ``eps exp(-d / eps)``
-    at a distance d from a bound). The hinge's kink breaks the Gauss-Newton model where a joint slides
-    along its limit: the robot controller of a 60 kg, 1.6 m person (R = 1, 1e4, 1), its hip, knee and
-    elbow on their limits, crawled 666 iterations with the hinge and took 58 with eps = 0.01 rad, to a
-    2% lower cost.
+    ``y - clip(y, lower, upper)``; with ``smoothing = eps > 0`` [units of y] it is the softplus hinge
+    ``eps (softplus((y - upper) / eps) - softplus((lower - y) / eps))``, smooth everywhere (it tends to
+    the hinge as eps -> 0, and inside the box decays like ``eps exp(-d / eps)`` at a distance d from a
+    bound). The hinge's kink breaks the Gauss-Newton model where a joint slides along its limit: the
+    robot controller of a 60 kg, 1.6 m person (R = 1, 1e4, 1), its hip, knee and elbow on their
+    limits, crawled 666 iterations with the hinge and took 58 with eps = 0.01 rad, to a 2% lower cost.
     """
 
-    name: str
     S: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    weight: float
-    dt: float
     smoothing: float = 0.0
 
-    def __call__(self, X, U, derivatives):
-        T = U.shape[0]
-        k = np.arange(1, T + 1)
+    def residual(self, kin, X, U, derivatives):
+        k = _running_knots(U)
         y = X[k] @ self.S.T
-        sw = np.sqrt(self.weight * self.dt)
         if self.smoothing > 0:
             eps = self.smoothing
             above, below = (y - self.upper) / eps, (self.lower - y) / eps
-            r = sw * (eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below)))
-            slope = _sigmoid(above) + _sigmoid(below)  # d(r / sw) / dy
+            r = eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below))
+            slope = _sigmoid(above) + _sigmoid(below)  # dr / dy
         else:
-            r = sw * (y - np.clip(y, self.lower, self.upper))
+            r = y - np.clip(y, self.lower, self.upper)
             slope = (r != 0.0).astype(float)
         if not derivatives:
             return Residual(k, r)
-        Jx = sw * slope[:, :, None] * self.S[None]
-        return Residual(k, r, Jx, None)
+        return Residual(k, r, slope[:, :, None] * self.S[None], None)
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
@@ -139,178 +100,151 @@ def _sigmoid(z: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
-class ComOverSupport:
-    """Hinge-squared penalty keeping the whole-body CoM's x inside the foot support at some knots.
+class ComOverSupport(Term):
+    """Hinge keeping the whole-body CoM's x inside the foot support [lower, upper] [m] at some knots.
 
-    ``q_slice`` picks the agent's joint positions from the state; ``model`` is the agent's own model.
+    ``q_slice`` picks the agent's joint positions from the state; ``model`` is the agent's own model
+    (its data comes from the trajectory's workspace, ``Kinematics.data_for``).
     """
 
-    name: str
-    model: pin.Model
+    model: object
     q_slice: slice
-    nx: int
     lower: float
     upper: float
-    weight: float
     knots: object = -1
+    running: bool = False
 
-    def __post_init__(self):
-        object.__setattr__(self, "_data", self.model.createData())
-
-    def __call__(self, X, U, derivatives):
+    def residual(self, kin, X, U, derivatives):
         T = U.shape[0]
         k = np.atleast_1d(_knots(self.knots, T) % (T + 1))
-        sw = np.sqrt(self.weight)
+        data = kin.data_for(self.model)
         r = np.zeros((len(k), 1))
-        Jx = np.zeros((len(k), 1, self.nx)) if derivatives else None
+        Jx = np.zeros((len(k), 1, X.shape[1])) if derivatives else None
         for i, t in enumerate(k):
-            com, Jc = center_of_mass(self.model, self._data, X[t, self.q_slice])
-            r[i, 0] = sw * (com[0] - np.clip(com[0], self.lower, self.upper))
+            com, Jc = center_of_mass(self.model, data, X[t, self.q_slice])
+            r[i, 0] = com[0] - np.clip(com[0], self.lower, self.upper)
             if derivatives and r[i, 0] != 0.0:
-                Jx[i, 0, self.q_slice] = sw * Jc[0]
+                Jx[i, 0, self.q_slice] = Jc[0]
         return Residual(k, r, Jx, None)
 
 
 @dataclass(frozen=True, eq=False)
-class FrameTracking:
-    """``sqrt(weight dt) (p_frame(q_t) - target_t)`` at knots 1..T, p the world (x, z) of a frame.
+class Imitation(Term):
+    """The imitation term of eq. (9), ``||p - p_d||^2`` with p the joint angles ``q_index`` of the
+    state at knots 1..T and ``q_desired`` (T+1, n) [rad]; its weight is the paper's lambda."""
 
-    ``target`` (T+1, 2) [m], or ``other_frame``: track another frame of the same plant (targets ignored).
-    ``kin`` computes the frames' kinematics (shared between terms).
-    """
+    q_desired: np.ndarray
+    q_index: np.ndarray
 
-    name: str
-    kin: FrameKinematics
+    def residual(self, kin, X, U, derivatives):
+        k = _running_knots(U)
+        r = X[k][:, self.q_index] - self.q_desired[k]
+        if not derivatives:
+            return Residual(k, r)
+        S = np.zeros((len(self.q_index), X.shape[1]))
+        S[np.arange(len(self.q_index)), self.q_index] = 1.0
+        return Residual(k, r, np.broadcast_to(S, (len(k),) + S.shape), None)
+
+
+class FrameTerm(Term):
+    """A running term on one frame's world (x, z) at knots 1..T: ``frame_residual`` gives the residual
+    (T, m) and its Jacobian in q (T, m, nv) from the frame's positions P (T, 3) and Jacobians J (T, 6, nv)
+    at those knots; the Jacobian in v (``velocity_jacobian``) where the residual reads v."""
+
     frame: int
-    weight: float
-    dt: float
+
+    @property
+    def frames(self) -> tuple[int, ...]:
+        return (self.frame,)
+
+    def residual(self, kin, X, U, derivatives):
+        k = _running_knots(U)
+        nv = X.shape[1] // 2
+        r, Jq, Jv = self.frame_residual(kin, k, X[k, nv:], derivatives)
+        if not derivatives:
+            return Residual(k, r)
+        Jx = np.zeros(r.shape + (X.shape[1],))
+        Jx[:, :, :nv] = Jq
+        if Jv is not None:
+            Jx[:, :, nv:] = Jv
+        return Residual(k, r, Jx, None)
+
+    def frame_residual(self, kin, k, V, derivatives):
+        raise NotImplementedError
+
+
+@dataclass(frozen=True, eq=False)
+class FrameTracking(FrameTerm):
+    """``p_frame(q_t) - target_t`` [m]: ``target`` (T+1, 2), or ``other_frame``, another frame of the
+    same plant to track (the target then ignored)."""
+
+    frame: int
     target: np.ndarray | None = None
     other_frame: int | None = None
 
-    def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.kin.plant.nv
-        k = np.arange(1, T + 1)
-        sw = np.sqrt(self.weight * self.dt)
-        kin = self.kin(X)
-        P, J = kin[self.frame]
+    @property
+    def frames(self) -> tuple[int, ...]:
+        return (self.frame,) if self.other_frame is None else (self.frame, self.other_frame)
+
+    def frame_residual(self, kin, k, V, derivatives):
+        P, J = kin.P[self.frame], kin.J[self.frame]
         if self.other_frame is None:
-            r = sw * (P[k][:, PLANAR] - self.target[k])
+            r = P[k][:, PLANAR] - self.target[k]
         else:
-            P2, J2 = kin[self.other_frame]
-            r = sw * (P[k] - P2[k])[:, PLANAR]
+            P2, J2 = kin.P[self.other_frame], kin.J[self.other_frame]
+            r = (P[k] - P2[k])[:, PLANAR]
             J = J - J2
-        Jx = None
-        if derivatives:
-            Jx = np.zeros((T, 2, self.kin.plant.nx))
-            Jx[:, :, :nv] = sw * J[k][:, PLANAR]
-        return Residual(k, r, Jx, None)
+        return r, (J[k][:, PLANAR] if derivatives else None), None
 
 
 @dataclass(frozen=True, eq=False)
-class Imitation:
-    """The imitation term of eq. (9): ``lambda ||p - p_d||^2`` with p the joint angles at knots 1..T.
+class FrameInAnnulus(FrameTerm):
+    """Hinge keeping a frame's distance d to a world point ``centre`` (x, z) within [inner, outer] [m]:
+    ``d - clip(d, inner, outer)``."""
 
-    q_desired (T+1, n) [rad] for the joints ``q_index`` of the state; ``lam`` the constant lambda,
-    scaled by dt like the running costs.
-    """
-
-    name: str
-    q_desired: np.ndarray
-    q_index: np.ndarray
-    lam: float
-    dt: float
-    nx: int
-
-    def __call__(self, X, U, derivatives):
-        T = U.shape[0]
-        k = np.arange(1, T + 1)
-        s = np.sqrt(self.lam * self.dt)
-        r = s * (X[k][:, self.q_index] - self.q_desired[k])
-        if not derivatives:
-            return Residual(k, r)
-        S = np.zeros((len(self.q_index), self.nx))
-        S[np.arange(len(self.q_index)), self.q_index] = s
-        return Residual(k, r, np.broadcast_to(S, (T,) + S.shape), None)
-
-
-@dataclass(frozen=True, eq=False)
-class FrameInAnnulus:
-    """Hinge-squared penalty keeping a frame's distance to a world point ``centre`` (x, z) within
-    [inner, outer] [m] at knots 1..T, scaled by dt: ``sqrt(w dt) (d - clip(d, inner, outer))``."""
-
-    name: str
-    kin: FrameKinematics
     frame: int
     centre: np.ndarray
     inner: float
     outer: float
-    weight: float
-    dt: float
 
-    def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.kin.plant.nv
-        k = np.arange(1, T + 1)
-        sw = np.sqrt(self.weight * self.dt)
-        P, J = self.kin(X)[self.frame]
+    def frame_residual(self, kin, k, V, derivatives):
+        P, J = kin.P[self.frame], kin.J[self.frame]
         d = P[k][:, PLANAR] - self.centre
         dist = np.hypot(d[:, 0], d[:, 1])
-        r = (sw * (dist - np.clip(dist, self.inner, self.outer)))[:, None]
+        r = (dist - np.clip(dist, self.inner, self.outer))[:, None]
         if not derivatives:
-            return Residual(k, r)
-        Jx = np.zeros((T, 1, self.kin.plant.nx))
+            return r, None, None
+        Jq = np.zeros(r.shape + (J.shape[-1],))
         active = r[:, 0] != 0.0
         unit = d[active] / dist[active, None]
-        Jx[active, 0, :nv] = sw * np.einsum("kc,kcj->kj", unit, J[k][active][:, PLANAR])
-        return Residual(k, r, Jx, None)
+        Jq[active, 0] = np.einsum("kc,kcj->kj", unit, J[k][active][:, PLANAR])
+        return r, Jq, None
 
 
 @dataclass(frozen=True, eq=False)
-class FrameInBox:
-    """Hinge-squared penalty keeping a frame's world (x, z) inside [lower, upper] (2,) [m] at knots
-    1..T, scaled by dt."""
+class FrameInBox(FrameTerm):
+    """Hinge keeping a frame's world (x, z) inside [lower, upper] (2,) [m]."""
 
-    name: str
-    kin: FrameKinematics
     frame: int
     lower: np.ndarray
     upper: np.ndarray
-    weight: float
-    dt: float
 
-    def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.kin.plant.nv
-        k = np.arange(1, T + 1)
-        sw = np.sqrt(self.weight * self.dt)
-        P, J = self.kin(X)[self.frame]
+    def frame_residual(self, kin, k, V, derivatives):
+        P, J = kin.P[self.frame], kin.J[self.frame]
         p = P[k][:, PLANAR]
-        r = sw * (p - np.clip(p, self.lower, self.upper))
-        if not derivatives:
-            return Residual(k, r)
-        Jx = np.zeros((T, 2, self.kin.plant.nx))
-        Jx[:, :, :nv] = sw * (r != 0.0)[:, :, None] * J[k][:, PLANAR]
-        return Residual(k, r, Jx, None)
+        r = p - np.clip(p, self.lower, self.upper)
+        return r, ((r != 0.0)[:, :, None] * J[k][:, PLANAR] if derivatives else None), None
 
 
 @dataclass(frozen=True, eq=False)
-class FrameSpeed:
-    """``sqrt(weight dt) pdot`` at knots 1..T: the world (x, z) velocity ``J(q) v`` of a frame."""
+class FrameSpeed(FrameTerm):
+    """The frame's world (x, z) velocity ``J(q) v`` [m/s]."""
 
-    name: str
-    kin: FrameKinematics
     frame: int
-    weight: float
-    dt: float
 
-    def __call__(self, X, U, derivatives):
-        T, nv = U.shape[0], self.kin.plant.nv
-        k = np.arange(1, T + 1)
-        sw = np.sqrt(self.weight * self.dt)
-        _, J = self.kin(X)[self.frame]
-        V = X[k, nv:]
-        r = sw * np.einsum("kcj,kj->kc", J[k][:, PLANAR], V)
+    def frame_residual(self, kin, k, V, derivatives):
+        J = kin.J[self.frame][k]
+        r = np.einsum("kcj,kj->kc", J[:, PLANAR], V)
         if not derivatives:
-            return Residual(k, r)
-        Jx = np.zeros((T, 2, self.kin.plant.nx))
-        Jx[:, :, :nv] = sw * point_velocity_derivative(J[k], V)[:, PLANAR]
-        Jx[:, :, nv:] = sw * J[k][:, PLANAR]
-        return Residual(k, r, Jx, None)
+            return r, None, None
+        return r, point_velocity_derivative(J, V)[:, PLANAR], J[:, PLANAR]

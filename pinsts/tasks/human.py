@@ -3,22 +3,25 @@
 Decision: the human's joint torques ``tau`` (5) and the assistive force ``F`` (2, world frame, on the
 hand), each a sum of ``n_basis`` control primitives (5 RBFs by default). The cost ``c_H``::
 
-    c_H = sum_t dt ( sum_j r0 R_j tau_j^2 + wF ||F||^2 )                 effort; R = disability
-        + W_up  ||(phi_shank, phi_thigh, phi_trunk)(T)||^2                standing: segments vertical
-        + W_still ||v(T)||^2                                              ... and still
-        + W_com hinge^2(CoM_x(T) outside the foot support)
-        + W_lim sum_t dt hinge^2(q_t outside the joint ranges)
-        + W_reach sum_t dt hinge^2(|p_hand - p_shoulder_robot| outside [rho0, rho1] L_arm_robot)
-        + W_reach sum_t dt hinge^2(p_hand outside the space between the agents)
-        + W_hand sum_t dt ||pdot_hand||^2
-        + W_arm sum_t dt ||(v_shoulder, v_elbow)||^2                          arms held
+    c_H = effort      sum_t dt ( sum_j r0 R_j tau_j^2 + wF ||F||^2 )        R = disability
+        + upright     W ||(phi_shank, phi_thigh, phi_trunk)(T)||^2          standing: segments vertical
+        + still       W ||v(T)||^2                                          ... and still
+        + com         W hinge^2(CoM_x(T) outside the foot support)
+        + limits      W sum_t dt hinge^2(q_t outside the joint ranges)
+        + reach       W sum_t dt hinge^2(|p_hand - p_shoulder_robot| outside [rho0, rho1] L_arm_robot)
+        + between     W sum_t dt hinge^2(p_hand outside the space between the agents)
+        + hand_speed  W sum_t dt ||pdot_hand||^2
+        + arms        W sum_t dt ||(v_shoulder, v_elbow)||^2                arms held
+
+each term by its name in the cost (``cost.Cost``), each W that term's weight in ``HumanWeights``
+(``effort``'s is the pair (r0, wF)).
 
 The last terms are ours: the robot holds the hands, so they must stay within its reach (a ring around
 the robot's shoulder where it first takes the hands, at most 0.9 of its arm length, in front of the robot's base by
 ``chest_clearance`` and no higher than that shoulder). Without it the predicted arms swing
 freely (over the head and back) to help the trunk, a motion no assisting robot could follow; and a
 held hand moves smoothly (the hand-speed term), without which a large initial pull flings the arms up
-faster than any robot arm could follow. The arm-speed term (``w_arm_speed = 1``) is ours too: the
+faster than any robot arm could follow. The arm-speed term (``arms``, weight 1) is ours too: the
 paper is silent on how the held arms may move, and with them free the problem has many near-equal
 optima (arm swings that trade shoulder torque for robot force), along which Gauss-Newton crawls and
 between which a demonstration's arm strategy pulls a neighbour into a worse one. Measured on 20
@@ -33,10 +36,10 @@ below horizontal and forearms 10 deg above, reaching forward to where the robot 
 q0 = (0, -90, 90, 100, -20) deg. The chair is not in the dynamics: t = 0 is the instant of seat-off.
 
 Control law: ``tau_t = g(q_t) + (Psi w)_t`` by default, i.e. the primitives shape the torque on top of
-the posture-holding gravity torque (``feedforward='gravity'``). The open-loop sit-to-stand rollout is
+the posture-holding gravity torque (``gravity_feedforward=True``). The open-loop sit-to-stand rollout is
 unstable (docs/design.md); holding the current posture against gravity removes the exponential
 divergence from the shooting problem while the cost still penalises the whole applied torque.
-``feedforward='none'`` gives the paper's plain ``u = Psi w``.
+``gravity_feedforward=False`` gives the paper's plain ``u = Psi w``.
 """
 
 from __future__ import annotations
@@ -46,18 +49,20 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..control import ControlLaw
+from ..cost import Cost
 from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
-from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, check_damping, human, human_plant, robot
+from ..models import Agent, check_damping, human_plant
 from ..primitives import basis
+from ..scene import Scene
 from .costs import (
     BoxPenalty,
     ComOverSupport,
     ControlRegularisation,
     FrameInAnnulus,
     FrameInBox,
-    FrameKinematics,
     FrameSpeed,
     StateTarget,
 )
@@ -102,45 +107,43 @@ class Situation:
 
 
 @dataclass(frozen=True)
-class HumanTask:
-    """Settings of the human assistance prediction problem (defaults documented in the module)."""
+class HumanWeights:
+    """The weight of each term of c_H, by the name of the term it weighs (``human_problem``)."""
 
-    T: int = 100
-    dt: float = 0.02
+    effort: tuple[float, float] = (1e-4, 2e-4)  # torque r0 [1/(N m)^2 s] (times R_j), force [1/N^2 s]
+    upright: float = 1e3  # final segment angles [1/rad^2]
+    still: float = 1e3  # final joint speeds [1/(rad/s)^2]
+    com: float = 1e4  # final CoM outside the support [1/m^2]
+    limits: float = 1e4  # joint ranges [1/(rad^2 s)]
+    reach: float = 1e3  # hand outside the robot's reach [1/(m^2 s)]
+    between: float = 1e3  # hand outside the space between the agents [1/(m^2 s)]
+    hand_speed: float = 50.0  # hand speed [1/((m/s)^2 s)]: the robot holds it
+    arms: float = 1.0  # shoulder and elbow speeds [1/((rad/s)^2 s)] (ours, see the module); 0: no term
+
+
+@dataclass(frozen=True)
+class HumanTask:
+    """Settings of the human assistance prediction problem (defaults documented in the module); the
+    horizon, time step, damping and the robot's place are the ``Scene``'s."""
+
     n_basis: int = 5
     basis: str = "rbf"
-    damping: float = HUMAN_DAMPING  # passive joint viscosity of the legs and trunk [N m s/rad]
-    arm_damping: float = HUMAN_DAMPING  # of shoulder and elbow
-    feedforward: str = "gravity"
-    r0: float = 1e-4  # torque weight [1/(N m)^2 s] times R_j
-    w_force: float = 2e-4  # force weight [1/N^2 s]
+    gravity_feedforward: bool = True  # tau = g(q) + Psi w; False: the paper's plain tau = Psi w
     r_arm: float = 1.0  # the fixed R of shoulder and elbow
-    w_up: float = 1e3  # final segment angles [1/rad^2]
-    w_still: float = 1e3  # final joint speeds [1/(rad/s)^2]
-    w_com: float = 1e4  # final CoM outside the support [1/m^2]
-    w_limits: float = 1e4  # joint ranges [1/(rad^2 s)]
     limit_margin_deg: float = 2.0  # the joint-range penalty starts this far inside each range [deg]
-    w_reach: float = 1e3  # hand outside the robot's reach [1/(m^2 s)]
     reach: float = 0.9  # farthest hand from the robot's shoulder, fraction of its arm length
     reach_min: float = 0.0  # nearest
     chest_clearance: float = 0.2  # hands at least this far in front of the robot's trunk [m]
-    w_hand_speed: float = 50.0  # hand speed [1/((m/s)^2 s)]: the robot holds it
-    w_arm_speed: float = 1.0  # shoulder and elbow speeds [1/((rad/s)^2 s)] (ours, see the module)
-    base_distance: float = DEFAULT_BASE_DISTANCE  # robot ankle in front of the human's [m]
     sitting_deg: tuple[float, ...] = SITTING_DEG
+    weights: HumanWeights = HumanWeights()
 
 
-def joint_damping(task: HumanTask) -> np.ndarray:
-    """(5,) the human's passive joint damping [N m s/rad] of a task: legs and trunk, then the arms."""
-    return np.array([task.damping] * 3 + [task.arm_damping] * 2, dtype=float)
-
-
-def robot_reach(h: Agent, task: HumanTask) -> tuple[np.ndarray, float]:
+def robot_reach(h: Agent, task: HumanTask, scene: Scene) -> tuple[np.ndarray, float]:
     """World (x, z) of the robot's shoulder [m] where it first holds the human's sitting hand, and
     the robot's arm length [m]."""
     from .robot import initial_robot_posture, robot_shoulder
 
-    r = robot(task.base_distance)
+    r = scene.robot()
     data = h.model.createData()
     pin.framesForwardKinematics(h.model, data, np.radians(task.sitting_deg))
     hand = data.oMf[h.tip].translation[[0, 2]]
@@ -154,14 +157,18 @@ def sitting_state(task: HumanTask = HumanTask()) -> np.ndarray:
     return np.concatenate([np.radians(task.sitting_deg), np.zeros(5)])
 
 
-def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Agent | None = None) -> OCP:
-    """The OCP of eq. (7) for one situation."""
-    h = agent or human(situation.mass, situation.height, damping=joint_damping(task))
-    check_damping(h, joint_damping(task))
-    plant = human_plant(h, task.dt)
+def human_problem(
+    situation: Situation, task: HumanTask = HumanTask(), scene: Scene = Scene(), agent: Agent | None = None
+) -> OCP:
+    """The OCP of eq. (7) for one situation (``agent``: the situation's body, if the caller has it)."""
+    h = agent or scene.human(situation.mass, situation.height)
+    check_damping(h, scene.human_joint_damping)
+    plant = human_plant(h, scene.dt)
     nv, nx = plant.nv, plant.nx
+    W = task.weights
     R = np.array([*situation.weights, task.r_arm, task.r_arm])
-    effort = np.concatenate([task.r0 * R, [task.w_force, task.w_force]])
+    r0, w_force = W.effort
+    effort = np.concatenate([r0 * R, [w_force, w_force]])  # per control channel
     # absolute angles of shank, thigh, trunk = cumulative sums of the joint angles
     S_up = np.zeros((3, nx))
     S_up[:, :3] = np.tril(np.ones((3, 3)))
@@ -173,41 +180,28 @@ def human_problem(situation: Situation, task: HumanTask = HumanTask(), agent: Ag
     margin = np.radians(task.limit_margin_deg)
     lower, upper = model.lowerPositionLimit + margin, model.upperPositionLimit - margin
     heel, toe = h.support
-    shoulder, arm = robot_reach(h, task)
-    kin = FrameKinematics(plant, [h.tip])
-    terms = (
-        ControlRegularisation("effort", effort, task.dt),
-        StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
-        StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
-        ComOverSupport("com", model, slice(0, nv), nx, heel, toe, task.w_com, knots=-1),
-        BoxPenalty("limits", S_q, lower, upper, task.w_limits, task.dt),
-        FrameInAnnulus(
-            "reach", kin, h.tip, shoulder, task.reach_min * arm, task.reach * arm, task.w_reach, task.dt
-        ),
-        FrameInBox(
-            "between",
-            kin,
-            h.tip,
-            np.array([-np.inf, 0.0]),
-            np.array([task.base_distance - task.chest_clearance, shoulder[1]]),
-            task.w_reach,
-            task.dt,
-        ),
-        FrameSpeed("hand_speed", kin, h.tip, task.w_hand_speed, task.dt),
-    )
-    if task.w_arm_speed > 0:
-        arms = np.full(2, task.w_arm_speed * task.dt)
-        terms += (StateTarget("arms", S_still[3:], np.zeros(2), arms, knots=slice(1, None)),)
-    if task.feedforward not in ("gravity", "none"):
-        raise PinstsError(f"feedforward must be 'gravity' or 'none', got {task.feedforward!r}")
-    mask = np.ones(nv) if task.feedforward == "gravity" else None
+    shoulder, arm = robot_reach(h, task, scene)
+    front = np.array([scene.base_distance - task.chest_clearance, shoulder[1]])
+    items = [
+        ("effort", ControlRegularisation(), effort),
+        ("upright", StateTarget(S_up, np.zeros(3)), W.upright),
+        ("still", StateTarget(S_still, np.zeros(nv)), W.still),
+        ("com", ComOverSupport(model, slice(0, nv), heel, toe), W.com),
+        ("limits", BoxPenalty(S_q, lower, upper), W.limits),
+        ("reach", FrameInAnnulus(h.tip, shoulder, task.reach_min * arm, task.reach * arm), W.reach),
+        ("between", FrameInBox(h.tip, np.array([-np.inf, 0.0]), front), W.between),
+        ("hand_speed", FrameSpeed(h.tip), W.hand_speed),
+    ]
+    if W.arms > 0:
+        items.append(("arms", StateTarget(S_still[3:], np.zeros(2), knots=slice(1, None), running=True), W.arms))
+    law = ControlLaw(gravity=np.ones(nv)) if task.gravity_feedforward else ControlLaw()
     return OCP(
         plant=plant,
         x0=sitting_state(task),
-        Phi=basis(task.basis, task.T, task.n_basis),
+        Phi=basis(task.basis, scene.T, task.n_basis),
         channels=tuple(range(plant.nu)),
-        terms=terms,
-        gravity_mask=mask,
+        cost=Cost(tuple(items), scene.dt),
+        law=law,
     )
 
 
@@ -220,7 +214,7 @@ def cold_start(ocp: OCP) -> np.ndarray:
     import pinocchio as pin
 
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-    if ocp.gravity_mask is not None:
+    if ocp.law.gravity is not None:
         return np.zeros(nb * nc)
     nv = ocp.plant.nv
     g = pin.computeGeneralizedGravity(ocp.plant.model, ocp.plant.create_data(), ocp.x0[:nv])
@@ -244,14 +238,14 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
     return tau
 
 
-def replay(demo, task: HumanTask = HumanTask()) -> tuple[Agent, np.ndarray, np.ndarray]:
+def replay(demo, task: HumanTask = HumanTask(), scene: Scene = Scene()) -> tuple[Agent, np.ndarray, np.ndarray]:
     """A demonstration's human motion re-simulated from its weights: its body, X (T+1, 10), U (T, 7)."""
-    body = human(demo.situation.mass, demo.situation.height, damping=joint_damping(task))
-    X, U = Solver(human_problem(demo.situation, task, agent=body)).rollout(demo.human_w)
+    body = scene.human(demo.situation.mass, demo.situation.height)
+    X, U = Solver(human_problem(demo.situation, task, scene, agent=body)).rollout(demo.human_w)
     return body, X, U
 
 
-def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> np.ndarray:
+def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask(), scene: Scene = Scene()) -> np.ndarray:
     """A demonstration's weights as a warm start for this body (our choice; the paper copies them).
 
     For the demonstration's own body these are its weights. For another body (Experiment 2) the
@@ -270,7 +264,7 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> n
         return w
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     W = w.reshape(nb, nc)
-    demo_body, X, U = replay(demo, task)
+    demo_body, X, U = replay(demo, task, scene)
     Q, F = X[:, :5], U[:, 5:7]
     dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(demo_body, Q, ocp.plant.dt, F)
     W[:, :5] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
@@ -280,12 +274,13 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> n
 def solve_human(
     situation: Situation,
     task: HumanTask = HumanTask(),
+    scene: Scene = Scene(),
     w0: np.ndarray | None = None,
-    extra_terms=(),
+    extra: Cost | None = None,
     settings: Settings = Settings(),
     callback=None,
 ) -> tuple[OCP, ILQRResult]:
-    """Build and solve eq. (7); ``w0=None`` means the cold start."""
-    ocp = human_problem(situation, task)
-    result = solve(ocp, cold_start(ocp) if w0 is None else w0, extra_terms, settings, callback)
+    """Build and solve eq. (7); ``w0=None`` means the cold start, ``extra`` an added cost (imitation)."""
+    ocp = human_problem(situation, task, scene)
+    result = solve(ocp, cold_start(ocp) if w0 is None else w0, extra, settings, callback)
     return ocp, result

@@ -18,13 +18,16 @@ as a correction of the planned force, ``F' = F* + Psi w_F`` (ours: projecting F*
 instead leaves a small error that the open-loop human, light arms first, amplifies into a fall or a
 spinning arm). The cost ``c_R``::
 
-    c_R = sum_t dt ( w_track ||p_ee - p_hand*||^2        end-effector on the planned hand path
-                   + w_together ||p_ee - p_hand||^2     ... and on the simulated human's hand
-                   + w_force ||F' - F*||^2              the planned assistance
-                   + r_R ||tau_R||^2                    robot effort
-                   + w_limits softplus-hinge^2(q_R) )   robot joint ranges (smooth: costs.BoxPenalty)
-        + w_up ||human segment angles(T)||^2 + w_still ||v(T)||^2 (both agents)
-        + w_com (hinge^2 human CoM(T) + hinge^2 robot CoM(T))
+    c_R = track      W sum_t dt ||p_ee - p_hand*||^2           end-effector on the planned hand path
+        + together   W sum_t dt ||p_ee - p_hand||^2            ... and on the simulated human's hand
+        + effort     sum_t dt ( r_R ||tau_R||^2 + wF ||F' - F*||^2 )   robot effort, the planned assistance
+        + limits     W sum_t dt softplus-hinge^2(q_R)          robot joint ranges (smooth: costs.BoxPenalty)
+        + upright    W ||human segment angles(T)||^2
+        + still      W ||v(T)||^2                              both agents
+        + human_com  W hinge^2(human CoM(T)) + robot_com W hinge^2(robot CoM(T))
+
+each term by its name in the cost, each W its weight in ``RobotWeights`` (``effort``'s the pair
+(r_R, wF)).
 
 The robot starts at rest, legs upright, its trunk and arm placed by inverse kinematics so that its
 end-effector is on the human's hand with the trunk as upright as possible (``initial_robot_posture``).
@@ -37,43 +40,45 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..control import ControlLaw, Tracking
+from ..cost import Cost
 from ..dynamics import motion_torques
 from ..errors import PinstsError
-from ..ilqr import OCP, ILQRResult, Settings, solve
-from ..models import DEFAULT_BASE_DISTANCE, ROBOT_DAMPING, Agent, check_damping, coupled_plant, robot
+from ..ilqr import OCP, ILQRResult
+from ..models import Agent, check_damping, coupled_plant
 from ..primitives import basis
-from .costs import (
-    BoxPenalty,
-    ComOverSupport,
-    ControlRegularisation,
-    FrameKinematics,
-    FrameTracking,
-    StateTarget,
-)
+from ..scene import Scene
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameTracking, StateTarget
 
 UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves
 
 
 @dataclass(frozen=True)
+class RobotWeights:
+    """The weight of each term of c_R, by the name of the term it weighs (``robot_problem``)."""
+
+    track: float = 1e4  # end-effector on the planned hand path [1/(m^2 s)]
+    together: float = 1e6  # end-effector on the simulated hand [1/(m^2 s)]
+    effort: tuple[float, float] = (1e-4, 1.0)  # robot torque [1/(N m)^2 s]; F' around F* [1/N^2 s]
+    limits: float = 1e4  # robot joint ranges [1/(rad^2 s)]
+    upright: float = 1e3  # the human's final segment angles [1/rad^2]
+    still: float = 1e3  # both agents' final joint speeds [1/(rad/s)^2]
+    human_com: float = 1e4  # the human's final CoM outside its support [1/m^2]
+    robot_com: float = 1e4  # the robot's [1/m^2]
+
+
+@dataclass(frozen=True)
 class RobotTask:
-    """Settings of the robot controller problem."""
+    """Settings of the robot controller problem (its horizon, time step, damping and place are the
+    ``Scene``'s)."""
 
     n_basis: int = 8
     basis: str = "rbf"
-    base_distance: float = DEFAULT_BASE_DISTANCE
-    damping: float = ROBOT_DAMPING
-    r_robot: float = 1e-4  # robot torque weight [1/(N m)^2 s]
-    w_force: float = 1.0  # F' around F* [1/N^2 s]: the robot gives the planned assistance
-    w_track: float = 1e4  # end-effector on the planned hand path [1/m^2 s]
-    w_together: float = 1e6  # end-effector on the simulated hand [1/m^2 s]
-    w_up: float = 1e3
-    w_still: float = 1e3
-    w_com: float = 1e4
-    w_limits: float = 1e4
     limit_smoothing: float = 0.01  # softplus width of the joint-limit penalty [rad] (costs.BoxPenalty)
     kp: float = 4000.0  # the controller's Cartesian stiffness to the human's hand [N/m]
     kd: float = 40.0  # and damping [N s/m]
-    feedforward: bool = True  # computed torques along the planned hand path in the control law
+    motion_feedforward: bool = True  # computed torques along the planned hand path in the control law
+    weights: RobotWeights = RobotWeights()
 
 
 def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
@@ -199,16 +204,18 @@ def robot_problem(
     human_ocp: OCP,
     human_result: ILQRResult,
     task: RobotTask = RobotTask(),
+    scene: Scene = Scene(),
     r: Agent | None = None,
     robot_motion: np.ndarray | None = None,
 ) -> OCP:
     """The OCP of eq. (8), given the human agent and its predicted solution (eq. 7).
 
-    ``robot_motion`` (T+1, 5) [rad]: the robot's planned motion along the predicted hand path
-    (``robot_motion_along``), if the caller has it already; computed here otherwise.
+    ``r``: the scene's robot, if the caller has it. ``robot_motion`` (T+1, 5) [rad]: the robot's
+    planned motion along the predicted hand path (``robot_motion_along``), if the caller has it
+    already; computed here otherwise.
     """
-    r = r or robot(task.base_distance, damping=task.damping)
-    check_damping(r, task.damping)
+    r = r or scene.robot()
+    check_damping(r, scene.robot_damping)
     hp = human_ocp.plant
     dt, T = hp.dt, human_ocp.T
     check_damping(h, hp.damping)
@@ -216,6 +223,7 @@ def robot_problem(
     nh, nr = h.model.nv, r.model.nv
     nv, nx, nu = plant.nv, plant.nx, plant.nu
     hand, ee = plant.force_points[0][0], plant.force_points[1][0]
+    W = task.weights
 
     # the human's planned hand path and force
     X_H, U_H = human_result.X, human_result.U
@@ -230,13 +238,14 @@ def robot_problem(
     u0 = np.zeros((T, nu))
     u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
     u0[:, nv:] = F_star
-    if task.feedforward:  # the torques that carry the end-effector along the planned hand path
+    if task.motion_feedforward:  # the torques that carry the end-effector along the planned hand path
         u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt)
     channels = tuple(range(nh, nh + nr)) + (nv, nv + 1)
 
-    effort = np.zeros(nu)
-    effort[nh : nh + nr] = task.r_robot
-    effort[nv:] = task.w_force
+    r_robot, w_force = W.effort
+    effort = np.zeros(nu)  # per control channel: the human's torques are not the robot's decision
+    effort[nh : nh + nr] = r_robot
+    effort[nv:] = w_force
     F_ref = np.zeros((T, nu))
     F_ref[:, nv:] = F_star
     S_up = np.zeros((3, nx))
@@ -248,27 +257,29 @@ def robot_problem(
     upper = r.model.upperPositionLimit.copy()
     heel_h, toe_h = h.support
     heel_r, toe_r = r.anthro.heel_x, r.anthro.toe_x  # in the robot's own frame
-    kin = FrameKinematics(plant, [ee, hand])
-    terms = (
-        FrameTracking("track", kin, ee, task.w_track, dt, target=path),
-        FrameTracking("together", kin, ee, task.w_together, dt, other_frame=hand),
-        ControlRegularisation("effort", effort, dt, reference=F_ref),
-        BoxPenalty("limits", S_qR, lower, upper, task.w_limits, dt, task.limit_smoothing),
-        StateTarget("upright", S_up, np.zeros(3), np.full(3, task.w_up), knots=-1),
-        StateTarget("still", S_still, np.zeros(nv), np.full(nv, task.w_still), knots=-1),
-        ComOverSupport("human_com", h.model, slice(0, nh), nx, heel_h, toe_h, task.w_com, knots=-1),
-        ComOverSupport("robot_com", r.model, slice(nh, nh + nr), nx, heel_r, toe_r, task.w_com, knots=-1),
+    items = (
+        ("track", FrameTracking(ee, target=path), W.track),
+        ("together", FrameTracking(ee, other_frame=hand), W.together),
+        ("effort", ControlRegularisation(reference=F_ref), effort),
+        ("limits", BoxPenalty(S_qR, lower, upper, task.limit_smoothing), W.limits),
+        ("upright", StateTarget(S_up, np.zeros(3)), W.upright),
+        ("still", StateTarget(S_still, np.zeros(nv)), W.still),
+        ("human_com", ComOverSupport(h.model, slice(0, nh), heel_h, toe_h), W.human_com),
+        ("robot_com", ComOverSupport(r.model, slice(nh, nh + nr), heel_r, toe_r), W.robot_com),
+    )
+    law = ControlLaw(
+        gravity=np.ones(nv),
+        compensate=1,
+        tracking=Tracking(ee, hand, task.kp, task.kd, np.r_[np.zeros(nh), np.ones(nr)]),
     )
     return OCP(
         plant=plant,
         x0=x0,
         Phi=basis(task.basis, T, task.n_basis),
         channels=channels,
-        terms=terms,
+        cost=Cost(items, dt),
         u0=u0,
-        gravity_mask=np.ones(nv),
-        compensate=1,
-        tracking=(ee, hand, task.kp, task.kd, np.r_[np.zeros(nh), np.ones(nr)]),
+        law=law,
     )
 
 
@@ -290,19 +301,3 @@ def warm_start(ocp: OCP, demo_w: np.ndarray) -> np.ndarray:
     W = np.asarray(demo_w, dtype=float).reshape(nb, nc).copy()
     W[:, -2:] = 0.0
     return W.reshape(-1)
-
-
-def solve_robot(
-    h: Agent,
-    human_ocp: OCP,
-    human_result: ILQRResult,
-    task: RobotTask = RobotTask(),
-    w0: np.ndarray | None = None,
-    extra_terms=(),
-    settings: Settings = Settings(),
-    callback=None,
-) -> tuple[OCP, ILQRResult]:
-    """Build and solve eq. (8); ``w0=None`` means the cold start."""
-    ocp = robot_problem(h, human_ocp, human_result, task)
-    result = solve(ocp, cold_start(ocp) if w0 is None else w0, extra_terms, settings, callback)
-    return ocp, result

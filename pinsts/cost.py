@@ -1,0 +1,125 @@
+"""A problem's cost: named residual terms, each with its weight (Crocoddyl's ``addCost(name, cost,
+weight)``), summed as least squares so that Gauss-Newton applies.
+
+A term computes an unweighted residual ``r`` and its Jacobians; the ``Cost`` applies the weight
+where the term is summed::
+
+    c = sum_terms ||s_term r_term||^2,     s = sqrt(weight dt)  (a running term: a time integral)
+                                           s = sqrt(weight)     (a term at some knots)
+
+``weight`` is a number, or one per residual row (m,) (Crocoddyl's weighted activation). Terms follow
+Crocoddyl's names: ``calc`` gives the residuals, ``calcDiff`` the residuals and their Jacobians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .kinematics import Kinematics
+
+
+@dataclass(frozen=True, eq=False)
+class Residual:
+    """Residuals of one cost term at some knots; the term's cost is ``sum(r**2)``.
+
+    Attributes
+    ----------
+    knots : (K,) int, time indices in 0..T
+    r : (K, m) residuals
+    Jx : (K, m, nx) dr/dx, or None
+    Ju : (K, m, nu) dr/du (knots < T only), or None
+    """
+
+    knots: np.ndarray
+    r: np.ndarray
+    Jx: np.ndarray | None = None
+    Ju: np.ndarray | None = None
+
+
+class Term:
+    """A cost term, unweighted: ``residual(kin, X, U, derivatives) -> Residual``.
+
+    X (T+1, nx) states, U (T, nu) controls, ``kin`` the trajectory's ``Kinematics`` (its ``frames``
+    computed). ``running``: a time integral (its weight is scaled by dt). Subclasses set ``frames``
+    (the frame ids they read from ``kin``) and ``running``.
+    """
+
+    frames: tuple[int, ...] = ()
+    running: bool = True
+
+    def residual(self, kin: Kinematics | None, X: np.ndarray, U: np.ndarray, derivatives: bool) -> Residual:
+        raise NotImplementedError
+
+    def calc(self, kin, X, U) -> Residual:
+        """The residuals only."""
+        return self.residual(kin, X, U, False)
+
+    def calcDiff(self, kin, X, U) -> Residual:  # noqa: N802 (Crocoddyl's name)
+        """The residuals and their Jacobians."""
+        return self.residual(kin, X, U, True)
+
+
+@dataclass(frozen=True, eq=False)
+class Cost:
+    """Named, weighted terms summed as least squares (module docstring).
+
+    Attributes
+    ----------
+    items : ((name, term, weight), ...) in summing order; names unique
+    dt : float, the step [s] that scales the running terms' weights
+    """
+
+    items: tuple[tuple[str, Term, object], ...]
+    dt: float
+    scales: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        names = [name for name, _, _ in self.items]
+        if len(set(names)) != len(names):
+            raise ValueError(f"cost term names must be unique, got {names}")
+        scales = tuple(
+            np.sqrt(weight * self.dt) if term.running else np.sqrt(weight) for _, term, weight in self.items
+        )
+        object.__setattr__(self, "scales", scales)  # derived once from the fields, at construction
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(name for name, _, _ in self.items)
+
+    @property
+    def terms(self) -> tuple[Term, ...]:
+        return tuple(term for _, term, _ in self.items)
+
+    @property
+    def frames(self) -> tuple[int, ...]:
+        """Every frame a term reads from the kinematics."""
+        return tuple(dict.fromkeys(f for term in self.terms for f in term.frames))
+
+    def weight(self, name: str):
+        return dict((n, w) for n, _, w in self.items)[name]
+
+    def residuals(self, kin, X, U, derivatives: bool = False) -> list[Residual]:
+        """Each term's weighted residual (and Jacobians), in summing order."""
+        out = []
+        for (_, term, _), s in zip(self.items, self.scales):
+            res = term.residual(kin, X, U, derivatives)
+            Jx = None if res.Jx is None else _scale_rows(s, res.Jx)
+            Ju = None if res.Ju is None else _scale_rows(s, res.Ju)
+            out.append(Residual(res.knots, s * res.r, Jx, Ju))
+        return out
+
+    def by_name(self, kin, X, U) -> dict[str, float]:
+        """{name: that term's weighted cost} at (X, U)."""
+        return {name: float(np.sum(res.r**2)) for name, res in zip(self.names, self.residuals(kin, X, U))}
+
+    def __add__(self, other: Cost) -> Cost:
+        if other.dt != self.dt:
+            raise ValueError("costs of different time steps cannot be added")
+        return Cost(self.items + other.items, self.dt)
+
+
+def _scale_rows(s, J: np.ndarray) -> np.ndarray:
+    """s J with s a number or one per residual row (m,), J (K, m, n)."""
+    return s * J if np.ndim(s) == 0 else s[:, None] * J
