@@ -9,7 +9,8 @@ With a solution file (e.g. ``out/solution.npz`` from ``make demo``) it shows tha
 shows a synthetic, kinematic sit-to-stand that no solver produced: the human's joint angles follow a
 smooth step from sitting to standing, the robot's end-effector follows the human's hand (damped
 least-squares inverse kinematics, legs stiff) and the hand force is a plausible bump of a few hundred
-newtons. Same as ``python -m pinsts.viz screenshot SOLUTION.npz PNG`` once a solution exists.
+newtons. With a solution file it is ``viz.screenshot(viz.write_html(SOLUTION, HTML), PNG, 1280, 720)``
+(``from pinsts import viz``).
 """
 
 from __future__ import annotations

@@ -18,7 +18,6 @@ import sys
 from .checks import check_writable
 from .errors import PinstsError
 from .ilqr import Settings
-from .viz import add_replay_parser
 
 
 def _finite_float(text: str, zero_ok: bool) -> float:
@@ -40,11 +39,13 @@ def _nonnegative_float(text: str) -> float:
     return _finite_float(text, zero_ok=True)
 
 
-def _whole_number(text: str, least: int) -> int:
+def _whole_number(text: str, least: int, most: int | None = None) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if most is not None and not least <= value <= most:
+        raise argparse.ArgumentTypeError(f"must be in {least}..{most}, got {value}")
     if value < least:
         kind = "a non-negative whole number" if least == 0 else f"at least {least}"
         raise argparse.ArgumentTypeError(f"must be {kind}, got {value}")
@@ -57,6 +58,10 @@ def _seed(text: str) -> int:
 
 def _workers(text: str) -> int:
     return _whole_number(text, 1)
+
+
+def _port(text: str) -> int:
+    return _whole_number(text, 0, 65535)
 
 
 def _seeds(text: str) -> list[int]:
@@ -277,6 +282,33 @@ def cmd_urdf(args) -> dict:
     return summary
 
 
+def cmd_replay(args) -> dict:
+    """``pinsts replay``: the live viewer, or ``--html`` to write the page and exit."""
+    from .solution import load
+    from .viz import serve, write_html
+
+    if args.html is not None:
+        check_writable(args.html)  # before any work
+    solution = load(args.file)
+    summary = {
+        "file": args.file,
+        "frames": len(solution.time),
+        "duration_s": float(solution.time[-1] - solution.time[0]),
+    }
+    if args.html is not None:
+        write_html(solution, args.html, loop=not args.no_loop)
+        summary["html"] = args.html
+        if not args.json:
+            print(f"wrote {args.html} ({summary['frames']} frames, {summary['duration_s']:g} s)")
+        return summary
+
+    def announce(text: str) -> None:
+        print(text, file=sys.stderr if args.json else sys.stdout, flush=True)
+
+    summary.update(serve(solution, args.port, args.duration, loop=not args.no_loop, announce=announce))
+    return summary
+
+
 class _Help(argparse.HelpFormatter):
     """Every option's help ends with its default, unless the help already says it."""
 
@@ -445,7 +477,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", required=True, metavar="DIR", help="output folder")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=cmd_experiment)
-    add_replay_parser(sub)  # pinsts.viz defers meshcat's imports to the replay itself
+
+    p = sub.add_parser(
+        "replay",
+        help="show a solution in meshcat (live on 127.0.0.1, or as a self-contained HTML page)",
+        description="Replay both agents of a solution file: human blue, robot orange, CoM spheres, the "
+        "ground, a chair and the hand force as an arrow (1 m per 500 N). Without --html, serves a live "
+        "meshcat viewer on 127.0.0.1 only, prints its URL and loops the motion in real time until Ctrl-C.",
+    )
+    p.add_argument("file", help="solution file (.npz) from pinsts solve")
+    p.add_argument("--html", metavar="FILE.html", help="write an offline animated HTML page and exit")
+    p.add_argument(
+        "--port",
+        type=_port,
+        default=None,
+        help="web port of the live viewer (default 7000, else any free one)",
+    )
+    p.add_argument(
+        "--duration", type=_nonnegative_float, default=None, help="quit the live viewer after SECONDS"
+    )
+    p.add_argument("--no-loop", action="store_true", help="play the motion once instead of looping")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=cmd_replay)
     return parser
 
 

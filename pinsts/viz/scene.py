@@ -1,0 +1,244 @@
+"""The replay's scene as numbers: colours, sizes, the chair, the force arrow and every knot's placements.
+
+No meshcat here (``replay`` hands these numbers to meshcat): this module is importable and testable
+without it. Pinocchio is imported where the agents' kinematics are computed.
+
+World frame, z up, metres; a placement is a (4, 4) homogeneous transform. Scene paths are relative to
+the viewer's root: ``pinsts/human/visuals/<geometry>``, ``pinsts/robot/visuals/<geometry>`` (pinocchio's
+``MeshcatVisualizer`` names them so), ``pinsts/force`` and its parts ``pinsts/force/shaft`` and
+``pinsts/force/head``, ``pinsts/chair/<part>``, ``pinsts/ground``.
+
+- The chair's seat lies under the human's thighs in the first frame: seat top at the hip joint minus
+  the segment radius, front edge ``CHAIR_FRONT`` of the way from the hip to the knee, a backrest behind
+  the trunk.
+- The interaction force on the human's hand is an arrow from the hand along the force, ``FORCE_SCALE``
+  m per N long (1 m per 500 N). It is the robot problem's ``F'`` (``robot_force``) when the solution has
+  it, else the planned ``F*`` (``force``); knot t shows step t's force, the last knot the last step's.
+- The scene root is shifted by ``-centre``, so that the point between the agents at mid-height sits at
+  meshcat's origin: meshcat 0.3.2's camera orbits the origin and cannot be retargeted.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..solution import Solution, load
+
+FORCE_SCALE = 1.0 / 500.0  # m per N
+HEAD_LENGTH = 0.06  # m, arrow head
+SHAFT_RADIUS = 0.012  # arrow shaft, fraction of the body height
+HEAD_RADIUS = 0.025  # arrow head's base, fraction of the body height
+FORCE_COLOR = 0xD62728  # red
+GROUND_COLOR = 0xD9D9D9
+GROUND_SIZE = (4.0, 1.5, 0.01)  # m, x y z
+GROUND_CENTRE = (0.2, 0.0, -0.005)  # m: its top at z = 0
+BACKGROUND_TOP = 0xFFFFFF  # meshcat's default background is blue: it would pass for the human's colour
+BACKGROUND_BOTTOM = 0xE6E6E6
+CHAIR_COLOR = 0x8C8C8C
+CHAIR_FRONT = 0.75  # seat front edge, fraction of the way from the hip to the knee (first frame)
+SEGMENT_RADIUS = 0.025  # the URDF's segment radius, fraction of the body height
+HOLD_START = 0.5  # s
+HOLD_END = 1.0  # s
+ROOT = "pinsts"
+FORCE = f"{ROOT}/force"
+
+
+def rgb(color: int) -> tuple[float, float, float]:
+    """0xRRGGBB -> (r, g, b), each in [0, 1]."""
+    return ((color >> 16 & 255) / 255, (color >> 8 & 255) / 255, (color & 255) / 255)
+
+
+def translation(x: float, y: float, z: float) -> np.ndarray:
+    """The (4, 4) placement that moves by (x, y, z) [m]."""
+    T = np.eye(4)
+    T[:3, 3] = (x, y, z)
+    return T
+
+
+def arrow_frame(hand: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, float]:
+    """Placement (4, 4) of the arrow group (local +y along the force, origin at the hand) and its
+    length [m]. ``hand`` (3,) world position [m]; ``force`` (2,) world (Fx, Fz) [N]. A zero force
+    points up, with length 0."""
+    f = np.array([force[0], 0.0, force[1]])
+    norm = float(np.linalg.norm(f))
+    d = f / norm if norm > 1e-9 else np.array([0.0, 0.0, 1.0])
+    M = np.eye(4)
+    M[:3, 1] = d
+    M[:3, 2] = (0.0, 1.0, 0.0)
+    M[:3, 0] = np.cross(d, M[:3, 2])
+    M[:3, 3] = hand
+    return M, norm * FORCE_SCALE
+
+
+def arrow_parts(length: float) -> dict[str, tuple[list, list]]:
+    """Position [m] and scale of the shaft (unit-length cylinder) and head (``HEAD_LENGTH`` cone) in the
+    arrow frame, for an arrow ``length`` [m] long: the shaft stretched to the rest of the length, the
+    head shrunk uniformly only when the whole arrow is shorter than it."""
+    head = min(HEAD_LENGTH, length)
+    shaft = max(length - head, 1e-6)
+    s = max(head / HEAD_LENGTH, 1e-6)
+    return {
+        "shaft": ([0.0, shaft / 2, 0.0], [1.0, shaft, 1.0]),
+        "head": ([0.0, shaft + head / 2, 0.0], [s, s, s]),
+    }
+
+
+def arrow_placements(hand: np.ndarray, force: np.ndarray) -> dict[str, np.ndarray]:
+    """Scene path -> (4, 4) placement of the arrow group and its parts (their scale in the matrix).
+    ``hand`` (3,) [m]; ``force`` (2,) world (Fx, Fz) [N]."""
+    M, length = arrow_frame(hand, force)
+    out = {FORCE: M}
+    for part, (pos, scale) in arrow_parts(length).items():
+        T = np.diag([*scale, 1.0])
+        T[:3, 3] = pos
+        out[f"{FORCE}/{part}"] = T
+    return out
+
+
+@dataclass(frozen=True)
+class Chair:
+    """Boxes of the chair, world frame.
+
+    parts : name -> (size (3,) [m], centre (3,) [m]) of the seat, front leg, back leg and backrest
+    back : x [m] of the seat's back edge (the backrest's back)
+    """
+
+    parts: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]]
+    back: float
+
+
+def chair(hip: np.ndarray, knee: np.ndarray, height: float) -> Chair:
+    """The chair under thighs from ``hip`` to ``knee`` (world positions (3,) [m]) of a person ``height``
+    [m] tall: seat top at the hip minus the segment radius (at least 0.1 height), front edge
+    ``CHAIR_FRONT`` of the way to the knee, 0.2 height deep at least; seat and legs 0.02 height thick,
+    0.25 height wide, a backrest 0.25 height tall."""
+    radius = SEGMENT_RADIUS * height
+    top = max(hip[2] - radius, 0.1 * height)
+    front = hip[0] + CHAIR_FRONT * (knee[0] - hip[0])
+    back = min(hip[0] - 2 * radius, front - 0.2 * height)
+    thick, width = 0.02 * height, 0.25 * height
+    parts = {
+        "seat": ((front - back, width, thick), (0.5 * (front + back), 0.0, top - thick / 2)),
+        "front_leg": ((thick, width, top - thick), (front - thick / 2, 0.0, (top - thick) / 2)),
+        "back_leg": ((thick, width, top - thick), (back + thick / 2, 0.0, (top - thick) / 2)),
+        "backrest": ((thick, width, 0.25 * height), (back + thick / 2, 0.0, top + 0.125 * height)),
+    }
+    return Chair(parts, back)
+
+
+def scene_centre(chair_back: float, robot_base: np.ndarray | None, height: float) -> np.ndarray:
+    """The point (3,) [m] that the scene root's shift brings to meshcat's origin: midway in x between the
+    chair's back and the robot's base (0.4 height without a robot), at 0.55 height.
+    ``robot_base`` (4, 4) or None."""
+    x_max = float(robot_base[0, 3]) if robot_base is not None else 0.4 * height
+    return np.array([0.5 * (chair_back + x_max), 0.0, 0.55 * height])
+
+
+def camera_position(height: float) -> list[float]:
+    """The default camera's position in three.js coordinates under meshcat's rotated camera node,
+    (x, z, -y) of the world [m]: a side view from -y, the human on the left, the robot on the right."""
+    return [0.0, 0.1 * height, 1.05 * height]
+
+
+class AgentPoses:
+    """One agent's visual geometry and its placements at a configuration, on one reused pinocchio data.
+
+    Parameters
+    ----------
+    agent : a ``pinsts.models.Agent`` (model, urdf, tip frame id)
+    root : its scene path, e.g. ``pinsts/human``
+
+    Attributes
+    ----------
+    geometry : pinocchio GeometryModel of the URDF's visuals; data, geometry_data : reused by every call
+    nodes : scene paths of the visuals, in the geometry model's order
+    """
+
+    def __init__(self, agent, root: str):
+        import pinocchio as pin
+
+        self.agent, self.root = agent, root
+        self.geometry = pin.buildGeomFromUrdfString(agent.model, agent.urdf, pin.GeometryType.VISUAL)
+        self.data = agent.model.createData()
+        self.geometry_data = self.geometry.createData()
+        self.nodes = [f"{root}/visuals/{g.name}" for g in self.geometry.geometryObjects]
+
+    def placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Scene path -> (4, 4) placement of each visual at joint angles ``q`` (nq,) [rad]."""
+        import pinocchio as pin
+
+        model = self.agent.model
+        pin.forwardKinematics(model, self.data, q)
+        pin.updateGeometryPlacements(model, self.data, self.geometry, self.geometry_data)
+        return {node: self.geometry_data.oMg[k].homogeneous for k, node in enumerate(self.nodes)}
+
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        """World position (3,) [m] of the tip frame (the hand, the end-effector) at ``q`` (nq,) [rad]."""
+        import pinocchio as pin
+
+        pin.forwardKinematics(self.agent.model, self.data, q)
+        return pin.updateFramePlacement(self.agent.model, self.data, self.agent.tip).translation.copy()
+
+    def joints(self, q: np.ndarray, names: tuple[str, ...]) -> list[np.ndarray]:
+        """World positions (3,) [m] of the named joints at ``q`` (nq,) [rad]."""
+        import pinocchio as pin
+
+        model = self.agent.model
+        pin.forwardKinematics(model, self.data, q)
+        return [self.data.oMi[model.getJointId(name)].translation.copy() for name in names]
+
+
+class Scene:
+    """What a replay of ``solution`` shows, knot by knot.
+
+    Parameters
+    ----------
+    solution : a ``Solution`` or the path of a solution file
+
+    Attributes
+    ----------
+    solution : Solution
+    time : (T+1,) [s] from 0; n_frames : int, T + 1 knots
+    dt : float [s], the knots' spacing (meta ``dt``, else the mean of ``time``'s steps)
+    human_q : (T+1, 5) [rad], the human shown: as the robot moved it (``executed_human_q``) when the
+        solution has a robot, else as planned (``human_q``)
+    force : (T, 2) [N], the arrow's force, world (Fx, Fz)
+    agents : ``"human"`` (and ``"robot"``) -> AgentPoses
+    robot_base : (4, 4) placement of the robot's root node, or None
+    chair : Chair, from the planned first frame (``human_q[0]``)
+    centre : (3,) [m], brought to meshcat's origin (``scene_centre``)
+    """
+
+    def __init__(self, solution: Solution | str | os.PathLike):
+        from ..models import ROBOT_HEIGHT, ROBOT_MASS, human, make_agent
+
+        s = self.solution = solution if isinstance(solution, Solution) else load(solution)
+        self.time = np.asarray(s.time, dtype=float) - float(s.time[0])
+        self.n_frames = len(self.time)
+        dt = s.meta.get("dt") if isinstance(s.meta, dict) else None
+        self.dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else float(np.mean(np.diff(self.time)))
+        self.human_q = s.executed_human_q if s.has_robot else s.human_q
+        self.force = s.robot_force if s.robot_force is not None else s.force
+        self.agents = {"human": AgentPoses(human(s.mass, s.height), f"{ROOT}/human")}
+        self.robot_base = None
+        if s.has_robot:
+            self.agents["robot"] = AgentPoses(make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT), f"{ROOT}/robot")
+            self.robot_base = np.asarray(s.robot_base, dtype=float)
+        hip, knee = self.agents["human"].joints(s.human_q[0], ("hip", "knee"))
+        self.chair = chair(hip, knee, s.height)
+        self.centre = scene_centre(self.chair.back, self.robot_base, s.height)
+
+    def placements(self, i: int) -> dict[str, np.ndarray]:
+        """Scene path -> (4, 4) placement at knot ``i``: every visual of both agents, then the arrow
+        group and its parts (their scale in the matrix)."""
+        robot_q = self.solution.robot_q
+        qs = {"human": self.human_q[i], "robot": None if robot_q is None else robot_q[i]}
+        out = {}
+        for name, poses in self.agents.items():
+            out.update(poses.placements(qs[name]))
+        hand = self.agents["human"].tip(self.human_q[i])
+        out.update(arrow_placements(hand, self.force[min(i, self.solution.T - 1)]))
+        return out
