@@ -382,6 +382,59 @@ def _imitation_weights(args) -> dict:
     return {k: v for k, v in weights.items() if v is not None}
 
 
+# command -> (its line in ``pinsts --help``, the description in ``pinsts COMMAND --help``)
+_ABOUT = {
+    "urdf": (
+        "write an anthropometric URDF (Table I) for a human or the robot",
+        (
+            "Generate a planar five-link URDF from a total mass and height (paper Table I: "
+            "segment lengths and masses in proportion, inertias scaled from the 80 kg / 1.8 m reference)."
+        ),
+    ),
+    "solve": (
+        "plan an assisted sit-to-stand: human assistance prediction, then the robot controller",
+        (
+            "Solve the human assistance prediction (eq. 7) and the robot controller (eq. 8) "
+            "for one person by batch iLQR over control primitives, and write the solution file (.npz). "
+            "Methods: std (cold start), warm (1-NN warm start), imitation (imitation term, eq. 9), "
+            "combined (both); the last three use a demonstration library."
+        ),
+    ),
+    "demos": (
+        "build a demonstration library: solve the standard problems for N situations",
+        (
+            "Solve the standard problems (no imitation) for N seeded situations of an experiment "
+            "and store situations, CP weights of both problems and projected joint angles (eq. 12)."
+        ),
+    ),
+    "experiment": (
+        "run Experiment 1 or 2 of the paper: Table II and Fig. 2",
+        (
+            "Run the four methods (std, warm, imitation, combined) on seeded test situations, "
+            "appending each finished test to DIR/results.jsonl (an interrupted run resumes), then write "
+            "DIR/table2.md, table2.csv and fig2.png."
+        ),
+    ),
+    "replay": (
+        "show a solution in meshcat (live on 127.0.0.1, or as a self-contained HTML page)",
+        (
+            "Replay both agents of a solution file: human blue, robot orange, CoM spheres, the "
+            "ground, a chair and the hand force as an arrow (1 m per 500 N). Without --html, serves a live "
+            "meshcat viewer on 127.0.0.1 only, prints its URL and loops the motion in real time until Ctrl-C."
+        ),
+    ),
+}
+
+
+def _command(sub, name: str, func) -> argparse.ArgumentParser:
+    """The parser of command ``name`` (its texts from ``_ABOUT``), run by ``func(args) -> summary dict``;
+    ``build_parser`` adds its ``--json``."""
+    help, description = _ABOUT[name]
+    p = sub.add_parser(name, help=help, description=description)
+    p.set_defaults(func=func)
+    return p
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="pinsts",
@@ -389,27 +442,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser(
-        "urdf",
-        help="write an anthropometric URDF (Table I) for a human or the robot",
-        description="Generate a planar five-link URDF from a total mass and height (paper Table I: "
-        "segment lengths and masses in proportion, inertias scaled from the 80 kg / 1.8 m reference).",
-    )
+    p = _command(sub, "urdf", cmd_urdf)
     p.add_argument("--agent", choices=["human", "robot"], required=True, help="which agent")
     p.add_argument("--mass", type=float, required=True, help="total body mass [kg], 20 to 300")
     p.add_argument("--height", type=float, required=True, help="body height [m], 1.0 to 2.5")
     p.add_argument("--output", required=True, help="URDF file to write (written atomically)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    p.set_defaults(func=cmd_urdf)
 
-    p = sub.add_parser(
-        "solve",
-        help="plan an assisted sit-to-stand: human assistance prediction, then the robot controller",
-        description="Solve the human assistance prediction (eq. 7) and the robot controller (eq. 8) "
-        "for one person by batch iLQR over control primitives, and write the solution file (.npz). "
-        "Methods: std (cold start), warm (1-NN warm start), imitation (imitation term, eq. 9), "
-        "combined (both); the last three use a demonstration library.",
-    )
+    p = _command(sub, "solve", cmd_solve)
     p.add_argument("--mass", type=float, required=True, help="body mass [kg], 60 to 100 (the planning range)")
     p.add_argument("--height", type=float, required=True, help="body height [m], 1.6 to 2.0")
     p.add_argument(
@@ -441,29 +480,14 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"iteration cap of each problem (default {Settings.max_iter}); a plan that reaches it does not hold",
     )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    p.set_defaults(func=cmd_solve)
 
-    p = sub.add_parser(
-        "demos",
-        help="build a demonstration library: solve the standard problems for N situations",
-        description="Solve the standard problems (no imitation) for N seeded situations of an experiment "
-        "and store situations, CP weights of both problems and projected joint angles (eq. 12).",
-    )
+    p = _command(sub, "demos", cmd_demos)
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--count", type=_workers, default=15, help="number of demonstrations (default 15)")
     _add_seed_and_workers(p)
     p.add_argument("--output", required=True, help="library file to write (.npz)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    p.set_defaults(func=cmd_demos)
 
-    p = sub.add_parser(
-        "experiment",
-        help="run Experiment 1 or 2 of the paper: Table II and Fig. 2",
-        description="Run the four methods (std, warm, imitation, combined) on seeded test situations, "
-        "appending each finished test to DIR/results.jsonl (an interrupted run resumes), then write "
-        "DIR/table2.md, table2.csv and fig2.png.",
-    )
+    p = _command(sub, "experiment", cmd_experiment)
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--tests", type=_workers, default=100, help="number of test situations (default 100)")
     p.add_argument("--demos", type=_workers, default=15, help="number of demonstrations (default 15)")
@@ -475,16 +499,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_imitation_arguments(p)
     p.add_argument("--output", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    p.set_defaults(func=cmd_experiment)
 
-    p = sub.add_parser(
-        "replay",
-        help="show a solution in meshcat (live on 127.0.0.1, or as a self-contained HTML page)",
-        description="Replay both agents of a solution file: human blue, robot orange, CoM spheres, the "
-        "ground, a chair and the hand force as an arrow (1 m per 500 N). Without --html, serves a live "
-        "meshcat viewer on 127.0.0.1 only, prints its URL and loops the motion in real time until Ctrl-C.",
-    )
+    p = _command(sub, "replay", cmd_replay)
     p.add_argument("file", help="solution file (.npz) from pinsts solve")
     p.add_argument("--html", metavar="FILE.html", help="write an offline animated HTML page and exit")
     p.add_argument(
@@ -497,8 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=_nonnegative_float, default=None, help="quit the live viewer after SECONDS"
     )
     p.add_argument("--no-loop", action="store_true", help="play the motion once instead of looping")
-    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
-    p.set_defaults(func=cmd_replay)
+    for command in sub.choices.values():  # last in every command's help
+        command.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     return parser
 
 
