@@ -263,3 +263,107 @@ def test_missing_folder_and_busy_port(solution_file, tmp_path):
         viz.write_html(solution_file, tmp_path / "nowhere" / "replay.html")
     with viz.LoopbackServer(0) as server, pytest.raises(PinstsError, match="cannot serve meshcat"):
         viz.LoopbackServer(server.port)
+
+
+# -- the scene as numbers (pinsts.viz.scene: no meshcat)
+
+
+def test_arrow_runs_from_the_hand_along_the_force_500_n_per_metre():
+    from pinsts.viz import scene
+
+    hand = np.array([0.3, 0.0, 1.1])
+    placements = scene.arrow_placements(hand, np.array([300.0, 400.0]))  # |F| = 500 N: 1 m long
+    M = placements["pinsts/force"]
+    np.testing.assert_allclose(M[:3, 3], hand)
+    np.testing.assert_allclose(M[:3, 1], [0.6, 0.0, 0.8])  # the arrow's axis, along F
+    np.testing.assert_allclose(M[:3, :3].T @ M[:3, :3], np.eye(3), atol=1e-12)
+    assert np.linalg.det(M[:3, :3]) == pytest.approx(1.0)
+    shaft, head = placements["pinsts/force/shaft"], placements["pinsts/force/head"]
+    # a unit shaft stretched to 1 - 0.06 m, centred at half that; the 6 cm head unscaled after it
+    np.testing.assert_allclose(np.diag(shaft)[:3], [1.0, 0.94, 1.0])
+    np.testing.assert_allclose(shaft[:3, 3], [0.0, 0.47, 0.0])
+    np.testing.assert_allclose(np.diag(head)[:3], [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(head[:3, 3], [0.0, 0.97, 0.0])
+    tip = M @ np.append(head[:3, 3] + [0.0, scene.HEAD_LENGTH / 2, 0.0], 1.0)  # the head's apex
+    np.testing.assert_allclose(tip[:3], hand + [0.6, 0.0, 0.8])  # hand + F * FORCE_SCALE
+    # 10 N: 2 cm, shorter than the head, which shrinks to a third; no force: pointing up, no length
+    M, length = scene.arrow_frame(hand, np.array([0.0, -10.0]))
+    assert length == pytest.approx(0.02)
+    np.testing.assert_allclose(M[:3, 1], [0.0, 0.0, -1.0])
+    pos, scale = scene.arrow_parts(length)["head"]
+    np.testing.assert_allclose(scale, [1 / 3] * 3)
+    np.testing.assert_allclose(pos, [0.0, 1e-6 + 0.01, 0.0])
+    M, length = scene.arrow_frame(hand, np.zeros(2))
+    assert length == 0.0
+    np.testing.assert_allclose(M[:3, 1], [0.0, 0.0, 1.0])
+
+
+def test_chair_boxes_from_hip_and_knee():
+    from pinsts.viz import scene
+
+    # thigh level at 0.5 m from x = 0 to 0.4 m, a 1.8 m person: segment radius 4.5 cm, boards 3.6 cm
+    c = scene.chair(np.array([0.0, 0.0, 0.5]), np.array([0.4, 0.0, 0.5]), 1.8)
+    assert c.back == pytest.approx(-0.09)  # two radii behind the hip (deeper than 0.2 height)
+    expected = {  # size, centre [m]
+        "seat": ((0.39, 0.45, 0.036), (0.105, 0.0, 0.437)),  # top 0.455 = hip - radius, front at 0.3
+        "front_leg": ((0.036, 0.45, 0.419), (0.282, 0.0, 0.2095)),
+        "back_leg": ((0.036, 0.45, 0.419), (-0.072, 0.0, 0.2095)),
+        "backrest": ((0.036, 0.45, 0.45), (-0.072, 0.0, 0.68)),
+    }
+    assert list(c.parts) == list(expected)
+    for name, (size, centre) in expected.items():
+        np.testing.assert_allclose(c.parts[name][0], size, err_msg=name)
+        np.testing.assert_allclose(c.parts[name][1], centre, err_msg=name)
+
+
+SCENE_WITHOUT_MESHCAT = """
+import sys, json
+import numpy as np
+for name in ("meshcat", "tornado", "zmq"):
+    sys.modules[name] = None  # any import of them fails
+from pinsts.viz import scene
+
+s = scene.Scene(sys.argv[1])
+first = {k: v.tolist() for k, v in s.placements(0).items()}
+s.placements(s.n_frames - 1)
+again = {k: v.tolist() for k, v in s.placements(0).items()}
+print(json.dumps({"first": first, "again": again, "chair": {k: v for k, v in s.chair.parts.items()},
+                  "centre": s.centre.tolist()}))
+"""
+
+
+def test_scene_without_meshcat_chair_under_the_thighs_arrow_at_the_hand(solution_file):
+    import pinocchio as pin
+
+    from pinsts.models import human
+    from pinsts.solution import load
+
+    run = subprocess.run(
+        [sys.executable, "-c", SCENE_WITHOUT_MESHCAT, str(solution_file)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["first"] == out["again"]  # the reused pinocchio data keeps no state between knots
+    first = {k: np.array(v) for k, v in out["first"].items()}
+    assert sum(k.startswith("pinsts/human/visuals/") for k in first) >= 5
+    assert any(k.startswith("pinsts/robot/visuals/") for k in first)
+    # independently: the first frame's hip, knee and hand on a fresh pinocchio data
+    s, h = load(solution_file), human(80.0, 1.8)
+    d = h.model.createData()
+    pin.framesForwardKinematics(h.model, d, s.human_q[0])
+    hip, knee = (d.oMi[h.model.getJointId(j)].translation for j in ("hip", "knee"))
+    np.testing.assert_allclose(first["pinsts/force"][:3, 3], d.oMf[h.tip].translation, atol=1e-12)
+    force = s.robot_force[0]
+    np.testing.assert_allclose(first["pinsts/force"][[0, 2], 1], force / np.linalg.norm(force))
+    size, centre = out["chair"]["seat"]
+    top, front, back = centre[2] + size[2] / 2, centre[0] + size[0] / 2, centre[0] - size[0] / 2
+    assert top == pytest.approx(hip[2] - 0.025 * 1.8)  # the thigh's underside
+    assert front == pytest.approx(hip[0] + 0.75 * (knee[0] - hip[0]))
+    assert back < hip[0] < front < knee[0]  # the seat under the thigh, from behind the hip
+    # the scene root's shift: midway from the chair's back to the robot base, at 0.55 height
+    x_base = s.robot_base[0, 3]
+    np.testing.assert_allclose(out["centre"], [0.5 * (back + x_base), 0.0, 0.55 * 1.8])
