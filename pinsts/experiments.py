@@ -30,7 +30,8 @@ from .ilqr import Settings
 from .memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from .models import human as make_human
 from .plan import CANDIDATES, METHODS, Method, demonstration, plan, plan_robot
-from .tasks.human import HumanTask, Situation, joint_damping
+from .situation import Situation
+from .tasks.human import HumanTask, joint_damping
 from .tasks.robot import RobotTask
 
 R_LEVELS = (1.0, 10.0, 100.0, 1000.0, 10000.0)

@@ -27,7 +27,7 @@ import numpy as np
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, first_difference, is_int, read_npz
 from .errors import PinstsError
-from .tasks.human import Situation
+from .situation import Situation
 
 FORMAT = "pinsts-demos"
 VERSION = 1

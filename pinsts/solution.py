@@ -32,6 +32,7 @@ import numpy as np
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, is_number, read_npz
 from .errors import PinstsError
+from .situation import Situation
 
 FORMAT = "pinsts-solution"
 VERSION = 1
@@ -181,8 +182,6 @@ def load(path: str | os.PathLike) -> Solution:
     fields = {k: data[k].astype(float) for k in (*HUMAN_FIELDS, *(ROBOT_FIELDS if has_robot else ()))}
     s = Solution(**{**fields, "mass": float(fields["mass"]), "height": float(fields["height"])}, meta=meta)
     try:
-        from .tasks.human import Situation
-
         Situation(s.mass, s.height, tuple(s.weights))
     except PinstsError as e:
         raise PinstsError(f"{path}: {e}") from None

@@ -51,6 +51,7 @@ from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
 from ..models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, Agent, check_damping, human, human_plant, robot
 from ..primitives import basis
+from ..situation import PLANNING_HEIGHT, PLANNING_MASS, PLANNING_R, Situation  # noqa: F401  (re-exported)
 from .costs import (
     BoxPenalty,
     ComOverSupport,
@@ -61,44 +62,9 @@ from .costs import (
     FrameSpeed,
     StateTarget,
 )
+from .robot import initial_robot_posture, robot_shoulder
 
 SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
-# The documented planning range (a Situation outside it is refused): the experiments' ranges (paper
-# Section IV), where the demonstrations lie and the plans were measured (docs/design.md, "Robust
-# planning"); Table I's proportions are an adult's. URDFs can be made for a wider range.
-PLANNING_MASS = (60.0, 100.0)  # [kg]
-PLANNING_HEIGHT = (1.6, 2.0)  # [m]
-PLANNING_R = (1.0, 1e4)  # each disability weight, 1 = healthy
-
-
-@dataclass(frozen=True)
-class Situation:
-    """Who stands up: mass [kg], height [m], disability weights R = (ankle, knee, hip), within the
-    planning range (``PLANNING_MASS``, ``PLANNING_HEIGHT``, ``PLANNING_R``)."""
-
-    mass: float
-    height: float
-    weights: tuple[float, float, float]
-
-    def __post_init__(self):
-        from ..anthropometry import check_subject
-
-        check_subject(self.mass, self.height)
-        for name, value, (lo, hi), unit in (
-            ("mass", self.mass, PLANNING_MASS, "kg"),
-            ("height", self.height, PLANNING_HEIGHT, "m"),
-        ):
-            if not lo <= value <= hi:
-                raise PinstsError(f"{name} must be within [{lo:g}, {hi:g}] {unit} to plan, got {value:g}")
-        R = tuple(float(r) for r in self.weights)
-        if len(R) != 3 or not all(np.isfinite(r) and r > 0 for r in R):
-            raise PinstsError(
-                f"weights must be three positive finite numbers (ankle, knee, hip), got {self.weights}"
-            )
-        lo, hi = PLANNING_R
-        if not all(lo <= r <= hi for r in R):
-            raise PinstsError(f"weights must be within [{lo:g}, {hi:g}] to plan (1 = healthy), got {self.weights}")
-        object.__setattr__(self, "weights", R)
 
 
 @dataclass(frozen=True)
@@ -138,8 +104,6 @@ def joint_damping(task: HumanTask) -> np.ndarray:
 def robot_reach(h: Agent, task: HumanTask) -> tuple[np.ndarray, float]:
     """World (x, z) of the robot's shoulder [m] where it first holds the human's sitting hand, and
     the robot's arm length [m]."""
-    from .robot import initial_robot_posture, robot_shoulder
-
     r = robot(task.base_distance)
     data = h.model.createData()
     pin.framesForwardKinematics(h.model, data, np.radians(task.sitting_deg))
@@ -217,8 +181,6 @@ def cold_start(ocp: OCP) -> np.ndarray:
     With the gravity feed-forward these are zero weights; without it, the weights whose torques best
     match the gravity torques at the sitting posture (zero force).
     """
-    import pinocchio as pin
-
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     if ocp.gravity_mask is not None:
         return np.zeros(nb * nc)
