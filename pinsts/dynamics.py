@@ -46,13 +46,20 @@ class Plant:
     model : pin.Model, revolute joints only (nq = nv)
     force_points : tuple of (frame_id, sign); the force ``sign * F`` acts at each frame's origin
     dt : float integration step [s]
+    human_nv : joints of the human, first in q, when the model holds both agents (the coupled plant,
+        ``models.coupled_plant``); None: one agent, all ``nv`` joints (the human alone)
     damping : (nv,) passive viscous joint damping [N m s / rad], read from ``model.damping`` (the
         URDF's ``<dynamics damping>``): the model is the one place it is set
+
+    Named slices of the state ``x = [q_H, q_R, v_H, v_R]`` (``human_q``, ``robot_q``, ``human_v``,
+    ``robot_v``) and of the controls ``u = [tau_H, tau_R, F]`` (``human_tau``, ``robot_tau``,
+    ``force``); the robot's are empty for one agent, whose ``x = [q, v]`` and ``u = [tau, F]``.
     """
 
     model: pin.Model
     force_points: tuple[tuple[int, float], ...]
     dt: float
+    human_nv: int | None = None
     damping: np.ndarray = field(init=False)
 
     def __post_init__(self):
@@ -74,6 +81,46 @@ class Plant:
     @property
     def nu(self) -> int:
         return self.model.nv + 2
+
+    @property
+    def nh(self) -> int:
+        """The human's joints: ``human_nv``, or all of them for one agent."""
+        return self.nv if self.human_nv is None else self.human_nv
+
+    @property
+    def human_q(self) -> slice:
+        """The human's joint angles [rad] in x."""
+        return slice(0, self.nh)
+
+    @property
+    def robot_q(self) -> slice:
+        """The robot's joint angles [rad] in x (empty for one agent)."""
+        return slice(self.nh, self.nv)
+
+    @property
+    def human_v(self) -> slice:
+        """The human's joint speeds [rad/s] in x."""
+        return slice(self.nv, self.nv + self.nh)
+
+    @property
+    def robot_v(self) -> slice:
+        """The robot's joint speeds [rad/s] in x (empty for one agent)."""
+        return slice(self.nv + self.nh, self.nx)
+
+    @property
+    def human_tau(self) -> slice:
+        """The human's joint torques [N m] in u."""
+        return slice(0, self.nh)
+
+    @property
+    def robot_tau(self) -> slice:
+        """The robot's joint torques [N m] in u (empty for one agent)."""
+        return slice(self.nh, self.nv)
+
+    @property
+    def force(self) -> slice:
+        """The force F = (Fx, Fz) [N] in u, world frame, on the human's hand."""
+        return slice(self.nv, self.nu)
 
     def create_data(self) -> pin.Data:
         return self.model.createData()

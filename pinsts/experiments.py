@@ -21,6 +21,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 
 import numpy as np
+import pinocchio
 
 from . import __version__
 from .atomic import write_atomic, write_text
@@ -29,7 +30,7 @@ from .errors import PinstsError
 from .ilqr import Settings
 from .memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from .models import human as make_human
-from .plan import CANDIDATES, METHODS, Method, demonstration, plan, plan_robot
+from .plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
 from .situation import Situation
 from .tasks.human import HumanTask, joint_damping
 from .tasks.robot import RobotTask
@@ -152,8 +153,6 @@ def build_library(
     bar.close()
     if len(demos) < count:
         raise PinstsError(f"only {len(demos)} of {count} demonstrations converged")
-    import pinocchio
-
     meta = {
         "experiment": experiment,
         "seed": seed,
@@ -199,7 +198,7 @@ def _run_test(args) -> dict:
     record[SHARED] = {"std": record["methods"]["std"]["robot"]}
     for name in METHODS[1:]:
         p = plans[name]
-        _, rres = plan_robot(body, base.human_ocp, base.human, p.method, p.demo, human_task, robot_task, settings)
+        _, rres = plan_robot(body, base.human_ocp, base.human, p.method, p.neighbour, human_task, robot_task, settings)
         record[SHARED][name] = _record(rres)
     return record
 
@@ -382,8 +381,6 @@ def run_experiment(
     else one is built. ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its
     defaults if None; ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many newly finished tests (to test resuming).
     """
-    from .plan import KAPPA_HUMAN, LAMBDA_ROBOT
-
     _check_experiment(experiment)
     if not is_int(tests) or tests < 1:
         raise PinstsError(f"an experiment needs at least one test, got {tests}")

@@ -134,4 +134,4 @@ def coupled_plant(h: Agent, r: Agent, dt: float) -> Plant:
         raise RuntimeError("pin.appendModel did not keep the human's joints first")
     hand = model.getFrameId(h.model.frames[h.tip].name)
     ee = model.getFrameId("robot/" + r.model.frames[r.tip].name)
-    return Plant(model, ((hand, 1.0), (ee, -1.0)), dt)
+    return Plant(model, ((hand, 1.0), (ee, -1.0)), dt, human_nv=nh)

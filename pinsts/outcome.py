@@ -17,7 +17,6 @@ from .ilqr import ILQRResult
 
 UPRIGHT_DEG = 3.0  # shank, thigh and trunk within this of vertical at T [deg]
 STILL = 0.05  # every joint of the person slower than this at T [rad/s]
-NH = 5  # the human's joints: ankle, knee, hip, shoulder, elbow
 
 
 def segments_from_vertical_deg(q: np.ndarray) -> np.ndarray:
@@ -55,13 +54,13 @@ class Outcome:
 
 def final_human_state(human: ILQRResult, robot: ILQRResult | None) -> tuple[np.ndarray, np.ndarray]:
     """q (5,) [rad] and v (5,) [rad/s] of the person at T: the executed human of the robot controller's
-    coupled state ``[q_H, q_R, v_H, v_R]`` when there is one, else the human problem's own."""
-    if robot is None:
-        x = human.X[-1]
-        return x[:NH], x[NH : 2 * NH]
-    x = robot.X[-1]
+    coupled state ``[q_H, q_R, v_H, v_R]`` when there is one, else the human problem's own ``[q_H, v_H]``
+    (the layout of ``dynamics.Plant``: ``human_q``, ``human_v``; the human's joints are half the width of
+    its own state)."""
+    nh = human.X.shape[1] // 2
+    x = (human if robot is None else robot).X[-1]
     nv = x.shape[0] // 2
-    return x[:NH], x[nv : nv + NH]
+    return x[:nh], x[nv : nv + nh]
 
 
 def assess(human: ILQRResult, robot: ILQRResult | None) -> Outcome:

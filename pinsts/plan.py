@@ -18,20 +18,24 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+import pinocchio
 
+from . import __version__
 from .errors import PinstsError
 from .ilqr import OCP, ILQRResult, Settings, Solver, solve
 from .memory import Demonstration, NearestNeighbour
 from .models import Agent
 from .models import human as make_human
 from .models import robot as make_robot
+from .neighbour import Neighbour
 from .outcome import Outcome, assess
 from .primitives import basis, controls, project
+from .situation import Situation
 from .solution import Solution
 from .tasks import human as human_task_module
 from .tasks import robot as robot_task_module
 from .tasks.costs import Imitation
-from .tasks.human import HumanTask, Situation, human_problem, joint_damping
+from .tasks.human import HumanTask, human_problem, joint_damping
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
@@ -114,10 +118,15 @@ class Plan:
     human: ILQRResult
     robot_ocp: OCP | None
     robot: ILQRResult | None
-    demo: Demonstration | None
+    neighbour: Neighbour | None  # the neighbour learnt from, None for std
     human_task: HumanTask
     robot_task: RobotTask
     lambda_human: float | None = None  # the human's imitation weight used [1/(rad^2 s)], None without
+
+    @property
+    def demo(self) -> Demonstration | None:
+        """The demonstration learnt from (the neighbour's), None for ``std``."""
+        return None if self.neighbour is None else self.neighbour.demo
 
     @property
     def converged(self) -> bool:
@@ -143,12 +152,8 @@ class Plan:
 
     def to_solution(self) -> Solution:
         """The solution file's content (docs/file-formats.md)."""
-        import pinocchio
-
-        from . import __version__
-
         T, dt = self.human_ocp.T, self.human_ocp.plant.dt
-        nh = 5
+        hp = self.human_ocp.plant
         summary = self.summary()
         meta = {
             "method": self.method.name,
@@ -172,30 +177,29 @@ class Plan:
         }
         fields = dict(
             time=dt * np.arange(T + 1),
-            human_q=self.human.X[:, :nh],
-            human_v=self.human.X[:, nh:],
-            human_tau=self.human.U[:, :nh],
-            force=self.human.U[:, nh:],
+            human_q=self.human.X[:, hp.human_q],
+            human_v=self.human.X[:, hp.human_v],
+            human_tau=self.human.U[:, hp.human_tau],
+            force=self.human.U[:, hp.force],
             mass=self.situation.mass,
             height=self.situation.height,
             weights=np.array(self.situation.weights),
             meta=meta,
         )
         if self.robot is not None:
-            X, U = self.robot.X, self.robot.U
-            nv = 10
+            X, U, rp = self.robot.X, self.robot.U, self.robot_ocp.plant
             meta["robot_damping"] = float(self.robot_ocp.plant.damping[-1])
             meta["base_distance"] = self.robot_task.base_distance
             base = make_robot(self.robot_task.base_distance).base
             fields.update(
-                robot_q=X[:, nh:nv],
-                robot_v=X[:, nv + nh :],
-                robot_tau=U[:, nh:nv],
-                robot_force=U[:, nv:],
+                robot_q=X[:, rp.robot_q],
+                robot_v=X[:, rp.robot_v],
+                robot_tau=U[:, rp.robot_tau],
+                robot_force=U[:, rp.force],
                 robot_base=base.homogeneous,
-                executed_human_q=X[:, :nh],
-                executed_human_v=X[:, nv : nv + nh],
-                executed_human_tau=U[:, :nh],
+                executed_human_q=X[:, rp.human_q],
+                executed_human_v=X[:, rp.human_v],
+                executed_human_tau=U[:, rp.human_tau],
             )
         return Solution(**fields)
 
@@ -212,10 +216,9 @@ def _imitation(ocp: OCP, qw: np.ndarray, q_index, lam: float, kind: str, n_basis
 
 
 def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask()) -> float:
-    """The neighbour's emulation cost c_d on its own human problem (eq. 7): its weights rolled out."""
-    s = demo.situation
-    ocp = human_problem(s, human_task, agent=make_human(s.mass, s.height, damping=joint_damping(human_task)))
-    return Solver(ocp).emulation_cost(demo.human_w)
+    """The neighbour's emulation cost c_d on its own human problem (eq. 7): its weights rolled out
+    (``Neighbour.cost``; a plan keeps its neighbours')."""
+    return Neighbour(demo, human_task).cost
 
 
 def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray:
@@ -228,11 +231,12 @@ def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray
 
 
 def _warm_starts(ocp: OCP, agent: Agent, candidates, human_task: HumanTask) -> list[tuple]:
-    """(demonstration, its warm start ``warm_start`` on ``ocp``, that start's emulation cost) for each
-    candidate (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer one
-    first."""
+    """(``Neighbour``, its warm start on ``ocp``, that start's emulation cost) for each candidate
+    demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer
+    one first. The neighbours are the plan's: each is replayed at most once."""
     solver = Solver(ocp)
-    starts = [(d, human_task_module.warm_start(ocp, d, agent, human_task)) for d in candidates]
+    neighbours = [Neighbour(d, human_task) for d in candidates]
+    starts = [(n, n.warm_start(ocp, agent)) for n in neighbours]
     costs = [solver.emulation_cost(w) for _, w in starts]
     return [(*starts[i], costs[i]) for i in np.argsort(costs, kind="stable")]
 
@@ -243,7 +247,7 @@ def rank_neighbours(
     """The candidate demonstrations (nearest first) ordered by the emulation cost of their warm starts
     (``warm_start``) on ``ocp``, cheapest first: one rollout each, no iteration (ours); ties keep the
     nearer one first."""
-    return [d for d, _, _ in _warm_starts(ocp, agent, candidates, human_task)]
+    return [n.demo for n, _, _ in _warm_starts(ocp, agent, candidates, human_task)]
 
 
 def choose_neighbour(
@@ -290,14 +294,15 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
 
 def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask):
     """(w0, extra terms, lambda_H) of the human problem learning from the neighbour of ``start``
-    (``_warm_starts``: demonstration, warm start, its cost) with ``method``; the warm start only when
+    (``_warm_starts``: Neighbour, warm start, its cost) with ``method``; the warm start only when
     it costs no more than the cold start (``better_start``)."""
-    demo, w_warm, warm_cost = start
+    neighbour, w_warm, warm_cost = start
     w0 = w_warm if method.warm and warm_cost <= cold_cost else cold
     if not method.imitation:
         return w0, (), None
-    lam = method.human_lambda(demonstration_cost(demo, task))
-    return w0, (_imitation(hocp, demo.human_qw, range(5), lam, task.basis, task.n_basis),), lam
+    lam = method.human_lambda(neighbour.cost)
+    joints = np.arange(hocp.plant.nx)[hocp.plant.human_q]
+    return w0, (_imitation(hocp, neighbour.demo.human_qw, joints, lam, task.basis, task.n_basis),), lam
 
 
 def plan(
@@ -316,7 +321,7 @@ def plan(
     ``callback(problem, iteration, state)`` is called at every iteration ('human' or 'robot').
     """
     method = Method(method) if isinstance(method, str) else method
-    demo = None
+    neighbour = None
     if method.needs_demos:
         if predictor is None:
             raise PinstsError(f"method {method.name!r} needs demonstrations (a library)")
@@ -334,13 +339,13 @@ def plan(
         cold_cost = Solver(hocp).emulation_cost(cold)
         prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
         k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
-        demo, lambda_human = starts[k][0], prepared[k][2]
+        neighbour, lambda_human = starts[k][0], prepared[k][2]
 
     rocp = rres = None
     if with_robot:
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
-        rocp, rres = plan_robot(h, hocp, hres, method, demo, human_task, robot_task, settings, cb)
-    return Plan(situation, method, hocp, hres, rocp, rres, demo, human_task, robot_task, lambda_human)
+        rocp, rres = plan_robot(h, hocp, hres, method, neighbour, human_task, robot_task, settings, cb)
+    return Plan(situation, method, hocp, hres, rocp, rres, neighbour, human_task, robot_task, lambda_human)
 
 
 def plan_robot(
@@ -348,30 +353,31 @@ def plan_robot(
     hocp: OCP,
     hres: ILQRResult,
     method: Method,
-    demo: Demonstration | None,
+    neighbour: Neighbour | None,
     human_task: HumanTask = HumanTask(),
     robot_task: RobotTask = RobotTask(),
     settings: Settings = Settings(),
     callback=None,
 ) -> tuple[OCP, ILQRResult]:
     """The robot controller (eq. 8) that follows the human solution ``hres`` of ``hocp`` (body ``h``),
-    solved with ``method`` and the neighbour ``demo`` (None for ``std``); ``callback(iteration, state)``."""
+    solved with ``method`` and the ``neighbour`` of the human problem (None for ``std``);
+    ``callback(iteration, state)``."""
     r = make_robot(robot_task.base_distance, damping=robot_task.damping)
-    Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, :5])
+    Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, hocp.plant.human_q])
     rocp = robot_problem(h, hocp, hres, robot_task, r=r, robot_motion=Q_plan)
     cold = robot_task_module.cold_start(rocp)
     w0 = cold
-    if demo is not None and method.warm:
-        w0 = better_start(rocp, robot_task_module.warm_start(rocp, demo.robot_w), cold)
+    if neighbour is not None and method.warm:
+        w0 = better_start(rocp, robot_task_module.warm_start(rocp, neighbour.demo.robot_w), cold)
     extra = ()
-    if demo is not None and method.imitation:
-        demo_h, demo_X, _ = human_task_module.replay(demo, human_task)
-        demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), demo.robot_qw)
-        q_desired = robot_task_module.imitation_target(r, Q_plan, demo_h, demo_X[:, :5], demo_Q_R)
-        lam, dt = method.lambda_robot, rocp.plant.dt
-        extra = (Imitation("imitation", q_desired, np.arange(5, 10), lam, dt, rocp.plant.nx),)
+    if neighbour is not None and method.imitation:
+        demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), neighbour.demo.robot_qw)
+        q_desired = robot_task_module.imitation_target(r, Q_plan, neighbour.body, neighbour.Q, demo_Q_R)
+        lam, plant = method.lambda_robot, rocp.plant
+        joints = np.arange(plant.nx)[plant.robot_q]
+        extra = (Imitation("imitation", q_desired, joints, lam, plant.dt, plant.nx),)
     attempts = [(w0, extra)]
-    if demo is not None:  # a neighbour that has not helped within `patience`: the cold start
+    if neighbour is not None:  # a neighbour that has not helped within `patience`: the cold start
         attempts.append((cold, ()))
     return rocp, solve_with_patience(rocp, attempts, settings, method.patience, callback)[1]
 
@@ -379,7 +385,7 @@ def plan_robot(
 def demonstration(p: Plan) -> Demonstration:
     """A plan (solved with ``std``) as a demonstration: weights and projected joint angles (eq. 12)."""
     ht, rt = p.human_task, p.robot_task
-    T = p.human_ocp.T
-    human_qw = joint_angle_weights(basis(ht.basis, T + 1, ht.n_basis), p.human.X[:, :5])
-    robot_qw = joint_angle_weights(basis(rt.basis, T + 1, rt.n_basis), p.robot.X[:, 5:10])
+    T, human_q, robot_q = p.human_ocp.T, p.human_ocp.plant.human_q, p.robot_ocp.plant.robot_q
+    human_qw = joint_angle_weights(basis(ht.basis, T + 1, ht.n_basis), p.human.X[:, human_q])
+    robot_qw = joint_angle_weights(basis(rt.basis, T + 1, rt.n_basis), p.robot.X[:, robot_q])
     return Demonstration(p.situation, p.human.w.copy(), p.robot.w.copy(), human_qw, robot_qw)

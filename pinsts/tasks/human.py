@@ -225,17 +225,33 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask()) -> n
     re-simulated from its weights: the projected joint angles of eq. (12) are smooth enough to imitate
     but their finite-difference accelerations are not its accelerations (measured on Experiment 2 with
     ``combined``: median initial cost 427 -> 298, mean iterations 77 -> 67).
+
+    A plan takes it from its ``pinsts.neighbour.Neighbour``, which replays the demonstration once.
     """
     w = np.array(demo.human_w, dtype=float)
-    s = demo.situation
-    if (s.mass, s.height) == (agent.anthro.mass, agent.anthro.height):
+    if same_body(demo.situation, agent):
         return w
-    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-    W = w.reshape(nb, nc)
     demo_body, X, U = replay(demo, task)
-    Q, F = X[:, :5], U[:, 5:7]
+    return retarget(ocp, w, demo_body, X[:, ocp.plant.human_q], U[:, ocp.plant.force], agent)
+
+
+def same_body(situation: Situation, agent: Agent) -> bool:
+    """Whether ``agent`` is the body of ``situation`` (same mass and height): a warm start from it
+    needs no retargeting."""
+    return (situation.mass, situation.height) == (agent.anthro.mass, agent.anthro.height)
+
+
+def retarget(
+    ocp: OCP, w: np.ndarray, demo_body: Agent, Q: np.ndarray, F: np.ndarray, agent: Agent
+) -> np.ndarray:
+    """The weights w (nw,) of a demonstration of ``demo_body``, corrected for ``agent`` along the
+    demonstration's motion, joint angles Q (T+1, 5) [rad] under the hand force F (T, 2) [N]:
+    ``w + Psi^+ (tau_agent - tau_demo)`` on the torque channels (``warm_start``)."""
+    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
+    W = np.array(w, dtype=float).reshape(nb, nc)
+    torques = ocp.plant.human_tau  # the problem decides every control, in order (channels = range(nu))
     dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(demo_body, Q, ocp.plant.dt, F)
-    W[:, :5] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
+    W[:, torques] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
     return W.reshape(-1)
 
 

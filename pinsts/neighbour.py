@@ -1,0 +1,85 @@
+"""The neighbour a plan learns from (paper Sections III-C and III-D): one demonstration, seen through
+the human task, with what the plan needs of it computed once.
+
+A plan uses its neighbour three times: its warm start (``tasks.human.warm_start``: another body's
+weights retargeted along the demonstration's own motion), the human's imitation weight (``plan.Method``:
+``lambda_H = kappa_human * c_d``, with c_d the demonstration's emulation cost on its own problem) and
+the robot's imitation target (``tasks.robot.imitation_target``: the demonstration's human motion). All
+three come from one rollout of the demonstration's weights on its own body and problem (eq. 7), built
+on first use and kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .ilqr import OCP, Solver
+from .memory import Demonstration
+from .models import Agent, human
+from .tasks.human import HumanTask, human_problem, joint_damping, retarget, same_body
+
+
+@dataclass(frozen=True, eq=False)
+class Neighbour:
+    """A demonstration on the human ``task``: its body, its own problem (eq. 7), its motion re-simulated
+    from its weights and that motion's emulation cost c_d, each computed on first use, once.
+
+    Attributes
+    ----------
+    demo : the demonstration
+    task : the human task it is replayed on (the plan's)
+    body : its human (``models.human`` of its mass, height and the task's joint damping)
+    problem : its own human problem (``tasks.human.human_problem``)
+    X : (T+1, 10) its states [q, v] [rad, rad/s] under its weights
+    U : (T, 7) its applied controls [tau, F] [N m, N]
+    Q : (T+1, 5) its joint angles [rad];  F : (T, 2) its hand force [N], world frame
+    cost : c_d, the emulation cost of X, U (``Solver.emulation_cost`` of its weights)
+    """
+
+    demo: Demonstration
+    task: HumanTask
+
+    @cached_property
+    def body(self) -> Agent:
+        s = self.demo.situation
+        return human(s.mass, s.height, damping=joint_damping(self.task))
+
+    @cached_property
+    def problem(self) -> OCP:
+        return human_problem(self.demo.situation, self.task, agent=self.body)
+
+    @cached_property
+    def _evaluation(self):
+        """The one rollout of its weights on its problem, with its cost (``Solver.evaluate``)."""
+        return Solver(self.problem).evaluate(self.demo.human_w)
+
+    @property
+    def X(self) -> np.ndarray:
+        return self._evaluation.X
+
+    @property
+    def U(self) -> np.ndarray:
+        return self._evaluation.U
+
+    @property
+    def Q(self) -> np.ndarray:
+        return self.X[:, self.problem.plant.human_q]
+
+    @property
+    def F(self) -> np.ndarray:
+        return self.U[:, self.problem.plant.force]
+
+    @property
+    def cost(self) -> float:
+        return self._evaluation.cost
+
+    def warm_start(self, ocp: OCP, agent: Agent) -> np.ndarray:
+        """Its weights as a warm start (nw,) for ``ocp`` of body ``agent`` (``tasks.human.warm_start``):
+        as they are for its own body, else retargeted along its motion (replayed only then)."""
+        w = np.array(self.demo.human_w, dtype=float)
+        if same_body(self.demo.situation, agent):
+            return w
+        return retarget(ocp, w, self.body, self.Q, self.F, agent)
