@@ -181,3 +181,21 @@ def test_shipped_libraries_match_the_default_settings(experiment):
     )
     assert len(library.demos) == 15
     assert library.metric == ("log" if experiment == 1 else "normalised")
+
+
+def test_memory_does_not_import_the_tasks():
+    """Demonstrations name situations (``pinsts.situation``) without building any problem (issue 18)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    code = (
+        "import sys, pinsts.memory, pinsts.solution; "
+        "loaded = sorted(m for m in sys.modules if m.startswith(('pinsts.tasks', 'pinsts.plan'))); "
+        "assert not loaded, loaded"
+    )
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr

@@ -103,3 +103,53 @@ def test_a_neighbour_that_does_not_help_in_time_is_given_up_and_every_iteration_
     # without patience the first attempt runs to the end
     k, kept = solve_with_patience(ocp, [(cold, ()), (wild, ())], Settings(), patience=None)
     assert k == 0 and kept.iterations == alone.iterations
+
+
+def test_a_plan_builds_each_neighbour_once(monkeypatch):
+    """One combined plan (Experiment 2: other bodies, so every warm start is retargeted along its
+    neighbour's replayed motion) and the shared robot problem of the experiments: each candidate is
+    one Neighbour, whose body, problem and rollout are built at most once; nothing replays a
+    demonstration or costs it anew (issue 18)."""
+    import pinsts.neighbour as neighbour_module
+    import pinsts.plan as plan_module
+    import pinsts.tasks.human as human_module
+    from pinsts.memory import SHIPPED, load_library
+
+    counts = {"neighbours": [], "bodies": [], "problems": [], "rollouts": []}
+
+    def counting(name, f):
+        def wrapped(*args, **kwargs):
+            counts[name].append(args[0])
+            return f(*args, **kwargs)
+
+        return wrapped
+
+    class CountingSolver(Solver):
+        def evaluate(self, w):
+            counts["rollouts"].append(id(self.ocp))
+            return super().evaluate(w)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the plan replayed or costed a demonstration outside its Neighbour")
+
+    monkeypatch.setattr(plan_module, "Neighbour", counting("neighbours", neighbour_module.Neighbour))
+    monkeypatch.setattr(neighbour_module, "human", counting("bodies", neighbour_module.human))
+    monkeypatch.setattr(neighbour_module, "human_problem", counting("problems", neighbour_module.human_problem))
+    monkeypatch.setattr(neighbour_module, "Solver", CountingSolver)
+    monkeypatch.setattr(human_module, "replay", refuse)
+    monkeypatch.setattr(plan_module, "demonstration_cost", refuse)
+
+    library = load_library(SHIPPED[2])
+    situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
+    quick = Settings(max_iter=2)
+    p = plan(situation, Method("combined", candidates=3), library.predictor(), settings=quick)
+    plan_module.plan_robot(  # the experiments' shared robot problem, from the same neighbour
+        human(75.0, 1.75, damping=joint_damping(p.human_task)), p.human_ocp, p.human, p.method, p.neighbour,
+        p.human_task, p.robot_task, quick,
+    )
+    demos = [id(d) for d in counts["neighbours"]]
+    assert len(demos) == len(set(demos)) == 3  # one per candidate
+    assert p.demo is p.neighbour.demo and id(p.demo) in demos
+    assert len(counts["bodies"]) == 3 and 75.0 not in counts["bodies"]  # each replayed: other bodies
+    assert sorted(id(s) for s in counts["problems"]) == sorted(id(d.situation) for d in counts["neighbours"])
+    assert len(counts["rollouts"]) == len(set(counts["rollouts"])) == 3  # one rollout per neighbour
