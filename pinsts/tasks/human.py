@@ -57,6 +57,7 @@ from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
 from ..models import Agent, check_damping, human_plant
 from ..primitives import basis
 from ..scene import Scene
+from ..situation import PLANNING_HEIGHT, PLANNING_MASS, PLANNING_R, Situation  # noqa: F401  (re-exported)
 from .costs import (
     BoxPenalty,
     ComOverSupport,
@@ -66,44 +67,9 @@ from .costs import (
     FrameSpeed,
     StateTarget,
 )
+from .robot import initial_robot_posture, robot_shoulder
 
 SITTING_DEG = (0.0, -90.0, 90.0, 100.0, -20.0)
-# The documented planning range (a Situation outside it is refused): the experiments' ranges (paper
-# Section IV), where the demonstrations lie and the plans were measured (docs/design.md, "Robust
-# planning"); Table I's proportions are an adult's. URDFs can be made for a wider range.
-PLANNING_MASS = (60.0, 100.0)  # [kg]
-PLANNING_HEIGHT = (1.6, 2.0)  # [m]
-PLANNING_R = (1.0, 1e4)  # each disability weight, 1 = healthy
-
-
-@dataclass(frozen=True)
-class Situation:
-    """Who stands up: mass [kg], height [m], disability weights R = (ankle, knee, hip), within the
-    planning range (``PLANNING_MASS``, ``PLANNING_HEIGHT``, ``PLANNING_R``)."""
-
-    mass: float
-    height: float
-    weights: tuple[float, float, float]
-
-    def __post_init__(self):
-        from ..anthropometry import check_subject
-
-        check_subject(self.mass, self.height)
-        for name, value, (lo, hi), unit in (
-            ("mass", self.mass, PLANNING_MASS, "kg"),
-            ("height", self.height, PLANNING_HEIGHT, "m"),
-        ):
-            if not lo <= value <= hi:
-                raise PinstsError(f"{name} must be within [{lo:g}, {hi:g}] {unit} to plan, got {value:g}")
-        R = tuple(float(r) for r in self.weights)
-        if len(R) != 3 or not all(np.isfinite(r) and r > 0 for r in R):
-            raise PinstsError(
-                f"weights must be three positive finite numbers (ankle, knee, hip), got {self.weights}"
-            )
-        lo, hi = PLANNING_R
-        if not all(lo <= r <= hi for r in R):
-            raise PinstsError(f"weights must be within [{lo:g}, {hi:g}] to plan (1 = healthy), got {self.weights}")
-        object.__setattr__(self, "weights", R)
 
 
 @dataclass(frozen=True)
@@ -141,8 +107,6 @@ class HumanTask:
 def robot_reach(h: Agent, task: HumanTask, scene: Scene) -> tuple[np.ndarray, float]:
     """World (x, z) of the robot's shoulder [m] where it first holds the human's sitting hand, and
     the robot's arm length [m]."""
-    from .robot import initial_robot_posture, robot_shoulder
-
     r = scene.robot()
     data = h.model.createData()
     pin.framesForwardKinematics(h.model, data, np.radians(task.sitting_deg))
@@ -211,8 +175,6 @@ def cold_start(ocp: OCP) -> np.ndarray:
     With the gravity feed-forward these are zero weights; without it, the weights whose torques best
     match the gravity torques at the sitting posture (zero force).
     """
-    import pinocchio as pin
-
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     if ocp.law.gravity is not None:
         return np.zeros(nb * nc)
@@ -257,17 +219,33 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask(), scen
     re-simulated from its weights: the projected joint angles of eq. (12) are smooth enough to imitate
     but their finite-difference accelerations are not its accelerations (measured on Experiment 2 with
     ``combined``: median initial cost 427 -> 298, mean iterations 77 -> 67).
+
+    A plan takes it from its ``pinsts.neighbour.Neighbour``, which replays the demonstration once.
     """
     w = np.array(demo.human_w, dtype=float)
-    s = demo.situation
-    if (s.mass, s.height) == (agent.anthro.mass, agent.anthro.height):
+    if same_body(demo.situation, agent):
         return w
-    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-    W = w.reshape(nb, nc)
     demo_body, X, U = replay(demo, task, scene)
-    Q, F = X[:, :5], U[:, 5:7]
+    return retarget(ocp, w, demo_body, X[:, ocp.plant.human_q], U[:, ocp.plant.force], agent)
+
+
+def same_body(situation: Situation, agent: Agent) -> bool:
+    """Whether ``agent`` is the body of ``situation`` (same mass and height): a warm start from it
+    needs no retargeting."""
+    return (situation.mass, situation.height) == (agent.anthro.mass, agent.anthro.height)
+
+
+def retarget(
+    ocp: OCP, w: np.ndarray, demo_body: Agent, Q: np.ndarray, F: np.ndarray, agent: Agent
+) -> np.ndarray:
+    """The weights w (nw,) of a demonstration of ``demo_body``, corrected for ``agent`` along the
+    demonstration's motion, joint angles Q (T+1, 5) [rad] under the hand force F (T, 2) [N]:
+    ``w + Psi^+ (tau_agent - tau_demo)`` on the torque channels (``warm_start``)."""
+    nb, nc = ocp.Phi.shape[1], len(ocp.channels)
+    W = np.array(w, dtype=float).reshape(nb, nc)
+    torques = ocp.plant.human_tau  # the problem decides every control, in order (channels = range(nu))
     dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(demo_body, Q, ocp.plant.dt, F)
-    W[:, :5] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
+    W[:, torques] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
     return W.reshape(-1)
 
 
