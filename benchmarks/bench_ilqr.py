@@ -165,7 +165,7 @@ def main() -> None:
             "human (eq. 7)", hres, hparts, hroll, hder, [(f"T = {T} ABA derivatives, nv = 5", floor_h)]
         )
 
-        r = robot(RobotTask().base_distance)
+        r = robot()
         rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=r)
         rres, rparts, rroll, rder = timed_solve(rocp, robot_task.cold_start(rocp), args.reps)
         coupled = coupled_plant(h, r, hocp.plant.dt).model

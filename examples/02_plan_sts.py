@@ -20,7 +20,7 @@ import numpy as np
 
 from pinsts.plan import plan
 from pinsts.solution import load, save
-from pinsts.tasks.human import Situation
+from pinsts.situation import Situation
 
 
 def main() -> None:

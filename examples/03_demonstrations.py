@@ -20,7 +20,7 @@ import numpy as np
 
 from pinsts.memory import default_library, load_library
 from pinsts.plan import Method, plan
-from pinsts.tasks.human import Situation
+from pinsts.situation import Situation
 
 
 class NearestBody:

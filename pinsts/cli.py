@@ -159,14 +159,15 @@ def cmd_solve(args) -> dict:
             "lambda_robot": method.lambda_robot,
         }
     )
-    U = p.robot.U
+    U, plant = p.robot.U, p.robot_ocp.plant
     outcome = p.outcome.summary()
     summary["final"] = {
         "human_segments_from_vertical_deg": outcome["human_segments_from_vertical_deg"],
         "max_joint_speed": outcome["max_joint_speed"],
-        "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, 10:] ** 2, axis=1)))),
+        "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, plant.layout.force] ** 2, axis=1)))),
     }
-    peak, limit = np.abs(U[:, 5:10]).max(axis=0), p.robot_ocp.plant.model.effortLimit[5:10]
+    robot_tau = plant.layout.robot_tau
+    peak, limit = np.abs(U[:, robot_tau]).max(axis=0), plant.model.effortLimit[robot_tau]
     summary["robot_effort"] = {  # the plan's peak joint torques against the robot URDF's effort limits
         "peak_N_m": peak.round(3).tolist(),
         "limit_N_m": limit.tolist(),

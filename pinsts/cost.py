@@ -13,7 +13,8 @@ Crocoddyl's names: ``calc`` gives the residuals, ``calcDiff`` the residuals and 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -73,16 +74,18 @@ class Cost:
 
     items: tuple[tuple[str, Term, object], ...]
     dt: float
-    scales: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
         names = [name for name, _, _ in self.items]
         if len(set(names)) != len(names):
             raise ValueError(f"cost term names must be unique, got {names}")
-        scales = tuple(
+
+    @cached_property
+    def scales(self) -> tuple:
+        """Each term's s: sqrt(weight dt) for a running term, sqrt(weight) otherwise."""
+        return tuple(
             np.sqrt(weight * self.dt) if term.running else np.sqrt(weight) for _, term, weight in self.items
         )
-        object.__setattr__(self, "scales", scales)  # derived once from the fields, at construction
 
     @property
     def names(self) -> tuple[str, ...]:

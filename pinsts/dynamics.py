@@ -26,14 +26,42 @@ frame rotates in the local frame as q moves, which adds ``M^-1 J_i^T d(f_local)/
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import cache
+from dataclasses import dataclass
+from functools import cache, cached_property
 
 import numpy as np
 import pinocchio as pin
 
 from .kinematics import PLANAR, WORLD, Kinematics
 
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Named slices of a plant's state ``x = [q_H, q_R, v_H, v_R]`` [rad, rad/s] and controls
+    ``u = [tau_H, tau_R, F]`` [N m, N]; the robot's are empty for one agent, whose ``x = [q, v]`` and
+    ``u = [tau, F]``."""
+
+    human_q: slice
+    robot_q: slice
+    human_v: slice
+    robot_v: slice
+    human_tau: slice
+    robot_tau: slice
+    force: slice  # F = (Fx, Fz) [N], world frame, on the human's hand
+
+
+def layout(nv: int, nh: int) -> Layout:
+    """The layout of a plant of ``nv`` joints, the human's ``nh`` first."""
+    return Layout(
+        human_q=slice(0, nh),
+        robot_q=slice(nh, nv),
+        human_v=slice(nv, nv + nh),
+        robot_v=slice(nv + nh, 2 * nv),
+        human_tau=slice(0, nh),
+        robot_tau=slice(nh, nv),
+        force=slice(nv, nv + 2),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,20 +77,21 @@ class Plant:
         ``models.coupled_plant``); None: one agent, all ``nv`` joints (the human alone)
     damping : (nv,) passive viscous joint damping [N m s / rad], read from ``model.damping`` (the
         URDF's ``<dynamics damping>``): the model is the one place it is set
-
-    Named slices of the state ``x = [q_H, q_R, v_H, v_R]`` (``human_q``, ``robot_q``, ``human_v``,
-    ``robot_v``) and of the controls ``u = [tau_H, tau_R, F]`` (``human_tau``, ``robot_tau``,
-    ``force``); the robot's are empty for one agent, whose ``x = [q, v]`` and ``u = [tau, F]``.
+    layout : the named slices of x and u (``Layout``)
     """
 
     model: pin.Model
     force_points: tuple[tuple[int, float], ...]
     dt: float
     human_nv: int | None = None
-    damping: np.ndarray = field(init=False)
 
-    def __post_init__(self):
-        object.__setattr__(self, "damping", np.array(self.model.damping, dtype=float))
+    @cached_property
+    def damping(self) -> np.ndarray:
+        return np.array(self.model.damping, dtype=float)
+
+    @cached_property
+    def layout(self) -> Layout:
+        return layout(self.nv, self.nv if self.human_nv is None else self.human_nv)
 
     @property
     def signs(self) -> np.ndarray:
@@ -80,46 +109,6 @@ class Plant:
     @property
     def nu(self) -> int:
         return self.model.nv + 2
-
-    @property
-    def nh(self) -> int:
-        """The human's joints: ``human_nv``, or all of them for one agent."""
-        return self.nv if self.human_nv is None else self.human_nv
-
-    @property
-    def human_q(self) -> slice:
-        """The human's joint angles [rad] in x."""
-        return slice(0, self.nh)
-
-    @property
-    def robot_q(self) -> slice:
-        """The robot's joint angles [rad] in x (empty for one agent)."""
-        return slice(self.nh, self.nv)
-
-    @property
-    def human_v(self) -> slice:
-        """The human's joint speeds [rad/s] in x."""
-        return slice(self.nv, self.nv + self.nh)
-
-    @property
-    def robot_v(self) -> slice:
-        """The robot's joint speeds [rad/s] in x (empty for one agent)."""
-        return slice(self.nv + self.nh, self.nx)
-
-    @property
-    def human_tau(self) -> slice:
-        """The human's joint torques [N m] in u."""
-        return slice(0, self.nh)
-
-    @property
-    def robot_tau(self) -> slice:
-        """The robot's joint torques [N m] in u (empty for one agent)."""
-        return slice(self.nh, self.nv)
-
-    @property
-    def force(self) -> slice:
-        """The force F = (Fx, Fz) [N] in u, world frame, on the human's hand."""
-        return slice(self.nv, self.nu)
 
     def create_data(self) -> pin.Data:
         return self.model.createData()

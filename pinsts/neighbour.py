@@ -69,11 +69,11 @@ class Neighbour:
 
     @property
     def Q(self) -> np.ndarray:
-        return self.X[:, self.problem.plant.human_q]
+        return self.X[:, self.problem.plant.layout.human_q]
 
     @property
     def F(self) -> np.ndarray:
-        return self.U[:, self.problem.plant.force]
+        return self.U[:, self.problem.plant.layout.force]
 
     @property
     def cost(self) -> float:

@@ -179,10 +179,10 @@ class Plan:
         }
         fields = dict(
             time=dt * np.arange(T + 1),
-            human_q=self.human.X[:, hp.human_q],
-            human_v=self.human.X[:, hp.human_v],
-            human_tau=self.human.U[:, hp.human_tau],
-            force=self.human.U[:, hp.force],
+            human_q=self.human.X[:, hp.layout.human_q],
+            human_v=self.human.X[:, hp.layout.human_v],
+            human_tau=self.human.U[:, hp.layout.human_tau],
+            force=self.human.U[:, hp.layout.force],
             mass=self.situation.mass,
             height=self.situation.height,
             weights=np.array(self.situation.weights),
@@ -194,14 +194,14 @@ class Plan:
             meta["base_distance"] = self.scene.base_distance
             base = self.scene.robot().base
             fields.update(
-                robot_q=X[:, rp.robot_q],
-                robot_v=X[:, rp.robot_v],
-                robot_tau=U[:, rp.robot_tau],
-                robot_force=U[:, rp.force],
+                robot_q=X[:, rp.layout.robot_q],
+                robot_v=X[:, rp.layout.robot_v],
+                robot_tau=U[:, rp.layout.robot_tau],
+                robot_force=U[:, rp.layout.force],
                 robot_base=base.homogeneous,
-                executed_human_q=X[:, rp.human_q],
-                executed_human_v=X[:, rp.human_v],
-                executed_human_tau=U[:, rp.human_tau],
+                executed_human_q=X[:, rp.layout.human_q],
+                executed_human_v=X[:, rp.layout.human_v],
+                executed_human_tau=U[:, rp.layout.human_tau],
             )
         return Solution(**fields)
 
@@ -308,7 +308,7 @@ def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, 
     if not method.imitation:
         return w0, None, None
     lam = method.human_lambda(neighbour.cost)
-    joints = np.arange(hocp.plant.nx)[hocp.plant.human_q]
+    joints = np.arange(hocp.plant.nx)[hocp.plant.layout.human_q]
     return w0, _imitation(hocp, neighbour.demo.human_qw, joints, lam, task.basis, task.n_basis), lam
 
 
@@ -372,7 +372,7 @@ def plan_robot(
     solved with ``method`` and the ``neighbour`` of the human problem (None for ``std``);
     ``callback(iteration, state)``."""
     r = scene.robot()
-    Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, hocp.plant.human_q])
+    Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, hocp.plant.layout.human_q])
     rocp = robot_problem(h, hocp, hres, robot_task, scene, r=r, robot_motion=Q_plan)
     cold = robot_task_module.cold_start(rocp)
     w0 = cold
@@ -383,7 +383,7 @@ def plan_robot(
         demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), neighbour.demo.robot_qw)
         q_desired = robot_task_module.imitation_target(r, Q_plan, neighbour.body, neighbour.Q, demo_Q_R)
         plant = rocp.plant
-        joints = np.arange(plant.nx)[plant.robot_q]
+        joints = np.arange(plant.nx)[plant.layout.robot_q]
         extra = imitation_cost(q_desired, joints, method.lambda_robot, plant.dt)
     attempts = [(w0, extra)]
     if neighbour is not None:  # a neighbour that has not helped within `patience`: the cold start
@@ -394,7 +394,7 @@ def plan_robot(
 def demonstration(p: Plan) -> Demonstration:
     """A plan (solved with ``std``) as a demonstration: weights and projected joint angles (eq. 12)."""
     ht, rt = p.human_task, p.robot_task
-    T, human_q, robot_q = p.human_ocp.T, p.human_ocp.plant.human_q, p.robot_ocp.plant.robot_q
+    T, human_q, robot_q = p.human_ocp.T, p.human_ocp.plant.layout.human_q, p.robot_ocp.plant.layout.robot_q
     human_qw = joint_angle_weights(basis(ht.basis, T + 1, ht.n_basis), p.human.X[:, human_q])
     robot_qw = joint_angle_weights(basis(rt.basis, T + 1, rt.n_basis), p.robot.X[:, robot_q])
     return Demonstration(p.situation, p.human.w.copy(), p.robot.w.copy(), human_qw, robot_qw)

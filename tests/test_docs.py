@@ -66,3 +66,19 @@ def test_nothing_refers_to_files_outside_the_repository():
         for number, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
             where = f"{path.relative_to(ROOT)}:{number}"
             assert not pattern.search(line), f"{where} refers outside the repository: {line.strip()}"
+
+
+def test_the_architecture_module_map_is_the_package():
+    """docs/architecture.md's module map names every module of pinsts, and each one it names imports."""
+    import importlib
+    import pkgutil
+
+    import pinsts
+
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    table = text.split("## Module map", 1)[1].split("\n## ", 1)[0]
+    named = set(re.findall(r"^\| `(pinsts(?:\.\w+)*)` \|", table, flags=re.M))
+    for name in sorted(named):
+        importlib.import_module(name)  # raises if the map names a module that is not there
+    package = {"pinsts"} | {m.name for m in pkgutil.walk_packages(pinsts.__path__, "pinsts.")}
+    assert named == package, (sorted(package - named), sorted(named - package))

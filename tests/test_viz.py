@@ -323,7 +323,7 @@ for name in ("meshcat", "tornado", "zmq"):
     sys.modules[name] = None  # any import of them fails
 from pinsts.viz import scene
 
-s = scene.Scene(sys.argv[1])
+s = scene.ReplayScene(sys.argv[1])
 first = {k: v.tolist() for k, v in s.placements(0).items()}
 s.placements(s.n_frames - 1)
 again = {k: v.tolist() for k, v in s.placements(0).items()}

@@ -226,7 +226,7 @@ def warm_start(ocp: OCP, demo, agent: Agent, task: HumanTask = HumanTask(), scen
     if same_body(demo.situation, agent):
         return w
     demo_body, X, U = replay(demo, task, scene)
-    return retarget(ocp, w, demo_body, X[:, ocp.plant.human_q], U[:, ocp.plant.force], agent)
+    return retarget(ocp, w, demo_body, X[:, ocp.plant.layout.human_q], U[:, ocp.plant.layout.force], agent)
 
 
 def same_body(situation: Situation, agent: Agent) -> bool:
@@ -243,7 +243,7 @@ def retarget(
     ``w + Psi^+ (tau_agent - tau_demo)`` on the torque channels (``warm_start``)."""
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     W = np.array(w, dtype=float).reshape(nb, nc)
-    torques = ocp.plant.human_tau  # the problem decides every control, in order (channels = range(nu))
+    torques = ocp.plant.layout.human_tau  # the problem decides every control, in order (channels = range(nu))
     dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(demo_body, Q, ocp.plant.dt, F)
     W[:, torques] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
     return W.reshape(-1)

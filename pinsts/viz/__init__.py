@@ -1,7 +1,7 @@
 """Replay a solution in meshcat: both agents, their CoMs, the ground, a chair and the interaction force.
 
 The only package that imports meshcat, and only where it is used: importing ``pinsts.viz`` loads neither
-meshcat, tornado, zmq nor pinocchio (the command line should not pay their 1-2 s of import time).
+meshcat, tornado nor zmq (the command line imports ``pinsts.viz`` only when it replays).
 
 - ``scene``: the scene as numbers, no meshcat: colours and sizes, the force arrow (``FORCE_SCALE`` m per
   N), the chair under the first frame's thighs, the scene root's shift, every knot's placements
@@ -36,7 +36,7 @@ from .scene import (
     ROOT,
     AgentPoses,
     Chair,
-    Scene,
+    ReplayScene,
 )
 from .server import DEFAULT_PORT, LOOPBACK, LoopbackServer
 
@@ -59,7 +59,7 @@ __all__ = [
     "Chair",
     "LoopbackServer",
     "Replay",
-    "Scene",
+    "ReplayScene",
     "find_chromium",
     "screenshot",
     "serve",

@@ -1,4 +1,4 @@
-"""``Replay``: a solution's scene (``scene.Scene``) in a live meshcat viewer on a ``LoopbackServer``.
+"""``Replay``: a solution's scene (``scene.ReplayScene``) in a live meshcat viewer on a ``LoopbackServer``.
 
 ``play()`` streams the motion in real time from Python; ``animate()`` hands the browser a looping
 animation (meshcat's animation panel can pause and scrub it); ``html()`` is that animated scene as one
@@ -25,7 +25,7 @@ import numpy as np
 
 from ..solution import Solution
 from . import scene
-from .scene import FORCE, ROOT, Scene
+from .scene import FORCE, ROOT, ReplayScene
 from .server import LoopbackServer, free_or_default_port
 
 if TYPE_CHECKING:
@@ -44,7 +44,7 @@ class Replay:
     Attributes
     ----------
     solution : Solution
-    scene : Scene, what is shown (placements knot by knot)
+    scene : ReplayScene, what is shown (placements knot by knot)
     server : LoopbackServer
     vis : meshcat.Visualizer
     url : str, where a browser shows the scene
@@ -55,7 +55,7 @@ class Replay:
     def __init__(self, solution: Solution | str | os.PathLike, port: int | None = None, server=None):
         import meshcat
 
-        self.scene = Scene(solution)
+        self.scene = ReplayScene(solution)
         self.solution, self.time = self.scene.solution, self.scene.time
         self.n_frames, self.dt = self.scene.n_frames, self.scene.dt
         self._own_server = server is None
@@ -112,7 +112,7 @@ class Replay:
     # -- frames
 
     def placements(self, i: int) -> dict[str, np.ndarray]:
-        """Scene paths (relative to the viewer root) -> (4, 4) transforms of knot ``i`` (``Scene``)."""
+        """Scene paths (relative to the viewer root) -> (4, 4) transforms of knot ``i`` (``ReplayScene``)."""
         return self.scene.placements(i)
 
     def show(self, i: int) -> None:

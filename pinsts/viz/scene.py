@@ -1,7 +1,7 @@
 """The replay's scene as numbers: colours, sizes, the chair, the force arrow and every knot's placements.
 
 No meshcat here (``replay`` hands these numbers to meshcat): this module is importable and testable
-without it. Pinocchio is imported where the agents' kinematics are computed.
+without it.
 
 World frame, z up, metres; a placement is a (4, 4) homogeneous transform. Scene paths are relative to
 the viewer's root: ``pinsts/human/visuals/<geometry>``, ``pinsts/robot/visuals/<geometry>`` (pinocchio's
@@ -24,7 +24,9 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
+from ..models import ROBOT_HEIGHT, ROBOT_MASS, human, make_agent
 from ..solution import Solution, load
 
 FORCE_SCALE = 1.0 / 500.0  # m per N
@@ -158,8 +160,6 @@ class AgentPoses:
     """
 
     def __init__(self, agent, root: str):
-        import pinocchio as pin
-
         self.agent, self.root = agent, root
         self.geometry = pin.buildGeomFromUrdfString(agent.model, agent.urdf, pin.GeometryType.VISUAL)
         self.data = agent.model.createData()
@@ -168,8 +168,6 @@ class AgentPoses:
 
     def placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """Scene path -> (4, 4) placement of each visual at joint angles ``q`` (nq,) [rad]."""
-        import pinocchio as pin
-
         model = self.agent.model
         pin.forwardKinematics(model, self.data, q)
         pin.updateGeometryPlacements(model, self.data, self.geometry, self.geometry_data)
@@ -177,21 +175,17 @@ class AgentPoses:
 
     def tip(self, q: np.ndarray) -> np.ndarray:
         """World position (3,) [m] of the tip frame (the hand, the end-effector) at ``q`` (nq,) [rad]."""
-        import pinocchio as pin
-
         pin.forwardKinematics(self.agent.model, self.data, q)
         return pin.updateFramePlacement(self.agent.model, self.data, self.agent.tip).translation.copy()
 
     def joints(self, q: np.ndarray, names: tuple[str, ...]) -> list[np.ndarray]:
         """World positions (3,) [m] of the named joints at ``q`` (nq,) [rad]."""
-        import pinocchio as pin
-
         model = self.agent.model
         pin.forwardKinematics(model, self.data, q)
         return [self.data.oMi[model.getJointId(name)].translation.copy() for name in names]
 
 
-class Scene:
+class ReplayScene:
     """What a replay of ``solution`` shows, knot by knot.
 
     Parameters
@@ -213,8 +207,6 @@ class Scene:
     """
 
     def __init__(self, solution: Solution | str | os.PathLike):
-        from ..models import ROBOT_HEIGHT, ROBOT_MASS, human, make_agent
-
         s = self.solution = solution if isinstance(solution, Solution) else load(solution)
         self.time = np.asarray(s.time, dtype=float) - float(s.time[0])
         self.n_frames = len(self.time)
