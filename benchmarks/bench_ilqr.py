@@ -32,7 +32,7 @@ from collections import defaultdict
 import numpy as np
 import pinocchio as pin
 
-from pinsts import ilqr
+from pinsts import dynamics
 from pinsts.ilqr import Settings, Solver
 from pinsts.models import coupled_plant, human, robot
 from pinsts.tasks import human as human_task
@@ -79,7 +79,7 @@ class TimedSolver(Solver):
 
 def timed_solve(ocp, w0, reps: int):
     """Solve ``reps`` times; the run with the median wall time: (result, {part: s}, rollouts, derivatives)."""
-    original = ilqr.trajectory_derivatives
+    original = dynamics.trajectory_derivatives
     runs = []
     for _ in range(reps):
         solver = TimedSolver(ocp, settings=Settings())
@@ -87,11 +87,11 @@ def timed_solve(ocp, w0, reps: int):
         def derivatives(*args, _solver=solver):
             return _solver._timed("derivatives", original, *args)
 
-        ilqr.trajectory_derivatives = derivatives
+        dynamics.trajectory_derivatives = derivatives
         try:
             result = solver.solve(w0)
         finally:
-            ilqr.trajectory_derivatives = original
+            dynamics.trajectory_derivatives = original
         t = solver.timers
         parts = {
             "rollouts": t["rollouts"],

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from pinsts import ilqr
+from pinsts import dynamics
 from pinsts.ilqr import Settings, Solver
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
@@ -73,7 +73,7 @@ class TimedSolver(Solver):
 
     def linearise(self, X, U):  # the kinematics pass, A/B, Su/Uw, and the residual Jacobians
         start = time.perf_counter()
-        t_ab = _time_call(ilqr.trajectory_derivatives, self)
+        t_ab = _time_call(dynamics.trajectory_derivatives, self)
         out = super().linearise(X, U)
         ab = t_ab()
         self.clock["A, B"] += ab
@@ -85,7 +85,7 @@ class TimedSolver(Solver):
 
 
 def _time_call(fn, owner):
-    """Patch ``pinsts.ilqr.trajectory_derivatives`` for one call; returns a getter of its duration."""
+    """Patch ``pinsts.dynamics.trajectory_derivatives`` for one call; returns a getter of its duration."""
     spent = [0.0]
 
     def wrapped(*args, **kwargs):
@@ -94,12 +94,12 @@ def _time_call(fn, owner):
             return fn(*args, **kwargs)
         finally:
             spent[0] += time.perf_counter() - start
-            ilqr.trajectory_derivatives = fn
+            dynamics.trajectory_derivatives = fn
 
-    ilqr.trajectory_derivatives = wrapped
+    dynamics.trajectory_derivatives = wrapped
 
     def getter():
-        ilqr.trajectory_derivatives = fn
+        dynamics.trajectory_derivatives = fn
         return spent[0]
 
     return getter

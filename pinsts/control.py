@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import Plant, force_torque_derivative, point_velocity_derivative, step
+from .dynamics import Plant, force_torque_derivative, point_velocity_derivative
 from .kinematics import PLANAR, WORLD, Kinematics
 
 
@@ -151,5 +151,5 @@ def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np
     for t in range(U.shape[0]):
         if law.biased:
             law.apply(plant, data, X[t], U[t])
-        X[t + 1] = step(plant, data, X[t], U[t])
+        X[t + 1] = plant.step(data, X[t], U[t])
     return X, U

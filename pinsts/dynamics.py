@@ -113,6 +113,14 @@ class Plant:
     def create_data(self) -> pin.Data:
         return self.model.createData()
 
+    def step(self, data: pin.Data, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``x+ = f(x, u)`` (``step``): x (nx,), u (nu,) -> (nx,)."""
+        return step(self, data, x, u)
+
+    def derivatives(self, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None):
+        """A (T, nx, nx), B (T, nx, nu) along a trajectory (``trajectory_derivatives``, eq. 1)."""
+        return trajectory_derivatives(self, data, X, U, kin)
+
 
 def _world_force(F: np.ndarray) -> np.ndarray:
     return np.array([F[0], 0.0, F[1]])

@@ -1,6 +1,7 @@
 """Batch iLQR over control primitives (paper Section II-B and III-E, eqs. 1-6, 10, 11).
 
-The decision is the vector ``w`` of control-primitive weights. Controls are an open-loop part and a
+The decision is the vector ``w`` of control-primitive weights. The plant gives the dynamics
+(``Plant.step``, ``Plant.derivatives``: eq. 1), the control law its bias, the cost its residuals. Controls are an open-loop part and a
 control law's bias (``control.ControlLaw``)::
 
     u_t = u0_t + E Phi_t w  + bias(x_t)                                  (eq. 10, with a bias)
@@ -42,7 +43,7 @@ import numpy as np
 
 from .control import ControlLaw, rollout
 from .cost import Cost, Residual, Term  # noqa: F401 (Residual and Term: the cost API, importable here)
-from .dynamics import Plant, trajectory_derivatives
+from .dynamics import Plant
 from .kinematics import Workspace
 
 
@@ -205,7 +206,7 @@ class Solver:
         self.ocp = ocp
         self.extra = extra
         self.settings = settings
-        self.workspace = Workspace(ocp.plant.model)
+        self.workspace = Workspace(ocp.plant.model, ocp.plant.create_data())
         self.data = self.workspace.data
         costs = (ocp.cost,) if extra is None else (ocp.cost, extra)
         self.cost_frames = tuple(dict.fromkeys(f for c in costs for f in c.frames))
@@ -262,7 +263,7 @@ class Solver:
         ocp, plant = self.ocp, self.ocp.plant
         nv, T = plant.nv, ocp.T
         kin = self.workspace.kinematics(X, self.frames)
-        A, B = trajectory_derivatives(plant, self.data, X, U, kin)
+        A, B = plant.derivatives(self.data, X, U, kin)
         Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin)
         biased = ocp.law.biased
         Su = np.zeros((T + 1, plant.nx, ocp.nw))

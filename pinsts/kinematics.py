@@ -51,11 +51,12 @@ class Workspace:
     Parameters
     ----------
     model : pin.Model of the plant
+    data : its pin.Data (a new one by default)
     """
 
-    def __init__(self, model: pin.Model):
+    def __init__(self, model: pin.Model, data: pin.Data | None = None):
         self.model = model
-        self.data = model.createData()
+        self.data = model.createData() if data is None and model is not None else data
         self._other: dict[int, tuple[pin.Model, pin.Data]] = {}
 
     def data_for(self, model: pin.Model) -> pin.Data:

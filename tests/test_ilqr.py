@@ -22,22 +22,13 @@ from pinsts.tasks.robot import robot_problem
 
 # --- a linear-quadratic problem ------------------------------------------------------------------
 #
-# The solver reaches the dynamics only through ``Solver.rollout`` (the states and applied controls of
-# the control law) and ``Solver.linearise`` (Su = dx_t/dw, Uw = du_t/dw and the residuals with their
-# Jacobians); ``Solver.__init__`` asks the plant for its ``model`` (a workspace: no frame is read here, so
-# no kinematics pass runs), ``force_points`` and ``nu``. So a linear plant x+ = A x + B u is a stub plant
-# plus a Solver subclass overriding those two methods; everything else (the residual Jacobians, the
-# Gauss-Newton step, the damping, the geodesic acceleration, the line search, the convergence rule) is the
-# real code.
-
-
-class _NoModel:
-    """Stands for a pin.Model where none is needed (no frame kinematics)."""
-
-    nv = 0
-
-    def createData(self):  # noqa: N802 (Pinocchio's name)
-        return None
+# The solver reaches the dynamics only through the plant: ``Plant.step`` (x+ = f(x, u), in the
+# control law's rollout) and ``Plant.derivatives`` (A, B along a trajectory, for the forward
+# sensitivities); it also asks for ``model``/``create_data()`` (a workspace: no frame is read here, so no
+# kinematics pass runs), ``force_points``, ``nv``, ``nx`` and ``nu``. So a linear plant x+ = A x + B u is a
+# plant of a few lines, solved by the real, unmodified ``Solver``: everything (the rollout, the
+# sensitivities, the residual Jacobians, the Gauss-Newton step, the damping, the geodesic acceleration, the
+# line search, the convergence rule) is the real code.
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +38,7 @@ class LinearPlant:
     A: np.ndarray
     B: np.ndarray
     force_points: tuple = ()
-    model: object = _NoModel()
+    model: None = None  # no Pinocchio model: no frame is read
 
     @property
     def nx(self) -> int:
@@ -64,26 +55,12 @@ class LinearPlant:
     def create_data(self):
         return None
 
+    def step(self, data, x, u):
+        return self.A @ x + self.B @ u
 
-class LinearSolver(Solver):
-    """The real solver on a linear plant: rollout and sensitivities of x+ = A x + B u, u = Psi w."""
-
-    def rollout(self, w):
-        p = self.ocp.plant
-        U = self.ocp.weights_to_controls(w)
-        X = np.empty((self.ocp.T + 1, p.nx))
-        X[0] = self.ocp.x0
-        for t in range(self.ocp.T):
-            X[t + 1] = p.A @ X[t] + p.B @ U[t]
-        return X, U
-
-    def linearise(self, X, U):
-        p = self.ocp.plant
-        Su = np.zeros((self.ocp.T + 1, p.nx, self.ocp.nw))
-        Uw = self.EPhi.copy()
-        for t in range(self.ocp.T):
-            Su[t + 1] = p.A @ Su[t] + p.B @ Uw[t]
-        return Su, Uw, self.residuals(self.workspace.kinematics(X, ()), X, U, True)
+    def derivatives(self, data, X, U, kin=None):
+        T = U.shape[0]
+        return np.broadcast_to(self.A, (T,) + self.A.shape), np.broadcast_to(self.B, (T,) + self.B.shape)
 
 
 @pytest.fixture
@@ -147,7 +124,7 @@ def test_linear_quadratic_problem_is_solved_in_one_iteration(lq, geodesic):
     """No damping: the first Gauss-Newton step lands on the exact optimum, and the next check converges.
     With the geodesic acceleration the step is still exact (the residuals' curvature is zero)."""
     w_star, c_star = lq_optimum(lq)
-    result = LinearSolver(lq, settings=Settings(mu0=0.0, geodesic=geodesic, max_iter=10)).solve()
+    result = Solver(lq, settings=Settings(mu0=0.0, geodesic=geodesic, max_iter=10)).solve()
     assert result.iterations == 1 and result.converged and result.status == "converged"
     assert np.allclose(result.w, w_star, rtol=0, atol=1e-9 * np.abs(w_star).max())
     assert result.cost == pytest.approx(c_star, rel=1e-10)
@@ -160,7 +137,7 @@ def test_linear_quadratic_with_default_damping_stops_within_the_tolerance(lq):
     most tol * c: so c - c* <= tol * c, the rule's own promise, and the cost is never below the optimum."""
     _w_star, c_star = lq_optimum(lq)
     settings = Settings()
-    result = LinearSolver(lq, settings=settings).solve()
+    result = Solver(lq, settings=settings).solve()
     assert result.converged and result.iterations <= 3
     assert c_star * (1 - 1e-12) <= result.cost <= c_star + settings.tol * result.cost
 
@@ -169,7 +146,7 @@ def test_linear_solver_stub_matches_the_dense_model(lq, rng):
     """The stub's rollout and sensitivities agree with the dense eq. (2)-(3) construction (so the LQ
     test exercises the solver, not an inconsistent stub)."""
     w = rng.normal(size=lq.nw)
-    s = LinearSolver(lq)
+    s = Solver(lq)
     X, U = s.rollout(w)
     Su, Uw = s.sensitivities(X, U)
     assert_numdiff(Su.reshape(-1, lq.nw), lambda ww: s.rollout(ww)[0].reshape(-1), w, rtol=1e-8, label="Su")
@@ -385,12 +362,12 @@ class WeightResidual(Term):
         return Residual(np.array([0]), r, None, Ju)
 
 
-def toy_solver(fun, jac, n, **settings) -> LinearSolver:
+def toy_solver(fun, jac, n, **settings) -> Solver:
     """The real solver on ``sum r(w)**2`` (w of size n), no damping unless asked for."""
     plant = LinearPlant(np.eye(2), np.zeros((2, n)))
     ocp = OCP(plant=plant, x0=np.zeros(2), Phi=np.ones((1, 1)), channels=tuple(range(n)),
               cost=Cost((("toy", WeightResidual(fun, jac), 1.0),), 1.0))
-    return LinearSolver(ocp, settings=Settings(**{"mu0": 0.0, **settings}))
+    return Solver(ocp, settings=Settings(**{"mu0": 0.0, **settings}))
 
 
 def rosenbrock(w):
@@ -479,7 +456,7 @@ def test_a_line_search_that_finds_no_decrease_stalls_without_moving():
     All (max_damping_raises + 1) x 7 trials (alpha = 1 ... 1/64) are refused: 'stalled', w unchanged."""
     evaluations = []
 
-    class Counting(LinearSolver):
+    class Counting(Solver):
         def evaluate(self, w):
             evaluations.append(w.copy())
             return super().evaluate(w)

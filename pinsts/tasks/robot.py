@@ -89,14 +89,16 @@ def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
 _DAMPING_2X2 = 1e-8 * np.eye(2)  # of J J^T in the IK's damped pseudo-inverse
 
 
-def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -> np.ndarray:
+def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500, data: pin.Data | None = None) -> np.ndarray:
     """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad].
 
     Each iteration: q += -J^+ e + (I - J^+ J) u, with J^+ = J^T (J J^T + 1e-8 I)^-1, e the (x, z) error
     and u the null-space pull of the hip back to 0 (gain 0.1). The 2x2 solve is Cramer's rule in
     scalars: a planned motion runs 5000 of these, and NumPy's per-call overhead was most of their time.
+    ``data``: the robot model's Pinocchio data, reused across calls (a new one by default).
     """
-    model, data = r.model, r.model.createData()
+    model = r.model
+    data = model.createData() if data is None else data
     tx, tz = _in_robot_frame(r, target_xz)
     q = np.array(q, dtype=float)
     for _ in range(iterations):
@@ -125,7 +127,7 @@ def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 1
     Raises PinstsError if the point is out of reach within the joint ranges.
     """
     model, data = r.model, r.model.createData()
-    q = _ik(r, target_xz, np.radians(np.array(guess_deg, dtype=float)))
+    q = _ik(r, target_xz, np.radians(np.array(guess_deg, dtype=float)), data=data)
     q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
     pin.framesForwardKinematics(model, data, q)
     miss = np.linalg.norm(data.oMf[r.tip].translation[[0, 2]] - _in_robot_frame(r, target_xz))
@@ -152,9 +154,9 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
     """Robot joint angles Q (K, 5) [rad] that keep the end-effector on the planned hand path (K, 2)
     [m]: the IK of each knot started from the previous knot's answer (a continuous motion from q0).
     Where the path leaves the robot's reach the IK stops at its nearest point."""
-    Q = [np.array(q0, dtype=float)]
+    Q, data = [np.array(q0, dtype=float)], r.model.createData()
     for target in hand_path[1:]:
-        Q.append(_ik(r, target, Q[-1], iterations=50))
+        Q.append(_ik(r, target, Q[-1], iterations=50, data=data))
     return np.array(Q)
 
 
