@@ -8,10 +8,14 @@ export OPENBLAS_NUM_THREADS ?= 1
 
 .PHONY: demo test test-all mutate bench urdf clean
 
-$(STAMP): pyproject.toml
+# the compiled core needs a C++ compiler (installed here if missing, as chromium for the tests); it is built
+# against the venv's own pin wheel (no build isolation), in about 1.5 minutes
+$(STAMP): pyproject.toml setup.py pinsts/_core.cpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	command -v g++ >/dev/null || (apt-get update -qq && apt-get install -y -qq g++) || echo "no C++ compiler: pinsts will run on its Python path"
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pip install --quiet 'setuptools>=68' wheel 'pin==4.1.0' 'cmeel-eigen==3.4.1' 'numpy>=1.26'
+	$(BIN)/python -m pip install --quiet --no-build-isolation -e '.[dev]'
 	touch $(STAMP)
 
 # a 75 kg, 1.75 m person with a weak knee (R = 10, 300, 30), planned with warm start + imitation (the shipped

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from . import core
 from .dynamics import Plant, force_torque_derivative, point_velocity_derivative
 from .kinematics import PLANAR, WORLD, Kinematics
 
@@ -102,14 +103,19 @@ class ControlLaw:
         return sign * J[PLANAR]
 
     # --- its Jacobians along a trajectory (the linearisation) ------------------------------------------
-    def jacobians(self, plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics):
+    def jacobians(
+        self, plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics, compiled: bool = False
+    ):
         """How the bias moves the torques, for all T steps at once: Kx (T, nv, nx) = dtau/dx and
         KF (T, nv, 2) = dtau/dF (through the force compensation); zeros without a bias. ``kin`` holds
-        ``frames(plant)`` along X."""
+        ``frames(plant)`` along X; ``compiled``: the gravity derivatives' loop in the compiled core."""
         model, nv, T = plant.model, plant.nv, U.shape[0]
         Kx = np.zeros((T, nv, plant.nx))
         KF = np.zeros((T, nv, 2))
-        if self.gravity is not None:  # g(q)
+        if self.gravity is not None and compiled:  # g(q)
+            dg = core.module().gravity_derivatives(model, data, X[:T, :nv]).reshape(T, nv, nv)
+            Kx[:, :, :nv] = self.gravity[:, None] * dg
+        elif self.gravity is not None:
             for t in range(T):
                 Kx[t, :, :nv] = self.gravity[:, None] * pin.computeGeneralizedGravityDerivatives(
                     model, data, X[t, :nv]
@@ -142,9 +148,12 @@ class ControlLaw:
         Kx[:, :, nv:] += tr.mask[:, None] * dtau_dv
 
 
-def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray):
+def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray, compiled: bool = False):
     """States X (T+1, nx) and applied controls (T, nu) of the closed loop: the law's torques added to
-    the open-loop controls U (T, nu) step by step (U is not changed)."""
+    the open-loop controls U (T, nu) step by step (U is not changed). ``compiled``: in the compiled
+    core (``pinsts.core``; a Pinocchio ``Plant`` only), else this Python loop, the reference."""
+    if compiled and isinstance(plant, Plant):
+        return _compiled_rollout(plant, law, data, x0, U)
     U = U.copy()
     X = np.empty((U.shape[0] + 1, plant.nx))
     X[0] = x0
@@ -153,3 +162,14 @@ def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np
             law.apply(plant, data, X[t], U[t])
         X[t + 1] = plant.step(data, X[t], U[t])
     return X, U
+
+
+def _compiled_rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray):
+    """``rollout`` in the compiled core: the same law, the same steps."""
+    frame, sign = (-1, 0.0) if law.compensate is None else plant.force_points[law.compensate]
+    tr = law.tracking
+    tracking = None if tr is None else (tr.follower, tr.target, float(tr.Kp), float(tr.Kd), tr.mask)
+    return core.module().rollout(
+        plant.model, data, x0, U, plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs,
+        law.gravity, int(frame), float(sign), tracking,
+    )

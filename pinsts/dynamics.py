@@ -32,6 +32,7 @@ from functools import cache, cached_property
 import numpy as np
 import pinocchio as pin
 
+from . import core
 from .kinematics import PLANAR, WORLD, Kinematics
 
 
@@ -117,9 +118,11 @@ class Plant:
         """``x+ = f(x, u)`` (``step``): x (nx,), u (nu,) -> (nx,)."""
         return step(self, data, x, u)
 
-    def derivatives(self, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None):
+    def derivatives(
+        self, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None, compiled: bool = False
+    ):
         """A (T, nx, nx), B (T, nx, nu) along a trajectory (``trajectory_derivatives``, eq. 1)."""
-        return trajectory_derivatives(self, data, X, U, kin)
+        return trajectory_derivatives(self, data, X, U, kin, compiled)
 
 
 def _world_force(F: np.ndarray) -> np.ndarray:
@@ -249,11 +252,14 @@ def point_velocity_derivative(J: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.cross(J[..., 3:, :], after, **cross) + np.cross(before, J[..., :3, :], **cross)
 
 
-def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None):
+def trajectory_derivatives(
+    plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None, compiled: bool = False
+):
     """Exact Jacobians of ``f`` along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t]) (eq. 1).
 
     ``kin``: the trajectory's kinematics with the force points' frames, if a pass has computed them
-    (``kinematics.Workspace``); else this function runs its own.
+    (``kinematics.Workspace``); else this function runs its own. ``compiled``: the per-knot ABA
+    derivatives in the compiled core (``pinsts.core``), else the Python loop, the reference.
 
     Per step, Pinocchio's kinematics (the force points' Jacobians), then its analytical ABA derivatives
     at the effective torque; for all steps at once, the force's generalised torque, the world-force
@@ -286,12 +292,18 @@ def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.nd
     Minv, a_F = B[:, nv:, :nv], B[:, nv:, nv:]
     # Pinocchio's results, read through views of data's own storage (attribute access copies nothing
     # but costs; these arrays alias data.ddq_dq, data.ddq_dv, data.Minv, refreshed by every call)
-    ddq_dq, ddq_dv, data_Minv = data.ddq_dq, data.ddq_dv, data.Minv
-    for t in range(T):
-        pin.computeABADerivatives(model, data, Q[t], V[t], tau_eff[t])
-        a_q[t] = ddq_dq
-        a_v[t] = ddq_dv
-        Minv[t] = data_Minv
+    if compiled:
+        dq, dv, M = core.module().aba_derivatives(model, data, Q, V, tau_eff)
+        a_q[:] = dq.reshape(T, nv, nv)
+        a_v[:] = dv.reshape(T, nv, nv)
+        Minv[:] = M.reshape(T, nv, nv)
+    else:
+        ddq_dq, ddq_dv, data_Minv = data.ddq_dq, data.ddq_dv, data.Minv
+        for t in range(T):
+            pin.computeABADerivatives(model, data, Q[t], V[t], tau_eff[t])
+            a_q[t] = ddq_dq
+            a_v[t] = ddq_dv
+            Minv[t] = data_Minv
     a_q += Minv @ force_torque_derivative(J, signs[:, None] * F[:, None, :])  # world-force term
     a_v -= Minv * plant.damping  # tau_eff = tau - b v
     np.matmul(Minv, np.swapaxes(JF, 1, 2), out=a_F)  # da/dF = M^-1 J^T

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import core
 from .control import ControlLaw, rollout
 from .cost import Cost, Residual, Term  # noqa: F401 (Residual and Term: the cost API, importable here)
 from .dynamics import Plant
@@ -200,13 +201,18 @@ _TINY = 1e-300  # keeps D's floor positive when Hw is zero
 
 class Solver:
     """Batch iLQR (Gauss-Newton over CP weights) for one ``OCP``, with an optional ``extra`` cost
-    (e.g. imitation, eq. 9) added to the emulation cost; keeps its own Pinocchio workspace."""
+    (e.g. imitation, eq. 9) added to the emulation cost; keeps its own Pinocchio workspace.
+    ``compiled``: the per-knot loops in the compiled core or in Python (``pinsts.core.use_compiled``:
+    None, the default, is ``$PINSTS_CORE`` or the compiled core when it was built)."""
 
-    def __init__(self, ocp: OCP, extra: Cost | None = None, settings: Settings = Settings()):
+    def __init__(
+        self, ocp: OCP, extra: Cost | None = None, settings: Settings = Settings(), compiled: bool | None = None
+    ):
         self.ocp = ocp
         self.extra = extra
         self.settings = settings
-        self.workspace = Workspace(ocp.plant.model, ocp.plant.create_data())
+        self.compiled = core.use_compiled(compiled) and isinstance(ocp.plant, Plant)
+        self.workspace = Workspace(ocp.plant.model, ocp.plant.create_data(), self.compiled)
         self.data = self.workspace.data
         costs = (ocp.cost,) if extra is None else (ocp.cost, extra)
         self.cost_frames = tuple(dict.fromkeys(f for c in costs for f in c.frames))
@@ -223,7 +229,7 @@ class Solver:
     def rollout(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States X (T+1, nx) and applied controls U (T, nu) of the control law with weights w."""
         ocp = self.ocp
-        return rollout(ocp.plant, ocp.law, self.data, ocp.x0, ocp.weights_to_controls(w))
+        return rollout(ocp.plant, ocp.law, self.data, ocp.x0, ocp.weights_to_controls(w), self.compiled)
 
     def residuals(self, kin, X: np.ndarray, U: np.ndarray, derivatives: bool) -> list[Residual]:
         """Every weighted residual at (X, U), the emulation cost's terms first; ``kin`` the kinematics
@@ -263,9 +269,17 @@ class Solver:
         ocp, plant = self.ocp, self.ocp.plant
         nv, T = plant.nv, ocp.T
         kin = self.workspace.kinematics(X, self.frames)
-        A, B = plant.derivatives(self.data, X, U, kin)
-        Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin)
+        compiled = self.compiled
+        A, B = plant.derivatives(self.data, X, U, kin, compiled) if compiled else plant.derivatives(self.data, X, U, kin)
+        Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
         biased = ocp.law.biased
+        if compiled:
+            nx, nu, nw = plant.nx, plant.nu, ocp.nw
+            bias = (Kx.reshape(T * nv, nx), KF.reshape(T * nv, 2)) if biased else (None, None)
+            Su, Uw = core.module().sensitivities(
+                A.reshape(T * nx, nx), B.reshape(T * nx, nu), self.EPhi.reshape(T * nu, nw), *bias, nv
+            )
+            return Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw), self.residuals(kin, X, U, True)
         Su = np.zeros((T + 1, plant.nx, ocp.nw))
         Uw = self.EPhi.copy()
         for t in range(T):
@@ -407,6 +421,9 @@ def _solve_spd(H: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.lstsq(H, b, rcond=None)[0]
 
 
-def solve(ocp: OCP, w0=None, extra: Cost | None = None, settings: Settings = Settings(), callback=None):
-    """Solve ``ocp`` from ``w0`` with an optional ``extra`` cost (e.g. imitation); returns ILQRResult."""
-    return Solver(ocp, extra, settings).solve(w0, callback)
+def solve(
+    ocp: OCP, w0=None, extra: Cost | None = None, settings: Settings = Settings(), callback=None, compiled=None
+):
+    """Solve ``ocp`` from ``w0`` with an optional ``extra`` cost (e.g. imitation); returns ILQRResult.
+    ``compiled``: the compiled core or the Python path (``pinsts.core.use_compiled``)."""
+    return Solver(ocp, extra, settings, compiled).solve(w0, callback)

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from . import core
+
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 PLANAR = slice(0, 3, 2)  # x and z of a 3-vector or of a Jacobian's linear rows (a view, no copy)
 
@@ -52,11 +54,13 @@ class Workspace:
     ----------
     model : pin.Model of the plant
     data : its pin.Data (a new one by default)
+    compiled : each pass in the compiled core (``pinsts.core``), else the Python loop, the reference
     """
 
-    def __init__(self, model: pin.Model, data: pin.Data | None = None):
+    def __init__(self, model: pin.Model, data: pin.Data | None = None, compiled: bool = False):
         self.model = model
         self.data = model.createData() if data is None and model is not None else data
+        self.compiled = compiled
         self._other: dict[int, tuple[pin.Model, pin.Data]] = {}
 
     def data_for(self, model: pin.Model) -> pin.Data:
@@ -74,6 +78,13 @@ class Workspace:
         if not frames:  # nothing to read: no pass
             return Kinematics({}, {}, self)
         model, data, nv = self.model, self.data, self.model.nv
+        if self.compiled:
+            P, J = core.module().kinematics(model, data, X[:, :nv], [int(f) for f in frames])
+            K, n = X.shape[0], len(frames)
+            P, J = P.reshape(K, n, 3), J.reshape(K, 6, n, nv)
+            return Kinematics(
+                {f: P[:, i].copy() for i, f in enumerate(frames)}, {f: J[:, :, i].copy() for i, f in enumerate(frames)}, self
+            )
         K = X.shape[0]
         P = {f: np.empty((K, 3)) for f in frames}
         J = {f: np.empty((K, 6, nv)) for f in frames}

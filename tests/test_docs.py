@@ -78,6 +78,10 @@ def test_the_architecture_module_map_is_the_package():
     text = (ROOT / "docs" / "architecture.md").read_text()
     table = text.split("## Module map", 1)[1].split("\n## ", 1)[0]
     named = set(re.findall(r"^\| `(pinsts(?:\.\w+)*)` \|", table, flags=re.M))
+    from pinsts import core
+
+    if not core.available():  # built without a compiler: tests/test_core.py says so
+        named.discard("pinsts._core")
     for name in sorted(named):
         importlib.import_module(name)  # raises if the map names a module that is not there
     package = {"pinsts"} | {m.name for m in pkgutil.walk_packages(pinsts.__path__, "pinsts.")}

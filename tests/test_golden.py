@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pinsts import core
 from pinsts.experiments import _run_test
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings, solve
@@ -68,10 +69,14 @@ def _cheapest_record(folder: Path) -> dict:
     return min(records, key=lambda r: sum(p["time_s"] for m in r["methods"].values() for p in m.values()))
 
 
+@pytest.mark.parametrize("path", ["python", "compiled"])
 @pytest.mark.parametrize("experiment", [1, 2])
-def test_an_experiment_record_is_reproduced(experiment):
+def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     """One test of the committed experiment, rerun with its own library and weights: the same
-    situation, neighbour, statuses, iteration counts and cost curves (timings aside)."""
+    situation, neighbour, statuses, iteration counts and cost curves (timings aside). The records were
+    made on the Python path, which reproduces them to 1e-9; the compiled core, whose rounding differs,
+    to the same iteration counts and final costs to 1e-6."""
+    monkeypatch.setenv(core.ENV, path)
     folder = RESULTS / f"exp{experiment}" / "seed0"
     config = json.loads((folder / "config.json").read_text())
     tasks = (HumanTask(), RobotTask(), Settings())
@@ -91,4 +96,7 @@ def test_an_experiment_record_is_reproduced(experiment):
     for method, problem, got, want in solves:
         label = (experiment, index, method, problem)
         assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
-        np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
+        if path == "python":
+            np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
+        else:
+            np.testing.assert_allclose(got["costs"][-1], want["costs"][-1], rtol=1e-6, err_msg=str(label))

@@ -121,13 +121,17 @@ def test_file_records_the_integrator_and_damping(planned):
 
 
 def test_file_prediction_resimulates(planned):
-    """(i) human_q, human_v from human_tau and force at the hand, from the first state on."""
+    """(i) human_q, human_v from human_tau and force at the hand: every single step reproduces to rounding
+    (1e-10), and the free replay from the first state follows the file. The free replay's drift is the
+    open-loop instability amplifying rounding (about 1.4x per step): the file was made by the compiled
+    core (pinsts.core), whose arithmetic is not this replay's to the last bit (measured 6e-6 rad; the
+    Python path's own rollout, the same operations as this replay, reproduces it to 1e-8)."""
     _, s = planned
     m, h = s.meta, human(s.mass, s.height)
-    Q, V = simulate(
-        h.model, h.tip, s.human_q[0], s.human_v[0], s.human_tau, s.force, m["human_damping"], m["dt"]
-    )
-    assert np.abs(Q - s.human_q).max() < 1e-8 and np.abs(V - s.human_v).max() < 1e-8
+    args = (s.human_tau, s.force, m["human_damping"], m["dt"])
+    assert one_step_errors(h.model, h.tip, s.human_q, s.human_v, *args) < 1e-10
+    Q, V = simulate(h.model, h.tip, s.human_q[0], s.human_v[0], *args)
+    assert np.abs(Q - s.human_q).max() < 1e-3 and np.abs(V - s.human_v).max() < 1e-2
 
 
 def test_file_executed_motion_resimulates_agent_by_agent(planned):
@@ -160,7 +164,9 @@ def test_file_executed_motion_resimulates_agent_by_agent(planned):
 
 def test_file_executed_motion_resimulates_coupled(planned):
     """(ii) and (iii) together, both agents in one model joined with pin.appendModel (built here), the
-    force +F' at the hand and -F' at the end-effector: the free replay reproduces the file to 1e-8."""
+    force +F' at the hand and -F' at the end-effector: every step from the file's own state reproduces the
+    next to 1e-10, and the free replay follows the file (its drift: the open-loop amplification of the
+    rounding differences between the compiled core and this replay, as in the human's replay above)."""
     _, s = planned
     m, h, r = s.meta, human(s.mass, s.height), robot(s.meta["base_distance"])
     rm = pin.Model(r.model)
@@ -179,20 +185,26 @@ def test_file_executed_motion_resimulates_coupled(planned):
         np.concatenate([s.executed_human_q[0], s.robot_q[0]]),
         np.concatenate([s.executed_human_v[0], s.robot_v[0]]),
     )
-    Q, V = [q], [v]
-    for t in range(s.T):
+    def step(q, v, t):
         pin.computeJointJacobians(model, data, q)
         J_hand = pin.getFrameJacobian(model, data, hand, WORLD)[[0, 2]]
         J_ee = pin.getFrameJacobian(model, data, ee, WORLD)[[0, 2]]
         F = s.robot_force[t]
         a = pin.aba(model, data, q, v, tau[t] - b * v + J_hand.T @ F - J_ee.T @ F)
         v = v + m["dt"] * a
-        q = q + m["dt"] * v
+        return q + m["dt"] * v, v
+
+    Qs, Vs = np.hstack([s.executed_human_q, s.robot_q]), np.hstack([s.executed_human_v, s.robot_v])
+    one_step = max(np.abs(np.concatenate(step(Qs[t], Vs[t], t)) - np.concatenate([Qs[t + 1], Vs[t + 1]])).max()
+                   for t in range(s.T))
+    assert one_step < 1e-10, one_step
+    Q, V = [q], [v]
+    for t in range(s.T):
+        q, v = step(q, v, t)
         Q.append(q)
         V.append(v)
     Q, V = np.array(Q), np.array(V)
-    assert np.abs(Q - np.hstack([s.executed_human_q, s.robot_q])).max() < 1e-8
-    assert np.abs(V - np.hstack([s.executed_human_v, s.robot_v])).max() < 1e-8
+    assert np.abs(Q - Qs).max() < 1e-3 and np.abs(V - Vs).max() < 1e-2
 
 
 def test_cold_start_gives_the_planned_force_and_the_human_executes_its_prediction(planned):

@@ -1,0 +1,70 @@
+"""The compiled core (``pinsts/_core.cpp``) and the choice between it and the Python path.
+
+The compiled core runs the solver's per-knot loops in C++ on Pinocchio's own algorithms: the
+closed-loop rollout of a control law, the kinematics pass of a trajectory, the per-knot ABA
+derivatives and gravity derivatives, and the forward sensitivity recursion (eqs. 2-3). Each has its
+Python twin, which stays the reference and the fallback (``tests/test_core.py`` holds the two to
+1e-12):
+
+=================================  ==========================================
+compiled (``pinsts._core``)         Python
+=================================  ==========================================
+``rollout``                         ``control.rollout``
+``kinematics``                      ``kinematics.Workspace.kinematics``
+``aba_derivatives``                 the loop of ``dynamics.trajectory_derivatives``
+``gravity_derivatives``             the gravity loop of ``control.ControlLaw.jacobians``
+``sensitivities``                   the recursion of ``ilqr.Solver.linearise``
+=================================  ==========================================
+
+Which path runs: ``compiled=True`` / ``False`` where a function takes it (``ilqr.Solver``,
+``ilqr.solve``), else the environment variable ``PINSTS_CORE`` (``python`` or ``compiled``), else the
+compiled core when it was built. Where it was not (no compiler at install time), pinsts runs on the
+Python path and says so once.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import pinocchio  # noqa: F401  (registers the pin.Model and pin.Data converters the core takes)
+
+from .errors import PinstsError
+
+try:
+    from . import _core
+except ImportError as error:  # built without a compiler, or an incompatible build
+    _core = None
+    _WHY = str(error)
+else:
+    _WHY = ""
+
+ENV = "PINSTS_CORE"
+
+
+def available() -> bool:
+    """Whether the compiled core was built and loads."""
+    return _core is not None
+
+
+def use_compiled(compiled: bool | None = None) -> bool:
+    """Whether to run the compiled core: ``compiled`` if given, else ``$PINSTS_CORE`` (``python`` or
+    ``compiled``), else the compiled core when available. Asking for it where it is missing is an
+    error; running on the Python path by default is said once (a warning)."""
+    if compiled is None:
+        choice = os.environ.get(ENV, "").strip().lower()
+        if choice not in ("", "python", "compiled"):
+            raise PinstsError(f"{ENV} must be 'python' or 'compiled', got {choice!r}")
+        if choice == "python":
+            return False
+        compiled = True if choice == "compiled" else None
+    if compiled and not available():
+        raise PinstsError(f"the compiled core is not available ({_WHY}); reinstall pinsts with a C++ compiler")
+    if compiled is None and not available():
+        warnings.warn(f"pinsts: the compiled core is not available ({_WHY}); running on the Python path", stacklevel=2)
+    return bool(compiled) if compiled is not None else available()
+
+
+def module():
+    """The compiled module ``pinsts._core`` (``available()`` first)."""
+    return _core

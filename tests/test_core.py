@@ -1,0 +1,113 @@
+"""The compiled core against the Python path (issue 15): the same rollouts, kinematics, derivatives and
+sensitivities to 1e-12 on both problems, and the same solves to 1e-8."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pinsts import core
+from pinsts.control import rollout
+from pinsts.ilqr import Solver, solve
+from pinsts.kinematics import Workspace
+from pinsts.models import human
+from pinsts.situation import Situation
+from pinsts.tasks.human import cold_start, human_problem
+from pinsts.tasks.robot import robot_problem
+
+PYTHON_ONLY = os.environ.get(core.ENV, "").strip().lower() == "python"
+pytestmark = pytest.mark.skipif(PYTHON_ONLY, reason=f"{core.ENV}=python: the Python path only, by choice")
+
+
+def test_the_compiled_core_was_built():
+    """`make test` builds it (a C++ compiler is installed if missing): its absence is a failed build."""
+    assert core.available(), f"pinsts._core did not load ({core._WHY}); rebuild with `make` (needs g++)"
+
+
+@pytest.fixture(scope="module")
+def problems():
+    """The human problem of a disabled person and the robot problem that follows its solution."""
+    situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
+    h = human(situation.mass, situation.height)
+    hocp = human_problem(situation, agent=h)
+    hres = solve(hocp, cold_start(hocp), compiled=False)
+    return {"human": hocp, "robot": robot_problem(h, hocp, hres)}
+
+
+def _sample(ocp, seed):
+    rng = np.random.default_rng(seed)
+    scale = np.tile([5.0] * 5 + [20.0, 20.0], ocp.Phi.shape[1])
+    return rng.normal(size=ocp.nw) * scale
+
+
+def _close(a, b, label, rtol=1e-12):
+    err = np.abs(np.asarray(a) - np.asarray(b)).max() / max(np.abs(np.asarray(b)).max(), 1e-300)
+    assert err <= rtol, f"{label}: max |compiled - python| / max |python| = {err:.2e}"
+
+
+@pytest.mark.parametrize("problem", ["human", "robot"])
+def test_rollout_and_kinematics_equal_the_python_path(problems, problem):
+    ocp = problems[problem]
+    p = ocp.plant
+    U0 = ocp.weights_to_controls(_sample(ocp, 1))
+    X_py, U_py = rollout(p, ocp.law, p.create_data(), ocp.x0, U0, compiled=False)
+    X_c, U_c = rollout(p, ocp.law, p.create_data(), ocp.x0, U0, compiled=True)
+    assert np.all(np.isfinite(X_py))
+    _close(X_c, X_py, f"{problem} states")
+    _close(U_c, U_py, f"{problem} applied controls")
+    frames = [f for f, _ in p.force_points]
+    kin_py = Workspace(p.model, compiled=False).kinematics(X_py, frames)
+    kin_c = Workspace(p.model, compiled=True).kinematics(X_py, frames)
+    for f in frames:
+        _close(kin_c.P[f], kin_py.P[f], f"{problem} frame {f} positions")
+        _close(kin_c.J[f], kin_py.J[f], f"{problem} frame {f} Jacobians")
+
+
+@pytest.mark.parametrize("problem", ["human", "robot"])
+def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems, problem):
+    ocp = problems[problem]
+    w = _sample(ocp, 2)
+    py, c = Solver(ocp, compiled=False), Solver(ocp, compiled=True)
+    X, U = py.rollout(w)
+    kin = py.workspace.kinematics(X, py.frames)
+    A_py, B_py = ocp.plant.derivatives(py.data, X, U, kin)
+    A_c, B_c = ocp.plant.derivatives(c.data, X, U, kin, compiled=True)
+    _close(A_c, A_py, f"{problem} A")
+    _close(B_c, B_py, f"{problem} B")
+    K_py = ocp.law.jacobians(ocp.plant, py.data, X, U, kin)
+    K_c = ocp.law.jacobians(ocp.plant, c.data, X, U, kin, compiled=True)
+    for name, a, b in zip(("Kx", "KF"), K_c, K_py):
+        if np.any(b):
+            _close(a, b, f"{problem} law {name}")
+    Su_py, Uw_py, res_py = py.linearise(X, U)
+    Su_c, Uw_c, res_c = c.linearise(X, U)
+    _close(Su_c, Su_py, f"{problem} Su", rtol=1e-11)
+    _close(Uw_c, Uw_py, f"{problem} Uw", rtol=1e-11)
+    for name, a, b in zip(ocp.cost.names, res_c, res_py):
+        _close(a.r, b.r, f"{problem} {name} residuals")
+        for J_c, J_py in ((a.Jx, b.Jx), (a.Ju, b.Ju)):
+            if J_py is not None and np.any(J_py):
+                _close(J_c, J_py, f"{problem} {name} Jacobian")
+
+
+@pytest.mark.parametrize("problem", ["human", "robot"])
+def test_a_solve_ends_at_the_same_cost_on_both_paths(problems, problem):
+    ocp = problems[problem]
+    w0 = np.zeros(ocp.nw)
+    py = solve(ocp, w0, compiled=False)
+    c = solve(ocp, w0, compiled=True)
+    assert py.converged and c.converged, (py.status, c.status)
+    assert abs(c.cost - py.cost) <= 1e-8 * py.cost, (c.cost, py.cost)
+    assert abs(c.iterations - py.iterations) <= 1, (c.iterations, py.iterations)
+
+
+def test_a_bad_core_choice_is_one_line():
+    code = "from pinsts.ilqr import Solver; from pinsts.tasks.human import human_problem, Situation; " \
+        "Solver(human_problem(Situation(80.0, 1.8, (1.0, 1.0, 1.0))))"
+    run = subprocess.run([sys.executable, "-c", code], env={**os.environ, core.ENV: "fortran"},
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode != 0 and "PINSTS_CORE must be 'python' or 'compiled', got 'fortran'" in run.stderr
