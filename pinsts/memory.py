@@ -27,6 +27,7 @@ import numpy as np
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, first_difference, is_int, read_npz
 from .errors import PinstsError
+from .robots import DEFAULT_ROBOT
 from .scene import Scene
 from .situation import Situation
 
@@ -140,7 +141,11 @@ def settings_signature(human_task, robot_task, settings, scene=None) -> dict:
     """The settings a library must share with a problem to be usable for it: the scene (``Scene()``
     for None), both tasks and the solver's."""
     scene = asdict(scene) if scene is not None else asdict(Scene())
-    return {"scene": scene, "human_task": asdict(human_task), "robot_task": asdict(robot_task), "solver": asdict(settings)}
+    robot = asdict(robot_task)
+    if scene["assistant"] == DEFAULT_ROBOT:  # the paper's robot: its problem reads neither (the
+        del scene["assistant"]  # libraries made before the registry of robots lack both)
+        del robot["weights"]["torque_limits"]
+    return {"scene": scene, "human_task": asdict(human_task), "robot_task": robot, "solver": asdict(settings)}
 
 
 def save_library(path, library: Library) -> str:

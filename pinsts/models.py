@@ -39,24 +39,52 @@ class Agent:
     Attributes
     ----------
     kind : 'human' or 'robot'
-    anthro : segment parameters (Table I)
-    model : pin.Model, 5 revolute joints about y, root link fixed at the model's origin
-    urdf : str, the URDF XML the model was built from
+    anthro : segment parameters (Table I), None for a robot of the registry's that is not Table I's
+    model : pin.Model, revolute joints about y (5 for Table I's chains), root link fixed at the
+        model's origin
+    urdf : str, the URDF XML the model was built from ('' for a model built otherwise, ``robots``)
     tip : int, frame id of ``hand`` (human) or ``end_effector`` (robot)
     base : pin.SE3, placement of the root link in the world
+    name : the robot's name in the registry (``robots``); the human's is 'human'
+    foot : (heel, toe) x [m] of the foot support in the agent's own frame; None: the anthropometry's
+    reach : how the IK moves the robot's end-effector (``robots.Reach``); None: Table I's (hip,
+        shoulder, elbow, the hip pulled upright)
+    shoulder : the joint (or frame) whose position is the robot's shoulder
+    arm_length : shoulder to end-effector along the arm [m]; None: the anthropometry's
+    source : what rebuilds the model (``robots.talos_source``), None for a generated URDF
+    chain : the ``robots.Chain`` the model came from, None for a generated URDF
     """
 
     kind: str
-    anthro: Anthropometry
+    anthro: Anthropometry | None
     model: pin.Model
     urdf: str
     tip: int
     base: pin.SE3
+    name: str = ""
+    foot: tuple[float, float] | None = None
+    reach: object = None
+    shoulder: str = "shoulder"
+    arm_length: float | None = None
+    source: dict | None = None
+    chain: object = None
+
+    @property
+    def foot_x(self) -> tuple[float, float]:
+        """(heel, toe) x [m] of the foot support in the agent's own frame."""
+        return self.foot if self.foot is not None else (self.anthro.heel_x, self.anthro.toe_x)
+
+    @property
+    def arm(self) -> float:
+        """Shoulder to end-effector (or hand) along the arm [m]."""
+        if self.arm_length is not None:
+            return self.arm_length
+        return self.anthro.segment("upper_arm").length + self.anthro.segment("forearm").length
 
     @property
     def support(self) -> tuple[float, float]:
         """World x-interval [m] of the foot support on the ground (heel, toe), sorted."""
-        ends = [self.base.act(np.array([x, 0.0, 0.0]))[0] for x in (self.anthro.heel_x, self.anthro.toe_x)]
+        ends = [self.base.act(np.array([x, 0.0, 0.0]))[0] for x in self.foot_x]
         return (min(ends), max(ends))
 
 
@@ -75,6 +103,7 @@ def make_agent(
         urdf=xml,
         tip=model.getFrameId(TIP_FRAME[kind]),
         base=pin.SE3.Identity() if base is None else base,
+        name="human" if kind == "human" else "anthropometric",
     )
 
 
@@ -122,7 +151,7 @@ def _prefixed(model: pin.Model, prefix: str) -> pin.Model:
 
 
 def coupled_plant(h: Agent, r: Agent, dt: float) -> Plant:
-    """Both agents in one model: q = [q_H (5), q_R (5)], u = [tau_H, tau_R, F'].
+    """Both agents in one model: q = [q_H (5), q_R (nr)], u = [tau_H, tau_R, F'].
 
     F' acts on the human's hand, -F' on the robot's end-effector (world frame). The joint damping is
     the two models' (``pin.appendModel`` keeps each joint's ``damping``).

@@ -1,9 +1,11 @@
-"""Whether a plan holds: both problems converged and the person ends standing.
+"""Whether a plan holds: both problems converged, the person ends standing and the robot's torques
+stay within its effort limits.
 
 The contract of ``pinsts solve`` (exit status 0 or 3) and of ``Plan.outcome``: a plan holds when the
 human assistance prediction and the robot controller both met the convergence rule, and the person the
 robot controller simulates (the executed human) ends with shank, thigh and trunk within ``UPRIGHT_DEG``
-of vertical and every joint slower than ``STILL``. A plan that does not hold is still a plan: it is
+of vertical and every joint slower than ``STILL``, and no robot joint's torque went beyond its URDF
+effort limit (``effort_violations``: which joint, by how much, when). A plan that does not hold is still a plan: it is
 written, and its meta says why it does not hold.
 """
 
@@ -63,8 +65,52 @@ def final_human_state(human: ILQRResult, robot: ILQRResult | None) -> tuple[np.n
     return x[:nh], x[nv : nv + nh]
 
 
-def assess(human: ILQRResult, robot: ILQRResult | None) -> Outcome:
-    """The outcome of a plan made of the human problem's result and the robot controller's (or None)."""
+@dataclass(frozen=True)
+class EffortViolation:
+    """One robot joint whose torque goes beyond its effort limit.
+
+    Attributes
+    ----------
+    joint : the joint's name;  limit_N_m : its effort limit [N m]
+    peak_N_m : the largest |tau| [N m], at ``peak_time_s`` [s];  excess_N_m : peak - limit [N m]
+    first_s, last_s : the first and last step time beyond the limit [s];  steps : how many steps
+    """
+
+    joint: str
+    limit_N_m: float
+    peak_N_m: float
+    excess_N_m: float
+    peak_time_s: float
+    first_s: float
+    last_s: float
+    steps: int
+
+    def phrase(self) -> str:
+        return (
+            f"the robot's {self.joint} torque exceeds its {self.limit_N_m:g} N m limit by {self.excess_N_m:.1f} N m "
+            f"({100 * self.peak_N_m / self.limit_N_m:.0f}%) at t = {self.peak_time_s:.2f} s "
+            f"(beyond it from {self.first_s:.2f} to {self.last_s:.2f} s)"
+        )
+
+
+def effort_violations(tau: np.ndarray, limit: np.ndarray, names, dt: float) -> list[EffortViolation]:
+    """The joints whose torques tau (T, nr) [N m] go beyond ``limit`` (nr,) [N m]; step t is at t dt [s]."""
+    out = []
+    for j, name in enumerate(names):
+        beyond = np.flatnonzero(np.abs(tau[:, j]) > limit[j])
+        if beyond.size:
+            t = int(np.argmax(np.abs(tau[:, j])))
+            peak = float(abs(tau[t, j]))
+            out.append(EffortViolation(
+                name, float(limit[j]), peak, peak - float(limit[j]), t * dt, beyond[0] * dt, beyond[-1] * dt,
+                int(beyond.size),
+            ))
+    return out
+
+
+def assess(human: ILQRResult, robot: ILQRResult | None, violations=()) -> Outcome:
+    """The outcome of a plan made of the human problem's result and the robot controller's (or None),
+    and the robot's effort-limit ``violations`` (``effort_violations``)."""
     reasons = []
     for name, result in (("human", human), ("robot", robot)):
         if result is not None and not result.converged:
@@ -78,4 +124,5 @@ def assess(human: ILQRResult, robot: ILQRResult | None) -> Outcome:
                        f"at most {UPRIGHT_DEG:g})")
     if not np.isfinite(speed) or speed >= STILL:
         reasons.append(f"the person is still moving at the end ({speed:.3f} rad/s, at most {STILL:g})")
+    reasons.extend(v.phrase() for v in violations)
     return Outcome(not reasons, tuple(reasons), segments, speed)

@@ -27,7 +27,7 @@ from .ilqr import OCP, ILQRResult, Settings, Solver, solve
 from .memory import Demonstration, NearestNeighbour
 from .models import Agent
 from .neighbour import Neighbour
-from .outcome import Outcome, assess
+from .outcome import EffortViolation, Outcome, assess, effort_violations
 from .primitives import basis, controls, project
 from .scene import Scene
 from .situation import Situation
@@ -134,9 +134,22 @@ class Plan:
         return self.human.converged and (self.robot is None or self.robot.converged)
 
     @property
+    def effort_violations(self) -> list[EffortViolation]:
+        """The robot joints whose torques went beyond their effort limits (none without a robot)."""
+        if self.robot is None:
+            return []
+        plant = self.robot_ocp.plant
+        tau = self.robot.U[:, plant.layout.robot_tau]
+        model = plant.model
+        names = [model.names[j] for j in range(1, model.njoints)][plant.layout.robot_tau]
+        names = [n.removeprefix("robot/") for n in names]
+        return effort_violations(tau, model.effortLimit[plant.layout.robot_tau], names, plant.dt)
+
+    @property
     def outcome(self) -> Outcome:
-        """Whether the plan holds (both problems converged, the person ends standing), and why not."""
-        return assess(self.human, self.robot)
+        """Whether the plan holds (both problems converged, the person ends standing, the robot within
+        its effort limits), and why not."""
+        return assess(self.human, self.robot, self.effort_violations)
 
     def summary(self) -> dict:
         """JSON-able summary of both problems, with ``ok`` and ``reasons`` (``outcome``)."""
@@ -149,6 +162,7 @@ class Plan:
             "reasons": list(outcome.reasons),
             "human": self.human.summary(),
             "robot": robot,
+            "effort_violations": [asdict(v) for v in self.effort_violations],
         }
 
     def to_solution(self) -> Solution:
@@ -192,7 +206,12 @@ class Plan:
             X, U, rp = self.robot.X, self.robot.U, self.robot_ocp.plant
             meta["robot_damping"] = float(self.robot_ocp.plant.damping[-1])
             meta["base_distance"] = self.scene.base_distance
-            base = self.scene.robot().base
+            meta["effort_violations"] = summary["effort_violations"]
+            r = self.scene.robot()
+            meta["assistant"] = (
+                {"name": r.name, "mass": r.anthro.mass, "height": r.anthro.height} if r.source is None else r.source
+            )
+            base = r.base
             fields.update(
                 robot_q=X[:, rp.layout.robot_q],
                 robot_v=X[:, rp.layout.robot_v],

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import PinstsError
-from .models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, ROBOT_DAMPING, Agent, human, robot
+from .models import DEFAULT_BASE_DISTANCE, HUMAN_DAMPING, ROBOT_DAMPING, Agent, human
+from .robots import DEFAULT_ROBOT, check_robot
+from .robots import build as build_robot
 
 
 @dataclass(frozen=True)
@@ -27,6 +29,8 @@ class Scene:
     human_damping : passive viscosity of the human's ankle, knee and hip [N m s/rad]
     arm_damping : of the human's shoulder and elbow [N m s/rad]
     robot_damping : of every robot joint [N m s/rad]
+    assistant : the robot's name in the registry (``robots``: 'anthropometric', the paper's robot, or
+        'talos')
     """
 
     T: int = 100
@@ -35,8 +39,10 @@ class Scene:
     human_damping: float = HUMAN_DAMPING
     arm_damping: float = HUMAN_DAMPING
     robot_damping: float = ROBOT_DAMPING
+    assistant: str = DEFAULT_ROBOT
 
     def __post_init__(self):
+        check_robot(self.assistant)
         if not (isinstance(self.T, int) and self.T >= 2):
             raise PinstsError(f"the horizon T must be a whole number of at least 2 steps, got {self.T!r}")
         for name in ("dt", "base_distance"):
@@ -55,4 +61,4 @@ class Scene:
 
     def robot(self) -> Agent:
         """The robot standing ``base_distance`` in front of the human, with this scene's damping."""
-        return robot(self.base_distance, damping=self.robot_damping)
+        return build_robot(self.assistant, self.base_distance, damping=self.robot_damping)

@@ -5,11 +5,15 @@ Fields (T control steps, T+1 knots)::
     time        (T+1,)    [s]
     human_q     (T+1, 5)  [rad]     human_v   (T+1, 5) [rad/s]    human_tau (T, 5) [N m]
     force       (T, 2)    [N]       planned force F* on the human's hand, world frame (x, z)
-    robot_q     (T+1, 5)  [rad]     robot_v   (T+1, 5) [rad/s]    robot_tau (T, 5) [N m]
+    robot_q     (T+1, nr) [rad]     robot_v   (T+1, nr) [rad/s]   robot_tau (T, nr) [N m]
     robot_force (T, 2)    [N]       the robot problem's F' on the human's hand, world frame
     robot_base  (4, 4)              placement of the robot's root link in the world
     mass ()  [kg]   height () [m]   weights (3,)  R = (ankle, knee, hip)
     meta        ()  str             JSON: method, iterations, costs, dt, integrator, versions, ...
+
+``nr`` is the robot's number of joints: 5 for the paper's robot, the length of the meta
+``assistant``'s ``chain`` for a robot of the registry (``pinsts.robots``; ``assistant`` also holds the
+package, URDF, kept joints and locked configuration that rebuild its model, ``robots.rebuild``).
 
     executed_human_q, executed_human_v (T+1, 5), executed_human_tau (T, 5)
                 the human as simulated in the robot problem, driven by robot_force
@@ -80,8 +84,9 @@ class Solution:
         return self.robot_q is not None
 
 
-def _shapes(T: int, has_robot: bool) -> dict:
-    """The shape of every array of a solution of T steps (see the module docstring)."""
+def _shapes(T: int, has_robot: bool, nr: int = 5) -> dict:
+    """The shape of every array of a solution of T steps and a robot of ``nr`` joints (see the module
+    docstring)."""
     want = {
         "time": (T + 1,),
         "human_q": (T + 1, 5),
@@ -94,9 +99,9 @@ def _shapes(T: int, has_robot: bool) -> dict:
     }
     if has_robot:
         want.update(
-            robot_q=(T + 1, 5),
-            robot_v=(T + 1, 5),
-            robot_tau=(T, 5),
+            robot_q=(T + 1, nr),
+            robot_v=(T + 1, nr),
+            robot_tau=(T, nr),
             robot_force=(T, 2),
             robot_base=(4, 4),
             executed_human_q=(T + 1, 5),
@@ -109,7 +114,7 @@ def _shapes(T: int, has_robot: bool) -> dict:
 def _shape_errors(s: Solution) -> list[str]:
     T = s.human_tau.shape[0] if s.human_tau.ndim == 2 else -1
     errors = []
-    for name, shape in _shapes(T, s.has_robot).items():
+    for name, shape in _shapes(T, s.has_robot, robot_joints(s.meta)).items():
         value = np.asarray(getattr(s, name))
         if value.shape != shape:
             errors.append(f"{name} has shape {value.shape}, expected {shape}")
@@ -131,6 +136,31 @@ def save(path: str | os.PathLike, s: Solution) -> str:
     return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
 
 
+def robot_joints(meta: dict) -> int:
+    """The robot's number of joints, from the meta's ``assistant`` (5 without one: the paper's robot)."""
+    assistant = meta.get("assistant") if isinstance(meta, dict) else None
+    if isinstance(assistant, dict) and isinstance(assistant.get("chain"), list):
+        return len(assistant["chain"])
+    return 5
+
+
+def _is_assistant(v) -> bool:
+    """A meta ``assistant``: the paper's robot (name, mass, height) or a registry robot's source
+    (``robots.talos_source``: name, package, urdf, chain, kept_joints, locked)."""
+    if not isinstance(v, dict) or not isinstance(v.get("name"), str):
+        return False
+    if v["name"] == "anthropometric":
+        return is_number(v.get("mass")) and is_number(v.get("height"))
+    return (
+        isinstance(v.get("urdf"), str)
+        and isinstance(v.get("chain"), list)
+        and all(isinstance(c, list) and len(c) == 2 and isinstance(c[0], str) for c in v["chain"])
+        and isinstance(v.get("kept_joints"), list)
+        and isinstance(v.get("locked"), dict)
+        and all(is_number(x) for x in v["locked"].values())
+    )
+
+
 META_TYPES = {"dt": lambda v: is_number(v) and v > 0}  # what a reader needs: the knots' spacing [s]
 OPTIONAL_META_TYPES = {  # what pinsts writes besides; checked when present
     "method": (str,),
@@ -145,6 +175,7 @@ OPTIONAL_META_TYPES = {  # what pinsts writes besides; checked when present
     "robot_costs": lambda v: v is None or (isinstance(v, list) and all(is_number(c) for c in v)),
     "human_task": (dict,),
     "robot_task": (dict,),
+    "assistant": _is_assistant,
     "versions": (dict,),
 }
 
@@ -174,7 +205,7 @@ def load(path: str | os.PathLike) -> Solution:
     T = data["human_tau"].shape[0]
     if T < 1:
         raise PinstsError(f"{path} has no steps (human_tau has shape {data['human_tau'].shape})")
-    for name, shape in _shapes(T, has_robot).items():
+    for name, shape in _shapes(T, has_robot, robot_joints(meta)).items():
         check_array(path, name, data[name], shape)
     time = data["time"].astype(float)
     if not np.allclose(np.diff(time), meta["dt"], rtol=1e-9, atol=1e-12):

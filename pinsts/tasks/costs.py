@@ -94,6 +94,31 @@ class BoxPenalty(Term):
         return Residual(k, r, slope[:, :, None] * self.S[None], None)
 
 
+@dataclass(frozen=True, eq=False)
+class EffortLimits(Term):
+    """Penalty keeping the torques ``u_t[channels]`` within ``+-limit`` on all steps 0..T-1, as the
+    fraction of the limit beyond it: the softplus hinge of ``BoxPenalty`` on ``y = u / limit`` with
+    width ``smoothing`` (a fraction of the limit), so its weight [1/s] weighs every joint alike.
+    ``channels`` (m,) control indices, ``limit`` (m,) [N m]."""
+
+    channels: np.ndarray
+    limit: np.ndarray
+    smoothing: float = 0.01
+
+    def residual(self, kin, X, U, derivatives):
+        T, nu = U.shape
+        y = U[:, self.channels] / self.limit
+        eps = self.smoothing
+        above, below = (y - 1.0) / eps, (-1.0 - y) / eps
+        r = eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below))
+        if not derivatives:
+            return Residual(np.arange(T), r)
+        Ju = np.zeros((T, len(self.channels), nu))
+        rows = np.arange(len(self.channels))
+        Ju[:, rows, self.channels] = (_sigmoid(above) + _sigmoid(below)) / self.limit
+        return Residual(np.arange(T), r, None, Ju)
+
+
 def _sigmoid(z: np.ndarray) -> np.ndarray:
     """1 / (1 + exp(-z)), the derivative of softplus, without overflow."""
     return 0.5 * (1.0 + np.tanh(0.5 * z))

@@ -112,8 +112,7 @@ def robot_reach(h: Agent, task: HumanTask, scene: Scene) -> tuple[np.ndarray, fl
     pin.framesForwardKinematics(h.model, data, np.radians(task.sitting_deg))
     hand = data.oMf[h.tip].translation[[0, 2]]
     q = initial_robot_posture(r, hand)
-    arm = r.anthro.segment("upper_arm").length + r.anthro.segment("forearm").length
-    return robot_shoulder(r, q), arm
+    return robot_shoulder(r, q), r.arm
 
 
 def sitting_state(task: HumanTask = HumanTask()) -> np.ndarray:

@@ -48,9 +48,11 @@ from ..ilqr import OCP, ILQRResult
 from ..models import Agent, check_damping, coupled_plant
 from ..primitives import basis
 from ..scene import Scene
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, FrameTracking, StateTarget
+from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, EffortLimits, FrameTracking, StateTarget
 
-UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves
+UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves (Table I's robot)
+TABLE_I_GUESS_DEG = (0, 0, 0, 150.0, -40.0)  # its first guess
+EFFORT_SMOOTHING = 0.02  # softplus width of the effort-limit penalty, a fraction of each limit
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,9 @@ class RobotWeights:
     still: float = 1e3  # both agents' final joint speeds [1/(rad/s)^2]
     human_com: float = 1e4  # the human's final CoM outside its support [1/m^2]
     robot_com: float = 1e4  # the robot's [1/m^2]
+    torque_limits: float = 1e3  # robot torque beyond its effort limit, as a fraction of it [1/s]
+    # (costs.EffortLimits); a term of the registry's real robots only: the paper's robot's limits are
+    # ratings set from its plans (docs/design.md)
 
 
 @dataclass(frozen=True)
@@ -89,42 +94,58 @@ def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
 _DAMPING_2X2 = 1e-8 * np.eye(2)  # of J J^T in the IK's damped pseudo-inverse
 
 
+def _reach(r: Agent):
+    """The IK's joints (a slice or index array into q), the positions among them pulled to 0 and the
+    first guess [deg]: the agent's ``reach`` (``robots.Reach``), else Table I's."""
+    if r.reach is None:
+        return UPPER_BODY, (0,), TABLE_I_GUESS_DEG
+    return np.array(r.reach.joints), r.reach.pull, r.reach.guess_deg
+
+
 def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500) -> np.ndarray:
-    """Damped least-squares IK from q (5,) on hip, shoulder and elbow, legs kept; returns q [rad].
+    """Damped least-squares IK from q (nr,) on the agent's reach joints (Table I's: hip, shoulder and
+    elbow), the others (the legs) kept; returns q [rad].
 
     Each iteration: q += -J^+ e + (I - J^+ J) u, with J^+ = J^T (J J^T + 1e-8 I)^-1, e the (x, z) error
-    and u the null-space pull of the hip back to 0 (gain 0.1). The 2x2 solve is Cramer's rule in
-    scalars: a planned motion runs 5000 of these, and NumPy's per-call overhead was most of their time.
+    and u the null-space pull of the pulled joints (Table I's: the hip) back to 0 (gain 0.1). The 2x2
+    solve is Cramer's rule in scalars: a planned motion runs 5000 of these, and NumPy's per-call
+    overhead was most of their time.
     """
     model, data = r.model, r.model.createData()
     tx, tz = _in_robot_frame(r, target_xz)
     q = np.array(q, dtype=float)
+    joints, pull, _ = _reach(r)
+    n = len(range(model.nv)[joints]) if isinstance(joints, slice) else len(joints)
     for _ in range(iterations):
         J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         p = data.oMf[r.tip].translation  # computeFrameJacobian has placed the frame at q
         ex, ez = p[0] - tx, p[2] - tz
         if ex * ex + ez * ez < 1e-20:
             break
-        J = J[0:3:2, UPPER_BODY]  # rows x, z
-        upright = np.array([-0.1 * q[2], 0.0, 0.0])
+        J = J[0:3:2, joints]  # rows x, z
+        upright = np.zeros(n)
+        upright[list(pull)] = -0.1 * q[joints][list(pull)]
         A = J @ J.T + _DAMPING_2X2
         b = J @ upright
         b0, b1 = ex + b[0], ez + b[1]
         det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
         y = np.array([A[1, 1] * b0 - A[0, 1] * b1, A[0, 0] * b1 - A[1, 0] * b0]) / det
-        q[UPPER_BODY] += upright - J.T @ y
+        q[joints] += upright - J.T @ y
     return q
 
 
-def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=(0, 0, 0, 150.0, -40.0)) -> np.ndarray:
-    """Robot joint angles (5,) [rad] with its legs upright (ankle = knee = 0) and the end-effector at
+def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=None) -> np.ndarray:
+    """Robot joint angles (nr,) [rad] with its legs upright (ankle = knee = 0) and the end-effector at
     the world point ``target_xz`` (2,) [m].
 
-    Damped least-squares inverse kinematics with Pinocchio's frame Jacobian on hip, shoulder and
-    elbow; the redundancy keeps the trunk as upright as it can (null-space pull of the hip to 0).
-    Raises PinstsError if the point is out of reach within the joint ranges.
+    Damped least-squares inverse kinematics with Pinocchio's frame Jacobian on the reach joints
+    (Table I's robot: hip, shoulder and elbow; Talos: hip, torso, elbow and wrist); the redundancy
+    keeps the trunk as upright as it can (null-space pull of the hip, and Talos's torso and wrist, to
+    0). ``guess_deg`` (nr,): the first guess (default: the robot's, ``Agent.reach``). Raises
+    PinstsError if the point is out of reach within the joint ranges.
     """
     model, data = r.model, r.model.createData()
+    guess_deg = _reach(r)[2] if guess_deg is None else guess_deg
     q = _ik(r, target_xz, np.radians(np.array(guess_deg, dtype=float)))
     q = np.arctan2(np.sin(q), np.cos(q))  # wrap to (-pi, pi]
     pin.framesForwardKinematics(model, data, q)
@@ -193,10 +214,12 @@ def feedforward_torques(r: Agent, Q: np.ndarray, dt: float) -> np.ndarray:
 
 
 def robot_shoulder(r: Agent, q: np.ndarray) -> np.ndarray:
-    """World (x, z) [m] of the robot's shoulder joint at posture q."""
+    """World (x, z) [m] of the robot's shoulder (its ``Agent.shoulder`` joint, or frame) at posture q."""
     data = r.model.createData()
     pin.forwardKinematics(r.model, data, q)
-    return r.base.act(data.oMi[r.model.getJointId("shoulder")].translation)[[0, 2]]
+    if r.model.existJointName(r.shoulder):
+        return r.base.act(data.oMi[r.model.getJointId(r.shoulder)].translation)[[0, 2]]
+    return r.base.act(pin.updateFramePlacement(r.model, data, r.model.getFrameId(r.shoulder)).translation)[[0, 2]]
 
 
 def robot_problem(
@@ -256,7 +279,7 @@ def robot_problem(
     lower = r.model.lowerPositionLimit.copy()
     upper = r.model.upperPositionLimit.copy()
     heel_h, toe_h = h.support
-    heel_r, toe_r = r.anthro.heel_x, r.anthro.toe_x  # in the robot's own frame
+    heel_r, toe_r = r.foot_x  # in the robot's own frame
     items = (
         ("track", FrameTracking(ee, target=path), W.track),
         ("together", FrameTracking(ee, other_frame=hand), W.together),
@@ -267,6 +290,10 @@ def robot_problem(
         ("human_com", ComOverSupport(h.model, slice(0, nh), heel_h, toe_h), W.human_com),
         ("robot_com", ComOverSupport(r.model, slice(nh, nh + nr), heel_r, toe_r), W.robot_com),
     )
+    if r.source is not None:  # a real robot: its URDF's effort limits, a smooth penalty
+        robot_channels = np.arange(nu)[plant.layout.robot_tau]
+        limits = EffortLimits(robot_channels, r.model.effortLimit.copy(), EFFORT_SMOOTHING)
+        items += (("torque_limits", limits, W.torque_limits),)
     law = ControlLaw(
         gravity=np.ones(nv),
         compensate=1,
