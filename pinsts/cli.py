@@ -114,10 +114,21 @@ def cmd_solve(args) -> dict:
     from .tasks.human import HumanTask, Situation
     from .tasks.robot import RobotTask
 
+    from .robots import DEFAULT_ROBOT, REGISTRY, build, check_robot
+
+    check_robot(args.robot)
     situation = Situation(args.mass, args.height, args.weights)
     method = Method(args.method, **_imitation_weights(args))
+    if args.robot != DEFAULT_ROBOT and method.needs_demos:
+        raise PinstsError(
+            f"method {method.name!r} needs demonstrations of the {args.robot} robot; the libraries hold the "
+            f"{DEFAULT_ROBOT} robot's: use --method std"
+        )
     check_writable(args.output)
-    scene, settings = Scene(base_distance=args.base_distance), Settings(max_iter=args.max_iter)
+    distance = REGISTRY[args.robot].base_distance if args.base_distance is None else args.base_distance
+    scene = Scene(base_distance=distance, assistant=args.robot)
+    build(args.robot)  # a missing package: one line, before any solve
+    settings = Settings(max_iter=args.max_iter)
     human_task, robot_task = HumanTask(), RobotTask()
     predictor, library_path = None, None
     if method.needs_demos or args.library:  # a --library given with std is checked all the same
@@ -173,7 +184,9 @@ def cmd_solve(args) -> dict:
         "limit_N_m": limit.tolist(),
         "max_ratio": float(np.max(peak / limit)),
     }
+    summary["assistant"] = {"name": args.robot, "base_distance": distance}
     if not args.json:
+        print(f"robot: {args.robot}, {distance:g} m in front of the person")
         for name in ("human", "robot"):
             r = summary[name]
             state = "converged" if r["converged"] else f"NOT converged ({r['status']})"
@@ -187,6 +200,8 @@ def cmd_solve(args) -> dict:
         )
         within = "within" if e["max_ratio"] <= 1 else "BEYOND"
         print(f"  robot torques: peak {100 * e['max_ratio']:.0f}% of the URDF effort limits ({within} them)")
+        for v in p.effort_violations:
+            print(f"  {v.phrase()}")
         if p.demo is not None:
             n = summary["neighbour"]
             weights = (
@@ -201,6 +216,24 @@ def cmd_solve(args) -> dict:
             )
         print(f"wrote {args.output}")
     return summary
+
+
+def cmd_robots(args) -> dict:
+    """``pinsts robots``: the registry of assistants, their joints and effort limits."""
+    from .robots import listing
+
+    robots = listing()
+    if not args.json:
+        for r in robots:
+            mark = " (default)" if r["default"] else ""
+            print(f"{r['name']}{mark}: {r['description']}")
+            print(f"  from {r['source']}; stands {r['base_distance']:g} m in front of the person")
+            if r["available"]:
+                limits = ", ".join(f"{j} {t:g}" for j, t in zip(r["joints"], r["effort_limit_N_m"]))
+                print(f"  {r['mass_kg']:.1f} kg; effort limits [N m]: {limits}")
+            else:
+                print(f"  not available: {r['reason']}")
+    return {"robots": robots}
 
 
 def cmd_demos(args) -> dict:
@@ -418,6 +451,13 @@ _ABOUT = {
             "DIR/table2.md, table2.csv and fig2.png."
         ),
     ),
+    "robots": (
+        "list the assistants --robot can name, with their joints and effort limits",
+        (
+            "The registry of robots: anthropometric (the paper's Table I robot, the default) and talos "
+            "(example-robot-data's Talos reduced to its sagittal chain, both sides mirrored)."
+        ),
+    ),
     "replay": (
         "show a solution in meshcat (live on 127.0.0.1, or as a self-contained HTML page)",
         (
@@ -474,7 +514,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_imitation_arguments(p)
     p.add_argument(
-        "--base-distance", type=_positive_float, default=0.5, help="robot in front of the human [m]"
+        "--robot",
+        default="anthropometric",
+        help="the assistant (pinsts robots lists them): anthropometric (the paper's) or talos",
+    )
+    p.add_argument(
+        "--base-distance",
+        type=_positive_float,
+        default=None,
+        help="robot in front of the human [m] (default: the robot's, 0.5 for anthropometric, 0.7 for talos)",
     )
     p.add_argument(
         "--max-iter",
@@ -483,6 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"iteration cap of each problem (default {Settings.max_iter}); a plan that reaches it does not hold",
     )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
+
+    p = _command(sub, "robots", cmd_robots)
 
     p = _command(sub, "demos", cmd_demos)
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)

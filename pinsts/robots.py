@@ -61,11 +61,15 @@ TALOS_GUESS_DEG = (0.0, 0.0, 0.0, 20.0, -90.0)  # the IK's first guess: trunk le
 
 @dataclass(frozen=True)
 class RobotInfo:
-    """One entry of the registry: its name, what it is, where it comes from."""
+    """One entry of the registry: its name, what it is, where it comes from, and where it stands by
+    default (``base_distance`` [m], its ankle in front of the human's: the distance at which it holds
+    the sitting person's hand with its legs and trunk upright; Talos's forearm reaches 0.48 m from an
+    elbow at its trunk's joint, and at 0.5 m it had to lean back 30 deg, its CoM behind its heels)."""
 
     name: str
     description: str
     source: str
+    base_distance: float = DEFAULT_BASE_DISTANCE
 
 
 REGISTRY = {
@@ -79,6 +83,7 @@ REGISTRY = {
         "PAL Talos humanoid reduced to its sagittal chain, both sides mirrored "
         "(ankle, knee, hip, torso, elbow)",
         f"{PACKAGE}: {TALOS_URDF}",
+        0.7,
     ),
 }
 
@@ -386,7 +391,13 @@ def listing() -> list[dict]:
     its package is missing, with the reason)."""
     out = []
     for info in REGISTRY.values():
-        entry = {"name": info.name, "description": info.description, "source": info.source, "default": info.name == DEFAULT_ROBOT}
+        entry = {
+            "name": info.name,
+            "description": info.description,
+            "source": info.source,
+            "default": info.name == DEFAULT_ROBOT,
+            "base_distance": info.base_distance,
+        }
         try:
             agent = build(info.name)
             m = agent.model

@@ -67,7 +67,7 @@ class RobotWeights:
     still: float = 1e3  # both agents' final joint speeds [1/(rad/s)^2]
     human_com: float = 1e4  # the human's final CoM outside its support [1/m^2]
     robot_com: float = 1e4  # the robot's [1/m^2]
-    torque_limits: float = 1e3  # robot torque beyond its effort limit, as a fraction of it [1/s]
+    torque_limits: float = 1.0  # robot torque beyond its effort limit, as a fraction of it [1/s]
     # (costs.EffortLimits); a term of the registry's real robots only: the paper's robot's limits are
     # ratings set from its plans (docs/design.md)
 
