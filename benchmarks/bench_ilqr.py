@@ -20,6 +20,8 @@ The paper reports about 0.13 s per iteration (its Section IV); ours is printed b
 Run single-threaded::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_ilqr.py [--reps 3]
+
+Both paths run side by side (``pinsts.core``): the Python path, the reference, and the compiled core.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ SUBJECTS = {
     "standard": Situation(80.0, 1.8, (1.0, 1.0, 1.0)),
     "disabled": Situation(80.0, 1.8, (1.0, 1000.0, 10.0)),
 }
+PATHS = {False: "Python path", True: "compiled core"}  # pinsts.core: both, side by side in one run
 PARTS = ("rollouts", "cost residuals", "derivatives", "sensitivities", "Gauss-Newton assembly", "rest")
 
 
@@ -77,12 +80,13 @@ class TimedSolver(Solver):
         return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
 
 
-def timed_solve(ocp, w0, reps: int):
-    """Solve ``reps`` times; the run with the median wall time: (result, {part: s}, rollouts, derivatives)."""
+def timed_solve(ocp, w0, reps: int, compiled: bool):
+    """Solve ``reps`` times on the compiled core or the Python path; the run with the median wall time:
+    (result, {part: s}, rollouts, derivatives)."""
     original = dynamics.trajectory_derivatives
     runs = []
     for _ in range(reps):
-        solver = TimedSolver(ocp, settings=Settings())
+        solver = TimedSolver(ocp, settings=Settings(), compiled=compiled)
 
         def derivatives(*args, _solver=solver):
             return _solver._timed("derivatives", original, *args)
@@ -158,32 +162,38 @@ def main() -> None:
         print(f"\n{name}: {situation.mass:g} kg, {situation.height:g} m, R = {situation.weights}")
         h = human(situation.mass, situation.height)
         hocp = human_task.human_problem(situation, HumanTask(), agent=h)
-        hres, hparts, hroll, hder = timed_solve(hocp, human_task.cold_start(hocp), args.reps)
-        T = hocp.T
-        floor_h = aba_derivatives_time(h.model, hres.X, hres.U, T, 51)
-        report_problem(
-            "human (eq. 7)", hres, hparts, hroll, hder, [(f"T = {T} ABA derivatives, nv = 5", floor_h)]
-        )
+        per_iteration = {}
+        for compiled in PATHS:
+            hres, hparts, hroll, hder = timed_solve(hocp, human_task.cold_start(hocp), args.reps, compiled)
+            T = hocp.T
+            floor_h = aba_derivatives_time(h.model, hres.X, hres.U, T, 51)
+            per_iteration["human", compiled] = report_problem(
+                f"human (eq. 7), {PATHS[compiled]}", hres, hparts, hroll, hder,
+                [(f"T = {T} ABA derivatives, nv = 5", floor_h)],
+            )
 
-        r = robot()
-        rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=r)
-        rres, rparts, rroll, rder = timed_solve(rocp, robot_task.cold_start(rocp), args.reps)
-        coupled = coupled_plant(h, r, hocp.plant.dt).model
-        floor_c = aba_derivatives_time(coupled, rres.X[:, np.r_[0:10, 10:20]], rres.U, T, 51)
-        # 2T calls on one agent's model (the robot's, nv = 5), at the robot's states
-        XR = np.hstack([rres.X[:, 5:10], rres.X[:, 15:20]])
-        floor_2t = aba_derivatives_time(r.model, XR, rres.U[:, 5:10], 2 * T, 51)
-        report_problem(
-            "robot (eq. 8)",
-            rres,
-            rparts,
-            rroll,
-            rder,
-            [
-                (f"T = {T} ABA derivatives, coupled nv = 10", floor_c),
-                (f"2T = {2 * T} ABA derivatives, one agent nv = 5", floor_2t),
-            ],
-        )
+            r = robot()
+            rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=r)
+            rres, rparts, rroll, rder = timed_solve(rocp, robot_task.cold_start(rocp), args.reps, compiled)
+            coupled = coupled_plant(h, r, hocp.plant.dt).model
+            floor_c = aba_derivatives_time(coupled, rres.X[:, np.r_[0:10, 10:20]], rres.U, T, 51)
+            # 2T calls on one agent's model (the robot's, nv = 5), at the robot's states
+            XR = np.hstack([rres.X[:, 5:10], rres.X[:, 15:20]])
+            floor_2t = aba_derivatives_time(r.model, XR, rres.U[:, 5:10], 2 * T, 51)
+            per_iteration["robot", compiled] = report_problem(
+                f"robot (eq. 8), {PATHS[compiled]}",
+                rres,
+                rparts,
+                rroll,
+                rder,
+                [
+                    (f"T = {T} ABA derivatives, coupled nv = 10", floor_c),
+                    (f"2T = {2 * T} ABA derivatives, one agent nv = 5", floor_2t),
+                ],
+            )
+        for problem in ("human", "robot"):
+            ratio = per_iteration[problem, True] / per_iteration[problem, False]
+            print(f"  {problem}: compiled core / Python path, time per iteration: {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -203,6 +203,43 @@ bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, co
   return bp::make_tuple(Su, Uw);
 }
 
+// The robot's damped least-squares IK (tasks.robot._ik): from q0 (nv,), on the joints ``joints`` (the
+// others kept), the end-effector ``tip`` to (tx, tz) in the robot's own frame, the joints ``pull`` (indices
+// into ``joints``) pulled back to 0 in the null space (gain 0.1); at most ``iterations`` steps.
+Vec ik(const Model &model, Data &data, int tip, double tx, double tz, const RefVec &q0, const bp::list &joint_list,
+       const bp::list &pull_list, int iterations) {
+  const int nv = model.nv, n = (int)bp::len(joint_list);
+  std::vector<int> joints, pull;
+  for (int i = 0; i < n; ++i) joints.push_back(bp::extract<int>(joint_list[i]));
+  for (int i = 0; i < bp::len(pull_list); ++i) pull.push_back(bp::extract<int>(pull_list[i]));
+  Vec q = q0, upright(n);
+  Matrix6x J6(6, nv);
+  Eigen::Matrix<double, 2, Eigen::Dynamic> J(2, n);
+  for (int it = 0; it < iterations; ++it) {
+    J6.setZero();
+    pinocchio::computeFrameJacobian(model, data, q, (pinocchio::FrameIndex)tip, WORLD, J6);
+    const auto &p = data.oMf[tip].translation();
+    const double ex = p[0] - tx, ez = p[2] - tz;
+    if (ex * ex + ez * ez < 1e-20) break;
+    for (int k = 0; k < n; ++k) {
+      J(0, k) = J6(0, joints[k]);
+      J(1, k) = J6(2, joints[k]);
+    }
+    upright.setZero();
+    for (int k : pull) upright[k] = -0.1 * q[joints[k]];
+    Eigen::Matrix2d A = J * J.transpose();
+    A(0, 0) += 1e-8;
+    A(1, 1) += 1e-8;
+    const Eigen::Vector2d b = J * upright;
+    const double b0 = ex + b[0], b1 = ez + b[1];
+    const double det = A(0, 0) * A(1, 1) - A(0, 1) * A(1, 0);
+    const Eigen::Vector2d y((A(1, 1) * b0 - A(0, 1) * b1) / det, (A(0, 0) * b1 - A(1, 0) * b0) / det);
+    const Vec dq = upright - J.transpose() * y;
+    for (int k = 0; k < n; ++k) q[joints[k]] += dq[k];
+  }
+  return q;
+}
+
 BOOST_PYTHON_MODULE(_core) {
   eigenpy::enableEigenPy();
   eigenpy::enableEigenPySpecific<Mat>();
@@ -212,5 +249,6 @@ BOOST_PYTHON_MODULE(_core) {
   bp::def("kinematics", &kinematics, "kinematics(model, data, Q, frames) -> (P, J), stacked");
   bp::def("aba_derivatives", &aba_derivatives, "aba_derivatives(model, data, Q, V, TAU) -> (ddq_dq, ddq_dv, Minv)");
   bp::def("gravity_derivatives", &gravity_derivatives, "gravity_derivatives(model, data, Q) -> (T * nv, nv)");
+  bp::def("ik", &ik, "ik(model, data, tip, tx, tz, q0, joints, pull, iterations) -> q");
   bp::def("sensitivities", &sensitivities, "sensitivities(A, B, EPhi, Kx, KF, nv) -> (Su, Uw), stacked");
 }

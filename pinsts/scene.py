@@ -10,6 +10,7 @@ scene's damping (``models.check_damping``). One ``Scene`` is given to both (``pl
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -56,9 +57,23 @@ class Scene:
         return np.array([self.human_damping] * 3 + [self.arm_damping] * 2, dtype=float)
 
     def human(self, mass: float, height: float) -> Agent:
-        """The human of ``mass`` [kg] and ``height`` [m] with this scene's damping."""
-        return human(mass, height, damping=self.human_joint_damping)
+        """The human of ``mass`` [kg] and ``height`` [m] with this scene's damping (built once per body and
+        damping, then shared: an agent's model is never modified)."""
+        return _human(float(mass), float(height), tuple(self.human_joint_damping.tolist()))
 
     def robot(self) -> Agent:
-        """The robot standing ``base_distance`` in front of the human, with this scene's damping."""
-        return build_robot(self.assistant, self.base_distance, damping=self.robot_damping)
+        """The robot standing ``base_distance`` in front of the human, with this scene's damping (built
+        once per scene, then shared)."""
+        return _robot(self.assistant, self.base_distance, self.robot_damping)
+
+
+@lru_cache(maxsize=1024)
+def _human(mass: float, height: float, damping: tuple) -> Agent:
+    """A human's agent, from its URDF (generated and parsed: a few ms), built once per body (a plan builds
+    one per candidate demonstration, an experiment the same few bodies again and again)."""
+    return human(mass, height, damping=np.array(damping))
+
+
+@lru_cache(maxsize=64)
+def _robot(assistant: str, base_distance: float, damping: float) -> Agent:
+    return build_robot(assistant, base_distance, damping=damping)

@@ -111,3 +111,21 @@ def test_a_bad_core_choice_is_one_line():
     run = subprocess.run([sys.executable, "-c", code], env={**os.environ, core.ENV: "fortran"},
                          capture_output=True, text=True, timeout=120)
     assert run.returncode != 0 and "PINSTS_CORE must be 'python' or 'compiled', got 'fortran'" in run.stderr
+
+
+@pytest.mark.parametrize("assistant", ["anthropometric", "talos"])
+def test_the_robot_ik_equals_the_python_path(problems, monkeypatch, assistant):
+    """The robot's IK (``tasks.robot``): its initial posture on the sitting hand and its planned motion
+    along the human's hand path, on both paths, to 1e-12 rad."""
+    from pinsts.scene import Scene
+    from pinsts.tasks import robot as robot_task
+
+    ocp = problems["human"]
+    r = Scene(assistant=assistant, base_distance=0.7).robot()
+    h = human(75.0, 1.75)
+    X, _ = rollout(ocp.plant, ocp.law, ocp.plant.create_data(), ocp.x0, ocp.weights_to_controls(np.zeros(ocp.nw)))
+    out = {}
+    for path in ("python", "compiled"):
+        monkeypatch.setenv(core.ENV, path)
+        out[path] = robot_task.robot_motion_along(r, h, X[:, :5])
+    _close(out["compiled"], out["python"], f"{assistant} IK motion")

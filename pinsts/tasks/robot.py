@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import core
 from ..control import ControlLaw, Tracking
 from ..cost import Cost
 from ..dynamics import motion_torques
@@ -117,6 +118,9 @@ def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500, d
     tx, tz = _in_robot_frame(r, target_xz)
     q = np.array(q, dtype=float)
     joints, pull, _ = _reach(r)
+    if core.use_compiled():  # the same iterations in the compiled core
+        index = list(range(model.nv)[joints]) if isinstance(joints, slice) else [int(j) for j in joints]
+        return core.module().ik(model, data, int(r.tip), float(tx), float(tz), q, index, [int(k) for k in pull], iterations)
     n = len(range(model.nv)[joints]) if isinstance(joints, slice) else len(joints)
     for _ in range(iterations):
         J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)

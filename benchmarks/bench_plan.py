@@ -1,0 +1,62 @@
+"""Time to plan for a new situation: both problems, method ``combined``, the shipped library (issue 15).
+
+Over Experiment 2's first ``--tests`` test situations (seed 0, the experiments' own draw), each planned
+on the Python path and on the compiled core in turn (``pinsts.core``), side by side in one run: the
+wall time of ``pinsts.plan.plan`` (the neighbour's choice, both solves, the robot's IK and problem),
+its median and 90th percentile per path, and the ratio of the medians.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_plan.py [--tests 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from pinsts import core
+from pinsts.experiments import test_situations
+from pinsts.memory import SHIPPED, load_library
+from pinsts.plan import Method, plan
+
+PATHS = {"python": False, "compiled": True}
+
+
+def timed_plan(situation, predictor, compiled: bool) -> tuple[float, int]:
+    """(wall time [s], iterations of both problems) of one combined plan on one path."""
+    os.environ[core.ENV] = "compiled" if compiled else "python"
+    start = time.perf_counter()
+    p = plan(situation, Method("combined"), predictor)
+    return time.perf_counter() - start, p.human.iterations + p.robot.iterations
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tests", type=int, default=20)
+    a = ap.parse_args()
+    predictor = load_library(SHIPPED[2]).predictor()
+    situations = test_situations(2, a.tests, 0)
+    timed_plan(situations[0], predictor, True)  # warm-up: imports, caches
+    times = {name: [] for name in PATHS}
+    iterations = {name: [] for name in PATHS}
+    for s in situations:
+        for name, compiled in PATHS.items():  # alternating: the machine's drift hits both alike
+            t, it = timed_plan(s, predictor, compiled)
+            times[name].append(t)
+            iterations[name].append(it)
+    print(f"{a.tests} test situations of Experiment 2 (seed 0), combined, shipped library; "
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
+    print(f"{'path':<10} {'median [ms]':>12} {'p90 [ms]':>10} {'max [ms]':>10} {'iterations (median)':>20}")
+    for name in PATHS:
+        t = 1e3 * np.array(times[name])
+        print(f"{name:<10} {np.median(t):12.1f} {np.percentile(t, 90):10.1f} {t.max():10.1f} "
+              f"{np.median(iterations[name]):20.0f}")
+    ratio = np.median(times["compiled"]) / np.median(times["python"])
+    same = sum(a == b for a, b in zip(iterations["python"], iterations["compiled"]))
+    print(f"compiled / python, median plan time: {ratio:.2f}; same iteration counts in {same} of {a.tests} plans")
+
+
+if __name__ == "__main__":
+    main()
