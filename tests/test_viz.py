@@ -367,3 +367,96 @@ def test_scene_without_meshcat_chair_under_the_thighs_arrow_at_the_hand(solution
     # the scene root's shift: midway from the chair's back to the robot base, at 0.55 height
     x_base = s.robot_base[0, 3]
     np.testing.assert_allclose(out["centre"], [0.5 * (back + x_base), 0.0, 0.55 * 1.8])
+
+
+# -- a registry robot: Talos drawn with its own URDF meshes (pinsts.viz.scene.ChainPoses)
+
+
+@pytest.fixture(scope="module")
+def talos_file(tmp_path_factory):
+    """The must-show Talos situation (75 kg, 1.75 m, R = (10, 300, 30)) planned and written."""
+    from pinsts import robots
+    from pinsts.plan import plan
+    from pinsts.scene import Scene
+    from pinsts.situation import Situation
+
+    scene = Scene(base_distance=robots.REGISTRY["talos"].base_distance, assistant="talos")
+    p = plan(Situation(75.0, 1.75, (10.0, 300.0, 30.0)), scene=scene)
+    return Path(save(tmp_path_factory.mktemp("talos") / "talos.npz", p.to_solution()))
+
+
+def test_talos_replay_page_has_its_meshes_and_stays_under_20_mb(talos_file, tmp_path):
+    out = tmp_path / "talos.html"
+    run = _cli("replay", str(talos_file), "--html", str(out))
+    assert run.returncode == 0, run.stderr
+    assert out.stat().st_size < 20e6, out.stat().st_size
+    html = out.read_text(encoding="utf-8")
+    assert not re.search(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", html, re.IGNORECASE)
+    commands = _commands(html)
+    robot = "/meshcat/pinsts/robot/visuals/"
+    meshes = {
+        c["path"][len(robot) :]: c["object"]["geometries"][0]
+        for c in commands
+        if c["type"] == "set_object" and c["path"].startswith(robot)
+    }
+    # the URDF's visuals, the STL meshes inlined in the page: both legs, the torso, both grippers
+    for link in (
+        "leg_left_4_link_0",
+        "leg_right_4_link_0",
+        "torso_2_link_0",
+        "gripper_left_fingertip_1_link_0",
+    ):
+        assert meshes[link]["format"] == "stl" and len(meshes[link]["data"].data) > 1000, link
+    assert len(meshes) >= 40
+    (anim,) = [c for c in commands if c["type"] == "set_animation"]
+    clips = {a["path"]: {t["name"]: t["keys"] for t in a["clip"]["tracks"]} for a in anim["animations"]}
+    # the right side's mirrored meshes (URDF scale 1 -1 1) keep their mirror in the animation
+    right = clips[robot + "leg_right_4_link_0"]
+    scale = np.array([k["value"] for k in right[".scale"]])
+    np.testing.assert_allclose(scale, np.tile([1.0, -1.0, 1.0], (len(scale), 1)))
+    assert len(scale) == len(right[".position"]) == len(right[".quaternion"])
+    assert ".scale" not in clips[robot + "leg_left_4_link_0"]
+    knee = np.array([k["value"] for k in right[".position"]])
+    assert np.ptp(knee, axis=0).max() > 0.01  # the knee moves
+
+
+def test_talos_gripper_in_the_scene_follows_the_hand_and_its_soles_stay_on_the_ground(talos_file):
+    """The placements the viewer gets, read back into the URDF's links: the left gripper (the mean of
+    its fingertips, the planar chain's end-effector) at the human's hand within 1 cm in the sagittal
+    plane at five knots, and both soles on the ground."""
+    import pinocchio as pin
+
+    from pinsts.models import human
+    from pinsts.solution import load
+    from pinsts.viz import scene
+
+    replay = scene.ReplayScene(talos_file)
+    s, robot = load(talos_file), replay.agents["robot"]
+    assert isinstance(robot, scene.ChainPoses)
+    model, geoms = robot.model, {g.name: g for g in robot.geometry.geometryObjects}
+    h = human(s.mass, s.height)
+    hd = h.model.createData()
+
+    def link_in_world(placements, link, visual=None):
+        """World (4, 4) placement of a URDF link from the scene placement of a visual on the same
+        joint (its own by default)."""
+        visual = f"{link}_0" if visual is None else visual
+        g = geoms[visual]
+        node = placements[f"pinsts/robot/visuals/{visual}"] @ np.diag([*(1.0 / g.meshScale), 1.0])
+        frame = model.frames[model.getFrameId(link)]
+        assert frame.parentJoint == g.parentJoint
+        return s.robot_base @ node @ np.linalg.inv(g.placement.homogeneous) @ frame.placement.homogeneous
+
+    for i in np.linspace(0, s.T, 5).astype(int):
+        placements = replay.placements(i)
+        gripper = np.mean([link_in_world(placements, link)[:3, 3] for link in robot.hand_links], axis=0)
+        pin.framesForwardKinematics(h.model, hd, s.executed_human_q[i])
+        hand = hd.oMf[h.tip].translation
+        assert np.linalg.norm((gripper - hand)[[0, 2]]) < 0.01, (i, gripper, hand)
+        assert 0.2 < -gripper[1] < 0.4  # the left gripper, beside the sagittal plane (towards -y)
+        for side in ("left", "right"):  # the soles have no visual: the ankle's, on the same joint
+            sole = link_in_world(placements, f"{side}_sole_link", f"leg_{side}_6_link_0")
+            assert abs(sole[2, 3]) < 1e-3 and abs(sole[2, 2] - 1.0) < 1e-6, (i, side, sole)
+    # the robot moved: the first and last knots' gripper differ by more than 5 cm
+    first, last = (robot.tip(s.robot_q[k]) for k in (0, s.T))
+    assert np.linalg.norm(first - last) > 0.05

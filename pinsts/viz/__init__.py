@@ -15,7 +15,8 @@ meshcat, tornado nor zmq (the command line imports ``pinsts.viz`` only when it r
   (the live viewer until Ctrl-C; ``pinsts replay`` in ``pinsts.cli``).
 
 Scene (world frame, z up; meshcat converts to three.js' y-up itself): human blue, robot orange (paper
-Fig. 1), a dark sphere at each segment's CoM, a light ground slab, a grey chair, and the interaction
+Fig. 1), a dark sphere at each segment's CoM (a registry robot such as Talos: its URDF's own meshes and
+colours, ``scene.ChainPoses``), a light ground slab, a grey chair, and the interaction
 force on the human's hand as a red arrow, 1 m per 500 N. The camera looks from -y (the human on the
 left, the robot on the right).
 """
@@ -35,6 +36,7 @@ from .scene import (
     HOLD_START,
     ROOT,
     AgentPoses,
+    ChainPoses,
     Chair,
     ReplayScene,
 )
@@ -56,6 +58,7 @@ __all__ = [
     "LOOPBACK",
     "ROOT",
     "AgentPoses",
+    "ChainPoses",
     "Chair",
     "LoopbackServer",
     "Replay",

@@ -4,7 +4,9 @@
 animation (meshcat's animation panel can pause and scrub it); ``html()`` is that animated scene as one
 self-contained page. Human blue, robot orange (the URDFs' colours, paper Fig. 1), a dark sphere at each
 segment's CoM, from the URDF visuals: two pinocchio ``MeshcatVisualizer`` objects share one viewer under
-the root nodes ``pinsts/human`` and ``pinsts/robot``; the robot's root node carries ``robot_base``.
+the root nodes ``pinsts/human`` and ``pinsts/robot``; the robot's root node carries ``robot_base``. A
+registry robot (Talos) is its URDF's full model with its own meshes (``scene.ChainPoses``); its mirrored
+meshes (the right side's ``scale="1 -1 1"``) get a scale track besides position and rotation.
 
 Timing: knot i is shown at ``time[i] - time[0]`` seconds; the animation holds the first pose
 ``HOLD_START`` s and the last one ``HOLD_END`` s, then loops.
@@ -76,11 +78,11 @@ class Replay:
 
     # -- building
 
-    def _load_agent(self, poses: scene.AgentPoses) -> None:
+    def _load_agent(self, poses: scene.AgentPoses | scene.ChainPoses) -> None:
         """The agent's visuals under its root node (pinocchio's visualizer, on the scene's data)."""
         from pinocchio.visualize import MeshcatVisualizer
 
-        model = poses.agent.model
+        model = poses.model
         viz = MeshcatVisualizer(model, None, poses.geometry, data=poses.data, visual_data=poses.geometry_data)
         viz.initViewer(viewer=self.vis)
         viz.loadViewerModel(rootNodeName=poses.root)
@@ -150,6 +152,10 @@ class Replay:
                     if path.startswith(f"{FORCE}/"):  # scaled parts: position and scale tracks
                         f[path].set_property("position", "vector3", [float(x) for x in T[:3, 3]])
                         f[path].set_property("scale", "vector3", [float(T[j, j]) for j in range(3)])
+                    elif not scene.is_rigid(T):  # a mirrored mesh: rotation, position and scale tracks
+                        R, scale = scene.rotation_and_scale(T)
+                        f[path].set_transform(R)
+                        f[path].set_property("scale", "vector3", [float(x) for x in scale])
                     else:
                         f[path].set_transform(T)
         return anim

@@ -14,6 +14,11 @@ the viewer's root: ``pinsts/human/visuals/<geometry>``, ``pinsts/robot/visuals/<
 - The interaction force on the human's hand is an arrow from the hand along the force, ``FORCE_SCALE``
   m per N long (1 m per 500 N). It is the robot problem's ``F'`` (``robot_force``) when the solution has
   it, else the planned ``F*`` (``force``); knot t shows step t's force, the last knot the last step's.
+- A robot of the registry (``pinsts.robots``: the solution's meta ``assistant`` names it, e.g. Talos)
+  is drawn with its URDF's own visual meshes (``ChainPoses``): its full model posed from the file's
+  planar angles (``Chain.full_configuration``), its pelvis where the planar chain puts it
+  (``Chain.pelvis_placement``), under the robot's root node at the file's ``robot_base``. The paper's
+  robot (no ``assistant`` or ``anthropometric``) is drawn from its generated URDF (``AgentPoses``).
 - The scene root is shifted by ``-centre``, so that the point between the agents at mid-height sits at
   meshcat's origin: meshcat 0.3.2's camera orbits the origin and cannot be retargeted.
 """
@@ -27,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..models import ROBOT_HEIGHT, ROBOT_MASS, human, make_agent
+from ..robots import DEFAULT_ROBOT, TALOS_HAND, package_file, rebuild, share_folder
 from ..solution import Solution, load
 
 FORCE_SCALE = 1.0 / 500.0  # m per N
@@ -58,6 +64,24 @@ def translation(x: float, y: float, z: float) -> np.ndarray:
     T = np.eye(4)
     T[:3, 3] = (x, y, z)
     return T
+
+
+def is_rigid(T: np.ndarray) -> bool:
+    """Whether the (4, 4) placement ``T`` is a rotation and a translation (no scale, no mirror)."""
+    R = T[:3, :3]
+    return bool(np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0)
+
+
+def rotation_and_scale(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``T`` (4, 4) = ``R @ diag(scale, 1)``: the rigid placement R (4, 4) and the scale (3,) along the
+    local axes; a mirror (det < 0) is put on the local y axis (the URDF's ``scale="1 -1 1"``; any axis
+    gives the same T)."""
+    scale = np.linalg.norm(T[:3, :3], axis=0)
+    if np.linalg.det(T[:3, :3]) < 0:
+        scale[1] = -scale[1]
+    R = T.copy()
+    R[:3, :3] = T[:3, :3] / scale
+    return R, scale
 
 
 def arrow_frame(hand: np.ndarray, force: np.ndarray) -> tuple[np.ndarray, float]:
@@ -155,12 +179,13 @@ class AgentPoses:
 
     Attributes
     ----------
+    model : pin.Model the visuals hang on (the agent's)
     geometry : pinocchio GeometryModel of the URDF's visuals; data, geometry_data : reused by every call
     nodes : scene paths of the visuals, in the geometry model's order
     """
 
     def __init__(self, agent, root: str):
-        self.agent, self.root = agent, root
+        self.agent, self.root, self.model = agent, root, agent.model
         self.geometry = pin.buildGeomFromUrdfString(agent.model, agent.urdf, pin.GeometryType.VISUAL)
         self.data = agent.model.createData()
         self.geometry_data = self.geometry.createData()
@@ -185,6 +210,76 @@ class AgentPoses:
         return [self.data.oMi[model.getJointId(name)].translation.copy() for name in names]
 
 
+class ChainPoses:
+    """A registry robot's own URDF visuals (its meshes), posed from its planar chain's angles.
+
+    The visuals hang on the URDF's full model (``Chain.full``, rooted at the pelvis); a knot's planar
+    angles q (nr,) [rad] give the full configuration (``Chain.full_configuration``: both sides alike,
+    the locked joints at their locked values) and the pelvis's placement in the robot's root frame
+    (``Chain.pelvis_placement`` with the root at the identity: the root node carries ``robot_base``).
+
+    Parameters
+    ----------
+    agent : a ``pinsts.models.Agent`` of the registry (its ``chain`` and ``source`` set)
+    root : its scene path, e.g. ``pinsts/robot``
+
+    Attributes
+    ----------
+    chain : ``robots.Chain``; model : pin.Model, the URDF's full model (the chain's ``full``)
+    geometry : pinocchio GeometryModel of the URDF's visuals (meshes resolved in the installed
+        ``example-robot-data``); data, geometry_data : reused by every call
+    nodes : scene paths of the visuals, in the geometry model's order
+    hand_links : the URDF links whose mean position is the planar chain's end-effector
+    """
+
+    def __init__(self, agent, root: str):
+        self.agent, self.root, self.chain = agent, root, agent.chain
+        self.model = self.chain.full
+        path = package_file(agent.source["urdf"])
+        self.geometry = pin.buildGeomFromUrdf(
+            self.model, path, pin.GeometryType.VISUAL, package_dirs=[share_folder()]
+        )
+        self.data = self.model.createData()
+        self.geometry_data = self.geometry.createData()
+        self.nodes = [f"{root}/visuals/{g.name}" for g in self.geometry.geometryObjects]
+        self._scales = [np.diag([*g.meshScale, 1.0]) for g in self.geometry.geometryObjects]
+        self.hand_links = TALOS_HAND
+
+    def _pose(self, q: np.ndarray) -> pin.SE3:
+        """Forward kinematics of the full model at the planar angles q (nr,) [rad]; the pelvis's
+        placement in the robot's root frame."""
+        pin.forwardKinematics(self.model, self.data, self.chain.full_configuration(q))
+        return self.chain.pelvis_placement(pin.SE3.Identity(), q)
+
+    def placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Scene path -> (4, 4) placement of each visual in the robot's root frame at planar angles
+        ``q`` (nr,) [rad]; a mirrored mesh's scale (the URDF's ``scale="1 -1 1"``) in the matrix, as
+        pinocchio's ``MeshcatVisualizer`` does."""
+        pelvis = self._pose(q)
+        pin.updateGeometryPlacements(self.model, self.data, self.geometry, self.geometry_data)
+        return {
+            node: (pelvis * self.geometry_data.oMg[k]).homogeneous @ self._scales[k]
+            for k, node in enumerate(self.nodes)
+        }
+
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        """Position (3,) [m] in the robot's root frame of the gripper (the mean of ``hand_links``, the
+        planar end-effector's point before it is projected on the sagittal plane) at ``q`` (nr,) [rad]."""
+        pelvis = self._pose(q)
+        pin.updateFramePlacements(self.model, self.data)
+        points = [self.data.oMf[self.model.getFrameId(link)].translation for link in self.hand_links]
+        return pelvis.act(np.mean(points, axis=0))
+
+
+def robot_poses(solution: Solution, root: str) -> AgentPoses | ChainPoses:
+    """The robot's visuals for ``solution``: a registry robot's own meshes (``ChainPoses``) when the
+    meta ``assistant`` names one, else the paper's robot from its generated URDF (``AgentPoses``)."""
+    assistant = solution.meta.get("assistant") if isinstance(solution.meta, dict) else None
+    if isinstance(assistant, dict) and assistant.get("name", DEFAULT_ROBOT) != DEFAULT_ROBOT:
+        return ChainPoses(rebuild(assistant, solution.robot_base), root)
+    return AgentPoses(make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT), root)
+
+
 class ReplayScene:
     """What a replay of ``solution`` shows, knot by knot.
 
@@ -200,7 +295,8 @@ class ReplayScene:
     human_q : (T+1, 5) [rad], the human shown: as the robot moved it (``executed_human_q``) when the
         solution has a robot, else as planned (``human_q``)
     force : (T, 2) [N], the arrow's force, world (Fx, Fz)
-    agents : ``"human"`` (and ``"robot"``) -> AgentPoses
+    agents : ``"human"`` -> AgentPoses (and ``"robot"`` -> AgentPoses, or ChainPoses for a registry
+        robot: ``robot_poses``)
     robot_base : (4, 4) placement of the robot's root node, or None
     chair : Chair, from the planned first frame (``human_q[0]``)
     centre : (3,) [m], brought to meshcat's origin (``scene_centre``)
@@ -217,7 +313,7 @@ class ReplayScene:
         self.agents = {"human": AgentPoses(human(s.mass, s.height), f"{ROOT}/human")}
         self.robot_base = None
         if s.has_robot:
-            self.agents["robot"] = AgentPoses(make_agent("robot", ROBOT_MASS, ROBOT_HEIGHT), f"{ROOT}/robot")
+            self.agents["robot"] = robot_poses(s, f"{ROOT}/robot")
             self.robot_base = np.asarray(s.robot_base, dtype=float)
         hip, knee = self.agents["human"].joints(s.human_q[0], ("hip", "knee"))
         self.chair = chair(hip, knee, s.height)
