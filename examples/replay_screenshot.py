@@ -3,7 +3,10 @@
     python examples/replay_screenshot.py [SOLUTION.npz] [--output out/replay.png]
 
 It writes ``out/replay.png`` unless told otherwise: the tracked ``docs/replay.png`` is replaced only
-on purpose, with ``--output docs/replay.png``.
+on purpose, with ``--output docs/replay.png``. ``docs/replay_talos.png`` is a Talos solution's
+(``pinsts solve --mass 75 --height 1.75 --weights 10,300,30 --robot talos --output out/talos.npz``, then
+``python examples/replay_screenshot.py out/talos.npz --output docs/replay_talos.png --wait-ms 650``):
+a registry robot is drawn with its own URDF meshes.
 
 With a solution file (e.g. ``out/solution.npz`` from ``make demo``) it shows that one. Without, it
 shows a synthetic, kinematic sit-to-stand that no solver produced: the human's joint angles follow a
