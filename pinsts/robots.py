@@ -5,7 +5,7 @@
 - ``talos``: PAL Robotics' Talos humanoid from ``example-robot-data`` (its ``talos_reduced.urdf``),
   reduced to its sagittal chain and re-rooted at its feet (``talos_chain``).
 
-How the planar model treats Talos's two legs and two arms (README, "Real assistants"): the
+How the planar model treats Talos's two legs and two arms (docs/design.md, "Real assistants"): the
 motion is sagittally symmetric, both legs and both arms move alike, so each planar joint stands for
 the pair of URDF joints of both sides (the torso's one joint stands for itself). A planar body is the
 sum of the two sides' bodies (``pin.Inertia`` added), so the planar model's mass matrix, gravity and
