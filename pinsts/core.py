@@ -25,7 +25,7 @@ Python path and says so once.
 from __future__ import annotations
 
 import os
-import warnings
+import sys
 
 import pinocchio  # noqa: F401  (registers the pin.Model and pin.Data converters the core takes)
 
@@ -50,7 +50,7 @@ def available() -> bool:
 def use_compiled(compiled: bool | None = None) -> bool:
     """Whether to run the compiled core: ``compiled`` if given, else ``$PINSTS_CORE`` (``python`` or
     ``compiled``), else the compiled core when available. Asking for it where it is missing is an
-    error; running on the Python path by default is said once (a warning)."""
+    error; running on the Python path by default is said once (one line on stderr)."""
     if compiled is None:
         choice = os.environ.get(ENV, "").strip().lower()
         if choice not in ("", "python", "compiled"):
@@ -61,8 +61,17 @@ def use_compiled(compiled: bool | None = None) -> bool:
     if compiled and not available():
         raise PinstsError(f"the compiled core is not available ({_WHY}); reinstall pinsts with a C++ compiler")
     if compiled is None and not available():
-        warnings.warn(f"pinsts: the compiled core is not available ({_WHY}); running on the Python path", stacklevel=2)
+        _say_once(f"pinsts: the compiled core is not available ({_WHY}); running on the Python path")
     return bool(compiled) if compiled is not None else available()
+
+
+_said: set[str] = set()  # what has been said on stderr (once per process)
+
+
+def _say_once(message: str) -> None:
+    if message not in _said:
+        _said.add(message)
+        print(message, file=sys.stderr)
 
 
 def module():

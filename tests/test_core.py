@@ -129,3 +129,18 @@ def test_the_robot_ik_equals_the_python_path(problems, monkeypatch, assistant):
         monkeypatch.setenv(core.ENV, path)
         out[path] = robot_task.robot_motion_along(r, h, X[:, :5])
     _close(out["compiled"], out["python"], f"{assistant} IK motion")
+
+
+def test_without_the_core_pinsts_runs_on_the_python_path_and_says_so_once():
+    """A build without a compiler (simulated: the extension cannot be imported): a plan still runs, on
+    the Python path, and one line on stderr says so, however many solvers are made."""
+    code = (
+        "import sys; sys.modules['pinsts._core'] = None\n"
+        "from pinsts.plan import plan; from pinsts.situation import Situation\n"
+        "p = plan(Situation(80.0, 1.8, (1.0, 1.0, 1.0)), 'std')\n"
+        "assert p.human.converged and p.robot.converged\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != core.ENV}
+    run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.count("the compiled core is not available") == 1, run.stderr
