@@ -332,7 +332,7 @@ def cmd_replay(args) -> dict:
         "duration_s": float(solution.time[-1] - solution.time[0]),
     }
     if args.html is not None:
-        write_html(solution, args.html, loop=not args.no_loop)
+        write_html(solution, args.html, loop=not args.no_loop, human_meshes=args.human_meshes)
         summary["html"] = args.html
         if not args.json:
             print(f"wrote {args.html} ({summary['frames']} frames, {summary['duration_s']:g} s)")
@@ -341,7 +341,10 @@ def cmd_replay(args) -> dict:
     def announce(text: str) -> None:
         print(text, file=sys.stderr if args.json else sys.stdout, flush=True)
 
-    summary.update(serve(solution, args.port, args.duration, loop=not args.no_loop, announce=announce))
+    loop = not args.no_loop
+    summary.update(
+        serve(solution, args.port, args.duration, loop=loop, announce=announce, human_meshes=args.human_meshes)
+    )
     return summary
 
 
@@ -566,6 +569,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=_nonnegative_float, default=None, help="quit the live viewer after SECONDS"
     )
     p.add_argument("--no-loop", action="store_true", help="play the motion once instead of looping")
+    p.add_argument(
+        "--human-meshes",
+        action="store_true",
+        help="draw the human with example-robot-data's human_description meshes, scaled to its Table I "
+        "segment lengths, instead of capsules",
+    )
     for command in sub.choices.values():  # last in every command's help
         command.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     return parser

@@ -460,3 +460,76 @@ def test_talos_gripper_in_the_scene_follows_the_hand_and_its_soles_stay_on_the_g
     # the robot moved: the first and last knots' gripper differ by more than 5 cm
     first, last = (robot.tip(s.robot_q[k]) for k in (0, s.T))
     assert np.linalg.norm(first - last) > 0.05
+
+
+def test_human_meshes_page_holds_the_scaled_stl_segments_on_their_joints(solution_file, tmp_path):
+    """``--human-meshes``: the page is written, self-contained and under 20 MB, with human_description's
+    STL meshes; at several knots each segment's main mesh, read back through its scaled placement, puts
+    the description's two joints of that segment on the planar human's joints within 1 cm (so its length
+    is the Table I length)."""
+    from pinsts.models import human
+    from pinsts.viz.scene import HumanMeshPoses, ReplayScene
+
+    out = tmp_path / "human.html"
+    run = _cli("replay", str(solution_file), "--html", str(out), "--human-meshes")
+    assert run.returncode == 0, run.stderr
+    assert out.stat().st_size < 20e6, out.stat().st_size
+    html = out.read_text(encoding="utf-8")
+    assert not re.search(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", html, re.IGNORECASE)
+    prefix = "/meshcat/pinsts/human/visuals/"
+    meshes = {
+        c["path"][len(prefix) :]: c["object"]["geometries"][0]
+        for c in _commands(html)
+        if c["type"] == "set_object" and c["path"].startswith(prefix)
+    }
+    for node in ("left_lowerleg_0", "left_upperleg_0", "middle_thorax_0", "left_lowerarm_0", "left_foot_0"):
+        assert meshes[node]["format"] == "stl" and len(meshes[node]["data"].data) > 1000, node
+    assert not any(node.startswith(("shank", "thigh")) for node in meshes)  # no capsules
+
+    scene = ReplayScene(solution_file, human_meshes=True)
+    poses = scene.agents["human"]
+    assert isinstance(poses, HumanMeshPoses)
+    anthro = human(80.0, 1.8).anthro
+    main = {  # segment -> (its main mesh, its lower and upper joint in the planar chain)
+        "shank": ("left_lowerleg_0", "ankle", "knee"),
+        "thigh": ("left_upperleg_0", "knee", "hip"),
+        "trunk": ("middle_thorax_0", "hip", "shoulder"),
+        "upper_arm": ("left_upperarm_1", "shoulder", "elbow"),
+        "forearm": ("left_lowerarm_0", "elbow", None),
+    }
+    for i in (0, scene.n_frames // 2, scene.n_frames - 1):
+        q = scene.human_q[i]
+        placements = scene.placements(i)
+        names = ("ankle", "knee", "hip", "shoulder", "elbow")
+        joints = dict(zip(names, poses.joints(q, names)))
+        joints[None] = poses.tip(q)
+        for segment, (mesh, lower, upper) in main.items():
+            node = f"pinsts/human/visuals/{mesh}"
+            T = placements[node]
+            a, b = [(T @ np.r_[p, 1.0])[:3] for p in poses.ends[node]]
+            assert np.linalg.norm(a - joints[lower]) < 0.01, (i, segment, lower)
+            assert np.linalg.norm(b - joints[upper]) < 0.01, (i, segment, upper)
+            length = anthro.segment(segment).length
+            assert abs(np.linalg.norm(b - a) - length) < 0.1 * length, (i, segment)
+        # the lower-leg mesh's own origin is at the knee (the description's lower leg hangs from it)
+        shank = placements["pinsts/human/visuals/left_lowerleg_0"]
+        assert np.linalg.norm(shank[:3, 3] - joints["knee"]) < 0.01
+        assert np.linalg.norm(placements["pinsts/human/visuals/left_foot_0"][:3, 3] - joints["ankle"]) < 0.01
+
+
+def test_human_meshes_without_the_package_is_one_line(solution_file, tmp_path, monkeypatch):
+    import importlib.metadata
+
+    from pinsts.viz.scene import ReplayScene
+
+    real = importlib.metadata.distribution
+
+    def missing(name):
+        if name == "example-robot-data":
+            raise importlib.metadata.PackageNotFoundError(name)
+        return real(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", missing)
+    with pytest.raises(PinstsError) as err:
+        ReplayScene(solution_file, human_meshes=True)
+    assert "\n" not in str(err.value) and "example-robot-data" in str(err.value)

@@ -39,11 +39,14 @@ CHROMIUM_FLAGS = (
 )
 
 
-def write_html(solution: Solution | str | os.PathLike, path: str | os.PathLike, loop: bool = True) -> str:
+def write_html(
+    solution: Solution | str | os.PathLike, path: str | os.PathLike, loop: bool = True, human_meshes: bool = False
+) -> str:
     """Write the animated scene of ``solution`` to ``path`` as a self-contained HTML page, atomically
-    (temporary file in the same folder, then rename). Returns the path."""
+    (temporary file in the same folder, then rename); ``human_meshes``: the human with
+    ``human_description``'s meshes (``Replay``). Returns the path."""
     path = check_writable(path)
-    with Replay(solution, port=0) as replay:
+    with Replay(solution, port=0, human_meshes=human_meshes) as replay:
         text = replay.html(loop)
     write_text(path, text)
     return path
@@ -113,9 +116,11 @@ def serve(
     duration: float | None = None,
     loop: bool = True,
     announce=print,
+    human_meshes: bool = False,
 ) -> dict:
     """Open the live viewer on 127.0.0.1 (``port`` as ``Replay``'s), announce its URL, and keep serving
-    the animation (looping if ``loop``) until Ctrl-C (SIGINT), SIGTERM or ``duration`` seconds.
+    the animation (looping if ``loop``; ``human_meshes`` as ``write_html``'s) until Ctrl-C (SIGINT),
+    SIGTERM or ``duration`` seconds.
     Returns a summary: ``url``, ``frames``, ``duration_s`` (the motion's, [s])."""
 
     def stop(signum, frame):
@@ -124,7 +129,7 @@ def serve(
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, stop) if main_thread else None
     try:
-        with Replay(solution, port=port) as replay:
+        with Replay(solution, port=port, human_meshes=human_meshes) as replay:
             replay.animate(loop)
             announce(f"meshcat viewer: {replay.url}  (Ctrl-C to quit)")
             start = _time.perf_counter()

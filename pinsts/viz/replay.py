@@ -42,6 +42,7 @@ class Replay:
     solution : a ``Solution`` or the path of a solution file
     port : web port of the live server; None: 7000 if free, else any free port; 0: any free port
     server : an existing ``LoopbackServer`` to use instead of starting one
+    human_meshes : the human with ``human_description``'s segment meshes (``scene.HumanMeshPoses``)
 
     Attributes
     ----------
@@ -54,10 +55,16 @@ class Replay:
     dt : float [s], the knots' spacing (meta ``dt``, else from ``time``)
     """
 
-    def __init__(self, solution: Solution | str | os.PathLike, port: int | None = None, server=None):
+    def __init__(
+        self,
+        solution: Solution | str | os.PathLike,
+        port: int | None = None,
+        server=None,
+        human_meshes: bool = False,
+    ):
         import meshcat
 
-        self.scene = ReplayScene(solution)
+        self.scene = ReplayScene(solution, human_meshes)
         self.solution, self.time = self.scene.solution, self.scene.time
         self.n_frames, self.dt = self.scene.n_frames, self.scene.dt
         self._own_server = server is None

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..errors import PinstsError
 from ..models import ROBOT_HEIGHT, ROBOT_MASS, human, make_agent
 from ..robots import DEFAULT_ROBOT, TALOS_HAND, package_file, rebuild, share_folder
 from ..solution import Solution, load
@@ -271,6 +272,110 @@ class ChainPoses:
         return pelvis.act(np.mean(points, axis=0))
 
 
+HUMAN_URDF = "human_description/robots/human.urdf"  # under the package's robots/ folder
+# Table I segment -> (the human_description joints at its lower and upper end in pinsts's chain, the
+# description's links whose meshes it carries); the foot and the hand hang on the shank's and the
+# forearm's scale at the ankle and the wrist
+HUMAN_SEGMENTS = {
+    "shank": (("left_ankle_Z", "left_knee_Z"), ("left_lowerleg",)),
+    "thigh": (("left_knee_Z", "left_hip_Z"), ("left_upperleg",)),
+    "trunk": (("left_hip_Z", "left_shoulder_Z"), ("middle_pelvis", "middle_abdomen", "middle_thorax", "middle_head")),
+    "upper_arm": (("left_shoulder_Z", "left_elbow_Z"), ("left_upperarm",)),
+    "forearm": (("left_elbow_Z", "left_wrist_Z"), ("left_lowerarm",)),
+}
+HUMAN_ENDS = {"foot": ("shank", "left_ankle_Z", "left_foot"), "hand": ("forearm", "left_wrist_Z", "left_hand")}
+# the description's frame (x forward, y up, z to the right) in pinsts's (x forward, y to the left, z up)
+DESCRIPTION_TO_PINSTS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+class HumanMeshPoses(AgentPoses):
+    """The human drawn with ``example-robot-data``'s ``human_description`` segment meshes (its left side,
+    in the sagittal plane) instead of the capsules, each segment's meshes scaled uniformly to its Table I
+    length (``pinsts.anthropometry``) and hung on that segment's joint of the planar model.
+
+    For a segment whose ends are the description's joints a (lower in pinsts's chain, e.g. the ankle for
+    the shank) and b, at the description's neutral posture: the point a goes to the segment's joint, the
+    direction a -> b (in the sagittal plane) to the segment's +z by a turn about y (the arms hang down in
+    the description: about half a turn), and every length is scaled by k = L (Table I) / |b - a| (in the
+    sagittal plane); the trunk's meshes are centred on the sagittal plane (a at the mid-line). The foot and the hand keep the shank's and
+    the forearm's k, at the ankle and at the wrist. Placements carry the meshes' scale in the matrix, as
+    ``ChainPoses``'s do. A missing package or mesh is a one-line PinstsError.
+
+    Attributes (besides ``AgentPoses``'s)
+    -------------------------------------
+    scale : Table I segment -> k
+    sources : scene path -> (the description's link, its mesh file)
+    ends : scene path -> the mesh-local coordinates (3,) of the description's joints a and b of its
+        segment (where the mesh's scaled placement puts the segment's two joints)
+    """
+
+    def __init__(self, agent, root: str):
+        super().__init__(agent, root)
+        path = package_file(HUMAN_URDF)
+        hd = pin.buildModelFromUrdf(path)
+        try:
+            hd_geometry = pin.buildGeomFromUrdf(hd, path, pin.GeometryType.VISUAL, package_dirs=[share_folder()])
+        except Exception as exc:  # a mesh file that the package lacks
+            raise PinstsError(f"cannot load {HUMAN_URDF}'s meshes: {str(exc).splitlines()[0]}") from None
+        hd_data = hd.createData()
+        pin.forwardKinematics(hd, hd_data, pin.neutral(hd))
+        point = {name: hd_data.oMi[hd.getJointId(name)].translation for name in hd.names}
+        anthro, model = agent.anthro, agent.model
+        plan = {}  # description link -> (pinsts joint id, offset in its frame, anchor, rotation, k, ends)
+        self.scale = {}
+        for segment, ((a, b), links) in HUMAN_SEGMENTS.items():
+            anchor = point[a].copy()
+            if segment == "trunk":
+                anchor[2] = 0.0
+            ends = tuple(np.array([p[0], p[1], anchor[2]]) for p in (point[a], point[b]))
+            dx, _, dz = DESCRIPTION_TO_PINSTS @ (ends[1] - ends[0])
+            R = pin.utils.rotate("y", -np.arctan2(dx, dz)) @ DESCRIPTION_TO_PINSTS
+            k = anthro.segment(segment).length / np.hypot(dx, dz)
+            joint = model.frames[model.getFrameId(segment)].parentJoint
+            self.scale[segment] = k
+            for link in links:
+                plan[link] = (joint, np.zeros(3), anchor, R, k, ends)
+        for end, (segment, a, link) in HUMAN_ENDS.items():
+            _, _, _, R, k, _ = plan[HUMAN_SEGMENTS[segment][1][0]]
+            if end == "foot":
+                joint, offset = 0, model.jointPlacements[model.getJointId("ankle")].translation.copy()
+            else:
+                joint, offset = model.getJointId("elbow"), np.array([0.0, 0.0, anthro.segment("forearm").length])
+            plan[link] = (joint, offset, point[a].copy(), R, k, (point[a], point[a]))
+        color = np.array(self.geometry.geometryObjects[0].meshColor)  # the capsules' (the generated URDF's)
+        self.geometry = pin.GeometryModel()
+        self.sources, self.ends = {}, {}
+        for g in hd_geometry.geometryObjects:
+            link = hd.frames[g.parentFrame].name
+            if link not in plan:
+                continue
+            if not os.path.isfile(g.meshPath):
+                raise PinstsError(f"{HUMAN_URDF}'s mesh {os.path.basename(g.meshPath)} is missing")
+            joint, offset, anchor, R, k, (pa, pb) = plan[link]
+            world = hd_data.oMi[g.parentJoint] * g.placement  # the mesh at the description's neutral posture
+            placement = pin.SE3(R @ world.rotation, offset + k * R @ (world.translation - anchor))
+            obj = pin.GeometryObject(g)
+            obj.parentJoint, obj.parentFrame = joint, 0
+            obj.placement = placement
+            obj.meshScale = k * np.asarray(g.meshScale)
+            obj.meshColor = color
+            obj.overrideMaterial = False
+            self.geometry.addGeometryObject(obj)
+            node = f"{root}/visuals/{obj.name}"
+            self.sources[node] = (link, os.path.basename(g.meshPath))
+            local = lambda p: (world.rotation.T @ (p - world.translation)) / np.asarray(g.meshScale)  # noqa: E731
+            self.ends[node] = (local(pa), local(pb))
+        self.geometry_data = self.geometry.createData()
+        self.nodes = [f"{root}/visuals/{g.name}" for g in self.geometry.geometryObjects]
+        self._scales = [np.diag([*g.meshScale, 1.0]) for g in self.geometry.geometryObjects]
+
+    def placements(self, q: np.ndarray) -> dict[str, np.ndarray]:
+        """Scene path -> (4, 4) placement of each mesh at joint angles ``q`` (nq,) [rad], its scale in the
+        matrix."""
+        T = super().placements(q)
+        return {node: T[node] @ self._scales[k] for k, node in enumerate(self.nodes)}
+
+
 def robot_poses(solution: Solution, root: str) -> AgentPoses | ChainPoses:
     """The robot's visuals for ``solution``: a registry robot's own meshes (``ChainPoses``) when the
     meta ``assistant`` names one, else the paper's robot from its generated URDF (``AgentPoses``)."""
@@ -286,6 +391,8 @@ class ReplayScene:
     Parameters
     ----------
     solution : a ``Solution`` or the path of a solution file
+    human_meshes : draw the human with ``human_description``'s meshes (``HumanMeshPoses``) instead of the
+        capsules
 
     Attributes
     ----------
@@ -295,14 +402,14 @@ class ReplayScene:
     human_q : (T+1, 5) [rad], the human shown: as the robot moved it (``executed_human_q``) when the
         solution has a robot, else as planned (``human_q``)
     force : (T, 2) [N], the arrow's force, world (Fx, Fz)
-    agents : ``"human"`` -> AgentPoses (and ``"robot"`` -> AgentPoses, or ChainPoses for a registry
+    agents : ``"human"`` -> AgentPoses (HumanMeshPoses with ``human_meshes``) (and ``"robot"`` -> AgentPoses, or ChainPoses for a registry
         robot: ``robot_poses``)
     robot_base : (4, 4) placement of the robot's root node, or None
     chair : Chair, from the planned first frame (``human_q[0]``)
     centre : (3,) [m], brought to meshcat's origin (``scene_centre``)
     """
 
-    def __init__(self, solution: Solution | str | os.PathLike):
+    def __init__(self, solution: Solution | str | os.PathLike, human_meshes: bool = False):
         s = self.solution = solution if isinstance(solution, Solution) else load(solution)
         self.time = np.asarray(s.time, dtype=float) - float(s.time[0])
         self.n_frames = len(self.time)
@@ -310,7 +417,8 @@ class ReplayScene:
         self.dt = float(dt) if isinstance(dt, (int, float)) and dt > 0 else float(np.mean(np.diff(self.time)))
         self.human_q = s.executed_human_q if s.has_robot else s.human_q
         self.force = s.robot_force if s.robot_force is not None else s.force
-        self.agents = {"human": AgentPoses(human(s.mass, s.height), f"{ROOT}/human")}
+        poses = HumanMeshPoses if human_meshes else AgentPoses
+        self.agents = {"human": poses(human(s.mass, s.height), f"{ROOT}/human")}
         self.robot_base = None
         if s.has_robot:
             self.agents["robot"] = robot_poses(s, f"{ROOT}/robot")
