@@ -343,7 +343,9 @@ def cmd_replay(args) -> dict:
 
     loop = not args.no_loop
     summary.update(
-        serve(solution, args.port, args.duration, loop=loop, announce=announce, human_meshes=args.human_meshes)
+        serve(
+            solution, args.port, args.duration, loop=loop, announce=announce, human_meshes=args.human_meshes
+        )
     )
     return summary
 

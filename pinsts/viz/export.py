@@ -40,7 +40,10 @@ CHROMIUM_FLAGS = (
 
 
 def write_html(
-    solution: Solution | str | os.PathLike, path: str | os.PathLike, loop: bool = True, human_meshes: bool = False
+    solution: Solution | str | os.PathLike,
+    path: str | os.PathLike,
+    loop: bool = True,
+    human_meshes: bool = False,
 ) -> str:
     """Write the animated scene of ``solution`` to ``path`` as a self-contained HTML page, atomically
     (temporary file in the same folder, then rename); ``human_meshes``: the human with

@@ -279,11 +279,17 @@ HUMAN_URDF = "human_description/robots/human.urdf"  # under the package's robots
 HUMAN_SEGMENTS = {
     "shank": (("left_ankle_Z", "left_knee_Z"), ("left_lowerleg",)),
     "thigh": (("left_knee_Z", "left_hip_Z"), ("left_upperleg",)),
-    "trunk": (("left_hip_Z", "left_shoulder_Z"), ("middle_pelvis", "middle_abdomen", "middle_thorax", "middle_head")),
+    "trunk": (
+        ("left_hip_Z", "left_shoulder_Z"),
+        ("middle_pelvis", "middle_abdomen", "middle_thorax", "middle_head"),
+    ),
     "upper_arm": (("left_shoulder_Z", "left_elbow_Z"), ("left_upperarm",)),
     "forearm": (("left_elbow_Z", "left_wrist_Z"), ("left_lowerarm",)),
 }
-HUMAN_ENDS = {"foot": ("shank", "left_ankle_Z", "left_foot"), "hand": ("forearm", "left_wrist_Z", "left_hand")}
+HUMAN_ENDS = {
+    "foot": ("shank", "left_ankle_Z", "left_foot"),
+    "hand": ("forearm", "left_wrist_Z", "left_hand"),
+}
 # the description's frame (x forward, y up, z to the right) in pinsts's (x forward, y to the left, z up)
 DESCRIPTION_TO_PINSTS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
@@ -314,8 +320,10 @@ class HumanMeshPoses(AgentPoses):
         path = package_file(HUMAN_URDF)
         hd = pin.buildModelFromUrdf(path)
         try:
-            hd_geometry = pin.buildGeomFromUrdf(hd, path, pin.GeometryType.VISUAL, package_dirs=[share_folder()])
-        except Exception as exc:  # a mesh file that the package lacks
+            hd_geometry = pin.buildGeomFromUrdf(
+                hd, path, pin.GeometryType.VISUAL, package_dirs=[share_folder()]
+            )
+        except (RuntimeError, ValueError, OSError) as exc:  # a mesh file that the package lacks
             raise PinstsError(f"cannot load {HUMAN_URDF}'s meshes: {str(exc).splitlines()[0]}") from None
         hd_data = hd.createData()
         pin.forwardKinematics(hd, hd_data, pin.neutral(hd))
@@ -340,7 +348,10 @@ class HumanMeshPoses(AgentPoses):
             if end == "foot":
                 joint, offset = 0, model.jointPlacements[model.getJointId("ankle")].translation.copy()
             else:
-                joint, offset = model.getJointId("elbow"), np.array([0.0, 0.0, anthro.segment("forearm").length])
+                joint, offset = (
+                    model.getJointId("elbow"),
+                    np.array([0.0, 0.0, anthro.segment("forearm").length]),
+                )
             plan[link] = (joint, offset, point[a].copy(), R, k, (point[a], point[a]))
         color = np.array(self.geometry.geometryObjects[0].meshColor)  # the capsules' (the generated URDF's)
         self.geometry = pin.GeometryModel()
@@ -363,8 +374,9 @@ class HumanMeshPoses(AgentPoses):
             self.geometry.addGeometryObject(obj)
             node = f"{root}/visuals/{obj.name}"
             self.sources[node] = (link, os.path.basename(g.meshPath))
-            local = lambda p: (world.rotation.T @ (p - world.translation)) / np.asarray(g.meshScale)  # noqa: E731
-            self.ends[node] = (local(pa), local(pb))
+            self.ends[node] = tuple(
+                world.rotation.T @ (p - world.translation) / np.asarray(g.meshScale) for p in (pa, pb)
+            )
         self.geometry_data = self.geometry.createData()
         self.nodes = [f"{root}/visuals/{g.name}" for g in self.geometry.geometryObjects]
         self._scales = [np.diag([*g.meshScale, 1.0]) for g in self.geometry.geometryObjects]
