@@ -112,6 +112,11 @@ def assess(human: ILQRResult, robot: ILQRResult | None, violations=()) -> Outcom
     """The outcome of a plan made of the human problem's result and the robot controller's (or None),
     and the robot's effort-limit ``violations`` (``effort_violations``)."""
     reasons = []
+    if robot is not None and not (np.all(np.isfinite(robot.X)) and np.all(np.isfinite(robot.U))):
+        reasons.append(f"the robot problem's rollout diverged ({robot.status}, {robot.iterations} iterations): "
+                       "no executed motion")
+        nan = np.full(3, np.nan)
+        return Outcome(False, tuple(reasons), nan, float("nan"))
     for name, result in (("human", human), ("robot", robot)):
         if result is not None and not result.converged:
             reasons.append(f"the {name} problem did not converge ({result.status}, {result.iterations} iterations)")

@@ -136,7 +136,7 @@ class Plan:
     @property
     def effort_violations(self) -> list[EffortViolation]:
         """The robot joints whose torques went beyond their effort limits (none without a robot)."""
-        if self.robot is None:
+        if self.robot is None or not _finite(self.robot):  # no robot, or no finite motion to judge
             return []
         plant = self.robot_ocp.plant
         tau = self.robot.U[:, plant.layout.robot_tau]
@@ -179,7 +179,7 @@ class Plan:
             "human": summary["human"],
             "robot": summary["robot"],
             "human_costs": self.human.costs.tolist(),
-            "robot_costs": None if self.robot is None else self.robot.costs.tolist(),
+            "robot_costs": None if self.robot is None or not _finite(self.robot) else self.robot.costs.tolist(),
             "human_damping": self.human_ocp.plant.damping.tolist(),
             "scene": asdict(self.scene),
             "human_task": asdict(self.human_task),
@@ -202,7 +202,9 @@ class Plan:
             weights=np.array(self.situation.weights),
             meta=meta,
         )
-        if self.robot is not None:
+        if self.robot is not None and not _finite(self.robot):  # a diverged rollout: nothing to store
+            meta["robot_motion"] = "diverged: the robot problem's rollout is not finite; no robot arrays"
+        elif self.robot is not None:
             X, U, rp = self.robot.X, self.robot.U, self.robot_ocp.plant
             meta["robot_damping"] = float(self.robot_ocp.plant.damping[-1])
             meta["base_distance"] = self.scene.base_distance
@@ -223,6 +225,11 @@ class Plan:
                 executed_human_tau=U[:, rp.layout.human_tau],
             )
         return Solution(**fields)
+
+
+def _finite(result: ILQRResult) -> bool:
+    """Whether a result's states and controls are all finite."""
+    return bool(np.all(np.isfinite(result.X)) and np.all(np.isfinite(result.U)))
 
 
 def joint_angle_weights(Phi_states: np.ndarray, q: np.ndarray) -> np.ndarray:

@@ -171,3 +171,21 @@ def test_solve_with_a_bad_robot_is_one_line_and_writes_nothing(tmp_path, extra, 
     r = _cli("solve", "--mass", "75", "--height", "1.75", "--weights", "10,300,30", *extra, "--output", str(out))
     assert r.returncode == 2 and word in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_robot_rollout_that_diverges_exits_3_and_writes_the_prediction(tmp_path):
+    """Talos for a person disabled in every joint (R = 1000): its robot problem's first rollout is not
+    finite. The plan does not hold (exit 3, one line naming the divergence), and the file is still
+    written: the human prediction, no robot arrays, its meta saying why; it loads and replays."""
+    from pinsts.solution import load
+
+    out = tmp_path / "t.npz"
+    run = _cli("solve", "--mass", "80", "--height", "1.8", "--weights", "1000,1000,1000", "--robot", "talos",
+               "--output", str(out))
+    assert run.returncode == 3, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "the robot problem's rollout diverged" in lines[0], run.stderr
+    s = load(out)
+    assert not s.meta["ok"] and "diverged" in s.meta["robot_motion"]
+    assert s.robot_q is None and np.all(np.isfinite(s.human_q))
+    assert _cli("replay", str(out), "--html", str(tmp_path / "t.html")).returncode == 0
