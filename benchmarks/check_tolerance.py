@@ -16,7 +16,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from pinsts.experiments import _pool, test_situations  # noqa: E402
+from pinsts.engine import executor  # noqa: E402
+from pinsts.experiments import test_situations  # noqa: E402
 from pinsts.ilqr import Settings  # noqa: E402
 from pinsts.ilqr import solve  # noqa: E402
 from pinsts.plan import plan  # noqa: E402
@@ -43,7 +44,7 @@ def main() -> None:
     args = parser.parse_args()
     tol = args.tol
     situations = test_situations(args.experiment, args.tests, args.seed)
-    with _pool(args.workers) as pool:
+    with executor(args.workers) as pool:
         loose = list(pool.map(run, [(s, tol, tol) for s in situations]))
         tight = list(pool.map(run, [(s, tol, tol / 10) for s in situations]))
     print(f"experiment {args.experiment}, first {args.tests} tests, std, tol {tol:g} vs {tol / 10:g}")

@@ -19,7 +19,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from pinsts.anthropometry import JOINTS, ROBOT_EFFORT  # noqa: E402
-from pinsts.experiments import _pool, test_situations  # noqa: E402
+from pinsts.engine import executor  # noqa: E402
+from pinsts.experiments import test_situations  # noqa: E402
 from pinsts.memory import SHIPPED, load_library  # noqa: E402
 from pinsts.plan import plan  # noqa: E402
 from pinsts.tasks.human import Situation  # noqa: E402
@@ -46,7 +47,7 @@ def main() -> None:
             jobs += [(s, "std", SHIPPED[experiment]), (s, "combined", SHIPPED[experiment])]
     demo = Situation(75.0, 1.75, (10.0, 300.0, 30.0))  # make demo's plan
     jobs.append((demo, "combined", SHIPPED[2]))
-    with _pool(args.workers) as pool:
+    with executor(args.workers) as pool:
         rows = list(pool.map(peaks, jobs))
     P = np.array([r[2] for r in rows])
     limits = np.array([ROBOT_EFFORT[j] for j in JOINTS])

@@ -22,7 +22,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from pinsts.experiments import _pool, build_library, test_situations  # noqa: E402
+from pinsts.engine import executor  # noqa: E402
+from pinsts.experiments import build_library, test_situations  # noqa: E402
 from pinsts.plan import KAPPA_HUMAN, LAMBDA_ROBOT, Method, plan  # noqa: E402
 
 
@@ -54,7 +55,7 @@ def main() -> None:
     jobs = [(s, library, Method("std")) for s in situations]
     methods = [Method(m, **kw) for _, kw in rows for m in ("imitation", "combined")]
     jobs += [(s, library, method) for method in methods for s in situations]
-    with _pool(args.workers) as pool:
+    with executor(args.workers) as pool:
         results = list(pool.map(run, jobs))
     n = len(situations)
     std = results[:n]

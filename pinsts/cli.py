@@ -60,6 +60,15 @@ def _workers(text: str) -> int:
     return _whole_number(text, 1)
 
 
+def _scheduler(text: str) -> str:
+    """A Dask scheduler's address: ``[protocol://]host:port`` (tcp://, tls://, ws://, inproc://)."""
+    address = text.strip()
+    host, _, port = address.split("://", 1)[-1].rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"not a scheduler address (host:port): {text!r}")
+    return address
+
+
 def _port(text: str) -> int:
     return _whole_number(text, 0, 65535)
 
@@ -204,12 +213,22 @@ def cmd_solve(args) -> dict:
 
 
 def cmd_demos(args) -> dict:
-    from .experiments import build_library
+    from .experiments import build_library, journal_path
     from .memory import save_library
 
     check_writable(args.output)
-    library = build_library(args.experiment, args.count, args.seed, args.workers, progress=not args.json)
+    journal = journal_path(args.output)
+    library = build_library(
+        args.experiment,
+        args.count,
+        args.seed,
+        args.workers,
+        progress=not args.json,
+        scheduler=args.scheduler,
+        journal=journal,
+    )
     save_library(args.output, library)
+    os.remove(journal)  # the library is written: nothing left to resume
     summary = {
         "experiment": args.experiment,
         "count": len(library.demos),
@@ -246,6 +265,7 @@ def cmd_experiment(args) -> dict:
         tests=args.tests,
         demos=args.demos,
         workers=args.workers,
+        scheduler=args.scheduler,
         library=library,
         imitation_weights=(method.kappa_human, method.lambda_robot),
         candidates=method.candidates,
@@ -376,6 +396,13 @@ def _add_seed_and_workers(p: argparse.ArgumentParser, several: bool = False) -> 
         type=_workers,
         default=None,
         help="parallel processes (default: all cores, at most one per problem)",
+    )
+    p.add_argument(
+        "--scheduler",
+        type=_scheduler,
+        metavar="ADDRESS",
+        help="run the solves on the workers of this Dask scheduler (e.g. tcp://10.0.0.5:8786; "
+        "pip install 'pinsts[cluster]') instead of local processes; the files are the same",
     )
 
 
@@ -522,6 +549,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 INTERRUPTED = {
+    "demos": "interrupted; the solved demonstrations are kept in OUTPUT.journal: rerun the same command to resume",
     "experiment": "interrupted; the finished tests are kept in the folder's results.jsonl: "
     "rerun the same command to resume",
     "replay": "interrupted",

@@ -17,8 +17,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import as_completed
 
 import numpy as np
 import pinocchio
@@ -26,9 +25,19 @@ import pinocchio
 from . import __version__
 from .atomic import write_atomic, write_text
 from .checks import check_fields, first_difference, is_int, is_number
+from .engine import executor
 from .errors import PinstsError
 from .ilqr import Settings
-from .memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
+from .memory import (
+    SHIPPED,
+    Demonstration,
+    Library,
+    check_settings,
+    load_library,
+    save_library,
+    settings_signature,
+    situation_vector,
+)
 from .plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
 from .scene import Scene
 from .situation import Situation
@@ -109,14 +118,86 @@ def test_situations(experiment: int, count: int, seed: int) -> list[Situation]:
     return out
 
 
-def _pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"))
-
-
 def _solve_demo(args):
     situation, human_task, robot_task, settings = args
     p = plan(situation, "std", None, human_task, robot_task, settings)
     return (demonstration(p) if p.converged else None), p.summary()
+
+
+JOURNAL = "pinsts-demos-journal"  # the journal's format (first line), docs/file-formats.md
+DEMO_ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")
+
+
+def journal_path(output: str) -> str:
+    """Where a library being built into ``output`` keeps its journal: ``output + '.journal'``."""
+    return os.fspath(output) + ".journal"
+
+
+def _journal_header(experiment: int, seed: int, signature: dict) -> dict:
+    return {"format": JOURNAL, "version": 1, "experiment": experiment, "seed": seed, **signature}
+
+
+def _journal_line(index: int, situation: Situation, demo) -> str:
+    """One solved candidate as a JSON line: its index in the candidate stream, its situation, and the
+    demonstration's arrays (None: it did not converge). JSON floats are exact (shortest repr)."""
+    record = {"candidate": index, "situation": situation_vector(situation).tolist()}
+    record["demo"] = None if demo is None else {k: getattr(demo, k).tolist() for k in DEMO_ARRAYS}
+    return json.dumps(record) + "\n"
+
+
+def read_journal(path: str, header: dict, candidates: list[Situation]) -> dict:
+    """The candidates a journal holds, ``{index: Demonstration or None}`` (None: did not converge). A
+    last line without its newline (torn by an interruption) is ignored; a journal of other settings
+    or other candidates, or a line that is not a solved candidate, is a one-line PinstsError."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            lines = f.read().split("\n")[:-1]  # after the last newline: a torn line or nothing
+    except (OSError, UnicodeDecodeError) as e:
+        raise PinstsError(f"cannot read {path} ({type(e).__name__})") from None
+    try:
+        stored = json.loads(lines[0]) if lines else None
+    except (json.JSONDecodeError, RecursionError):
+        stored = None
+    if not isinstance(stored, dict) or stored.get("format") != JOURNAL:
+        raise PinstsError(f"{path} is not a pinsts demonstration journal; remove it or use another output")
+    diff = first_difference(stored, header)
+    if diff is not None:
+        raise PinstsError(
+            f"{path} is the journal of a library with {diff[0]} = {diff[1]!r:.60}, this run has "
+            f"{diff[2]!r:.60}; remove it or use another output"
+        )
+    out = {}
+    for number, line in enumerate(lines[1:], start=2):
+        try:
+            r = json.loads(line)
+            i = r["candidate"]
+            ok = is_int(i) and 0 <= i < len(candidates)
+            ok = ok and np.array_equal(r["situation"], situation_vector(candidates[i]))
+            demo = r["demo"]
+            if ok and demo is not None:
+                demo = Demonstration(candidates[i], *(np.array(demo[k], dtype=float) for k in DEMO_ARRAYS))
+                ok = all(np.all(np.isfinite(getattr(demo, k))) for k in DEMO_ARRAYS)
+        except (json.JSONDecodeError, RecursionError, KeyError, TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise PinstsError(f"{path}: line {number} is not a solved candidate of this library")
+        out[i] = demo
+    return out
+
+
+def _window(candidates: list, solved: dict, count: int) -> tuple[list[int], bool]:
+    """The candidates still to solve, and whether the library is decided. The library is the first
+    ``count`` candidates (in stream order) that converged; the window is the shortest prefix of the
+    stream that would hold ``count`` of them if every unsolved candidate in it converged."""
+    todo, possible = [], 0
+    for i in range(len(candidates)):
+        if i not in solved:
+            todo.append(i)
+        if i not in solved or solved[i] is not None:
+            possible += 1
+        if possible == count:
+            break
+    return todo, not todo
 
 
 def build_library(
@@ -128,36 +209,68 @@ def build_library(
     robot_task: RobotTask = RobotTask(),
     settings: Settings = Settings(),
     progress: bool = False,
+    scheduler: str | None = None,
+    journal: str | None = None,
+    stop_after: int | None = None,
 ) -> Library:
-    """Solve the standard problems for ``count`` demonstration situations (parallel ``workers``).
+    """Solve the standard problems for ``count`` demonstration situations: on ``workers`` local
+    processes, or on the Dask cluster at ``scheduler`` (``engine.executor``).
 
-    Candidates that do not converge are replaced by the next ones of the same seeded stream.
+    The library is the first ``count`` candidates of the seeded stream (``demo_situations``) that
+    converge; the others are replaced by the next ones. With ``journal`` (a path, e.g.
+    ``journal_path(output)``) every solved candidate is appended to it as it finishes, and a journal
+    left by an interrupted build is read first: its candidates are not solved again. The library does
+    not depend on where, in which order or in how many runs its candidates were solved.
+    ``stop_after``: raise KeyboardInterrupt after that many newly solved candidates (to test resuming).
     """
     _check_demo_count(experiment, count)
     _check_seed(seed)
-    workers = min(workers or os.cpu_count() or 1, count)  # never more processes than problems
     candidates = demo_situations(experiment, min(3 * count, distinct_situations(experiment)), seed)
-    demos, tried, failed = [], 0, 0
-    bar = _bar(count, f"demos exp{experiment}", "demo", progress)
-    with _pool(workers) as pool:
-        while len(demos) < count and tried < len(candidates):
-            batch = candidates[tried : tried + max(count - len(demos), 1)]
-            tried += len(batch)
-            # results in candidate order (the library does not depend on the timing), each as it comes
-            for demo, _ in pool.map(_solve_demo, [(s, human_task, robot_task, settings) for s in batch]):
-                if demo is not None and len(demos) < count:
-                    demos.append(demo)
-                    bar.update(1)
-                elif demo is None:
-                    failed += 1
-    bar.close()
-    if len(demos) < count:
-        raise PinstsError(f"only {len(demos)} of {count} demonstrations converged")
+    header = _journal_header(experiment, seed, settings_signature(human_task, robot_task, settings))
+    solved = {}
+    if journal is not None and os.path.exists(journal):
+        _drop_torn_tail(journal)
+        # the whole stream: a journal of a larger library holds later candidates (the stream is the same)
+        stream = demo_situations(experiment, distinct_situations(experiment), seed)
+        solved = {i: d for i, d in read_journal(journal, header, stream).items() if i < len(candidates)}
+    todo, decided = _window(candidates, solved, count)
+    new, out, bar = 0, None, None
+    try:
+        with executor(min(workers or os.cpu_count() or 1, count), scheduler) as pool:
+            bar = _bar(count, f"demos exp{experiment}", "demo", progress, sum(d is not None for d in solved.values()))
+            if journal is not None:  # opened once the workers are there (a refusal writes nothing)
+                out = open(journal, "a", encoding="utf-8")
+                if not solved:
+                    out.truncate(0)
+                    out.write(json.dumps(header) + "\n")
+            while not decided:
+                jobs = {pool.submit(_solve_demo, (candidates[i], human_task, robot_task, settings)): i for i in todo}
+                for job in as_completed(jobs):  # each as it finishes; the library is put in order below
+                    i, (demo, _) = jobs[job], job.result()
+                    solved[i] = demo
+                    if out is not None:
+                        out.write(_journal_line(i, candidates[i], demo))
+                        out.flush()
+                        os.fsync(out.fileno())
+                    bar.update(demo is not None)
+                    new += 1
+                    if stop_after is not None and new >= stop_after:
+                        raise KeyboardInterrupt
+                todo, decided = _window(candidates, solved, count)
+    finally:
+        if bar is not None:
+            bar.close()
+        if out is not None:
+            out.close()
+    chosen = [i for i in sorted(solved) if solved[i] is not None][:count]  # _window: no gap before
+    if len(chosen) < count:
+        raise PinstsError(f"only {len(chosen)} of {count} demonstrations converged")
+    demos, last = [solved[i] for i in chosen], chosen[-1]
     meta = {
         "experiment": experiment,
         "seed": seed,
         "count": count,
-        "failed_candidates": failed,
+        "failed_candidates": sum(solved[i] is None for i in range(last)),
         "metric": "log" if experiment == 1 else "normalised",
         **settings_signature(human_task, robot_task, settings),
         "versions": {"pinsts": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__},
@@ -370,6 +483,7 @@ def run_experiment(
     candidates: int | None = CANDIDATES,
     progress: bool = False,
     stop_after: int | None = None,
+    scheduler: str | None = None,
 ) -> dict:
     """Run (or resume, or extend to more tests) an experiment into the folder ``output``; returns the
     summary statistics.
@@ -379,7 +493,10 @@ def run_experiment(
     tests), library and results; a refusal names the setting that differs. Without ``library``, the
     folder's ``demos.npz`` is used, else the shipped library when it is the one this run would build,
     else one is built. ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its
-    defaults if None; ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many newly finished tests (to test resuming).
+    defaults if None; ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many
+    newly finished tests (to test resuming). The tests (and a library built here) run on ``workers``
+    local processes, or on the Dask cluster at ``scheduler`` (``engine.executor``); each finished test
+    is appended as it comes, and the files are the same either way (made from the records by index).
     """
     _check_experiment(experiment)
     if not is_int(tests) or tests < 1:
@@ -422,10 +539,12 @@ def run_experiment(
     try:
         os.makedirs(output, exist_ok=True)
         if library is None:
+            journal = journal_path(demos_path)
             library = build_library(
-                experiment, demos, seed, workers, human_task, robot_task, settings, progress
+                experiment, demos, seed, workers, human_task, robot_task, settings, progress, scheduler, journal
             )
             save_library(demos_path, library)
+            os.remove(journal)
         elif shipped is not None and not os.path.exists(demos_path):
             write_atomic(demos_path, lambda tmp: shutil.copyfile(shipped, tmp), suffix=".npz")
         if old is None or old["tests"] != tests:  # a new folder, or one extended to more tests
@@ -433,7 +552,7 @@ def run_experiment(
                 os.path.join(output, "config.json"), json.dumps(config, indent=1, sort_keys=True) + "\n"
             )
     except BaseException:
-        if created and os.path.isdir(output):
+        if created and os.path.isdir(output) and not os.path.exists(journal_path(demos_path)):
             shutil.rmtree(output)  # nothing of this run is worth keeping yet: leave no empty folder
         raise
 
@@ -445,7 +564,7 @@ def run_experiment(
     new = 0
     if todo and (stop_after is None or stop_after > 0):
         n_workers = min(workers or os.cpu_count() or 1, len(todo))  # never more processes than tests
-        with _pool(n_workers) as pool, open(results_path, "a") as out:
+        with executor(n_workers, scheduler) as pool, open(results_path, "a") as out:
             futures = [
                 pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, weights))
                 for i in todo
