@@ -43,7 +43,7 @@ from pinsts.engine import executor  # noqa: E402
 from pinsts.experiments import read_results, test_situations  # noqa: E402
 from pinsts.memory import load_library  # noqa: E402
 from pinsts.plan import Method, plan  # noqa: E402
-from pinsts.predictors import BlendedNeighbours, KernelRidge, NearestNeighbour  # noqa: E402
+from pinsts.predictors import BlendedNeighbours, KernelRidge, NearestNeighbour, demonstration_costs  # noqa: E402
 
 # predictor name -> (its factory on a metric, plan.Method.candidates)
 PREDICTORS = {
@@ -56,11 +56,18 @@ PREDICTORS = {
 
 
 def _solve(job) -> dict:
-    """One combined plan: ``job`` = (size, predictor name, test index, situation, demos, metric)."""
-    size, name, index, situation, demos, metric = job
+    """One combined plan: ``job`` = (size, predictor name, test index, situation, demos, their c_d,
+    metric); ``wall_s`` includes the predictor's fit [s]."""
+    size, name, index, situation, demos, costs, metric = job
     make, candidates = PREDICTORS[name]
     start = time.perf_counter()
-    predictor = make(metric).fit([d.situation for d in demos], demos)
+    situations = [d.situation for d in demos]
+    predictor = make(metric)
+    predictor = (
+        predictor.fit(situations, demos)
+        if make is NearestNeighbour
+        else predictor.fit(situations, demos, costs)
+    )
     p = plan(situation, Method("combined", candidates=candidates), predictor)
     return {
         "size": size,
@@ -217,8 +224,9 @@ def main() -> None:
                 std[r["test"]] = {p: r["methods"]["std"][p] for p in ("human", "robot")}
     std.update({r["test"]: r for r in _read_jsonl(std_path)})
     done = {(r["size"], r["predictor"], r["test"]) for r in _read_jsonl(path)}
+    costs = demonstration_costs(library.demos[: max(sizes)])  # c_d of each, replayed once (about 10 ms each)
     jobs = [
-        (size, name, i, situations[i], library.demos[:size], library.metric)
+        (size, name, i, situations[i], library.demos[:size], costs[:size], library.metric)
         for size in sizes
         for name in names
         for i in range(args.tests)

@@ -47,13 +47,14 @@ def main() -> None:
             load_s = time.perf_counter() - start
         print(f"N = {n}: file {size} bytes, {size / n:.0f} bytes per demonstration, load {load_s:.2f} s")
         situations = [d.situation for d in library.demos]
+        costs = rng.uniform(10.0, 600.0, n)  # c_d, as the replays would give (predictors.demonstration_costs)
         for name, predictor in (
             ("1-NN", NearestNeighbour("normalised")),
             ("blend k=5", BlendedNeighbours("normalised")),
             ("kernel ridge (1000 centres)", KernelRidge("normalised")),
         ):
             start = time.perf_counter()
-            predictor.fit(situations, library.demos)
+            predictor.fit(situations, library.demos, costs)
             fit_s = time.perf_counter() - start
             start = time.perf_counter()
             for q in queries:

@@ -45,6 +45,9 @@ class Demonstration:
     robot_w : (nw_R,) CP weights of the robot controller
     human_qw : (n_basis_H * 5,) human joint angles projected on the human basis (eq. 12)
     robot_qw : (n_basis_R * 5,) robot joint angles projected on the robot basis (eq. 12)
+    cost : c_d, the emulation cost of its human motion when known without a replay (a predicted
+        demonstration: the predictor's estimate of the cost of a solved motion, ``pinsts.predictors``;
+        not stored in library files); None: ``Neighbour.cost`` replays the weights
     """
 
     situation: Situation
@@ -52,6 +55,7 @@ class Demonstration:
     robot_w: np.ndarray
     human_qw: np.ndarray
     robot_qw: np.ndarray
+    cost: float | None = None
 
 
 def situation_vector(s: Situation) -> np.ndarray:

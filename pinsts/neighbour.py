@@ -38,7 +38,8 @@ class Neighbour:
     X : (T+1, 10) its states [q, v] [rad, rad/s] under its weights
     U : (T, 7) its applied controls [tau, F] [N m, N]
     Q : (T+1, 5) its joint angles [rad];  F : (T, 2) its hand force [N], world frame
-    cost : c_d, the emulation cost of X, U (``Solver.emulation_cost`` of its weights)
+    cost : c_d, the emulation cost of X, U (``Solver.emulation_cost`` of its weights), or the
+        demonstration's own ``cost`` when it has one (a predicted demonstration)
     """
 
     demo: Demonstration
@@ -77,7 +78,8 @@ class Neighbour:
 
     @property
     def cost(self) -> float:
-        return self._evaluation.cost
+        """c_d: the demonstration's own (``Demonstration.cost``) if it has one, else its replay's."""
+        return self._evaluation.cost if self.demo.cost is None else self.demo.cost
 
     def warm_start(self, ocp: OCP, agent: Agent) -> np.ndarray:
         """Its weights as a warm start (nw,) for ``ocp`` of body ``agent`` (``tasks.human.warm_start``):

@@ -6,6 +6,10 @@ The situation's features are those of ``NearestNeighbour`` (``metric``: 'log' or
 prediction that is not one of the library's demonstrations is a demonstration *of the queried
 situation* (its mass, height and R): its CP weights are then a warm start for that body as they are
 (``tasks.human.same_body``: no retargeting), and its projected joint angles the imitation target.
+Its ``cost`` (c_d, which scales the human imitation weight, ``plan.Method``) is predicted too, from the
+demonstrations' own c_d (their replays, ``Neighbour.cost``, or given to ``fit``): the replay of a
+predicted demonstration's weights is not a solved motion (measured: 1,000 times the neighbours' c_d on
+an Experiment 2 test, which made the imitation term overwhelm the emulation cost).
 
 - ``NearestNeighbour`` with ``plan.Method.candidates = k > 1``: the best of the k nearest by one
   rollout each (``plan.choose_neighbour``; the predictor offers ``candidates``);
@@ -25,7 +29,10 @@ import numpy as np
 
 from .errors import PinstsError
 from .memory import Demonstration, Library, NearestNeighbour, situation_vector
+from .neighbour import Neighbour
+from .scene import Scene
 from .situation import Situation
+from .tasks.human import HumanTask
 
 ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")  # what a demonstration holds besides its situation
 
@@ -37,9 +44,22 @@ def _stack(demos) -> tuple[np.ndarray, list[int]]:
     return np.array(rows, dtype=float), ends
 
 
-def _demonstration(situation: Situation, row: np.ndarray, ends: list[int]) -> Demonstration:
-    """A demonstration of ``situation`` whose arrays are the pieces of ``row`` (``_stack``)."""
-    return Demonstration(situation, *np.split(np.asarray(row, dtype=float), ends[:-1]))
+def _demonstration(situation: Situation, row: np.ndarray, ends: list[int], cost: float) -> Demonstration:
+    """A demonstration of ``situation`` whose arrays are the pieces of ``row`` (``_stack``), of c_d ``cost``."""
+    return Demonstration(situation, *np.split(np.asarray(row, dtype=float), ends[:-1]), cost=float(cost))
+
+
+def demonstration_costs(
+    demos, costs=None, task: HumanTask = HumanTask(), scene: Scene = Scene()
+) -> np.ndarray:
+    """(N,) c_d of each demonstration: ``costs`` checked, or each one's replay on ``task`` and ``scene``
+    (``Neighbour.cost``: one problem and one rollout each, about 10 ms)."""
+    if costs is None:
+        costs = [Neighbour(d, task, scene).cost for d in demos]
+    costs = np.asarray(costs, dtype=float)
+    if costs.shape != (len(demos),) or not np.all(np.isfinite(costs)) or np.any(costs <= 0):
+        raise PinstsError("demonstration costs must be one positive finite number per demonstration")
+    return costs
 
 
 class BlendedNeighbours(NearestNeighbour):
@@ -61,9 +81,11 @@ class BlendedNeighbours(NearestNeighbour):
             raise PinstsError(f"power must be finite and non-negative, got {power!r}")
         self.k, self.power = k, power
 
-    def fit(self, situations, demos) -> BlendedNeighbours:
+    def fit(self, situations, demos, costs=None) -> BlendedNeighbours:
+        """``costs``: (N,) the demonstrations' c_d, None to replay them (``demonstration_costs``)."""
         super().fit(situations, demos)
         self.arrays_, self.ends_ = _stack(self.demos_)
+        self.log_costs_ = np.log(demonstration_costs(self.demos_, costs))
         return self
 
     def blend(self, situation: Situation) -> tuple[np.ndarray, np.ndarray]:
@@ -80,7 +102,9 @@ class BlendedNeighbours(NearestNeighbour):
         order, a = self.blend(situation)
         if len(order) == 1:
             return self.demos_[order[0]]
-        return _demonstration(situation, a @ self.arrays_[order], self.ends_)
+        return _demonstration(
+            situation, a @ self.arrays_[order], self.ends_, np.exp(a @ self.log_costs_[order])
+        )
 
     def candidates(self, situation: Situation, k: int | None = None) -> list[Demonstration]:
         """The one blend, whatever ``k`` (``plan.Method.candidates`` has no choice to make)."""
@@ -88,7 +112,7 @@ class BlendedNeighbours(NearestNeighbour):
 
 
 class KernelRidge(NearestNeighbour):
-    """Kernel ridge regression of the demonstrations' arrays on the situation's features.
+    """Kernel ridge regression of the demonstrations' arrays (and log c_d) on the situation's features.
 
     ``y(f) = mean + sum_j a_j exp(-|f - c_j|^2 / (2 length^2))`` over the centres ``c_j`` (the first
     ``centres`` demonstrations), ``a`` minimising ``|K a - (Y - mean)|^2 + alpha a' K_cc a`` (the
@@ -118,9 +142,13 @@ class KernelRidge(NearestNeighbour):
         sq = ((F[:, None, :] - self.centres_[None, :, :]) ** 2).sum(axis=2)
         return np.exp(-0.5 * sq / self.length**2)
 
-    def fit(self, situations, demos) -> KernelRidge:
+    def fit(self, situations, demos, costs=None) -> KernelRidge:
+        """``costs``: (N,) the demonstrations' c_d, None to replay them (``demonstration_costs``)."""
         super().fit(situations, demos)
         Y, self.ends_ = _stack(self.demos_)
+        Y = np.hstack(
+            [Y, np.log(demonstration_costs(self.demos_, costs))[:, None]]
+        )  # log c_d, the last column
         self.mean_y_ = Y.mean(axis=0)
         self.centres_ = self.features_[: self.centres]
         K = self._kernel(self.features_)  # (N, m)
@@ -135,13 +163,14 @@ class KernelRidge(NearestNeighbour):
         return self
 
     def regress(self, situation: Situation) -> np.ndarray:
-        """(D,) the regressed arrays of ``situation``, side by side (``ARRAYS``)."""
+        """(D + 1,) the regressed arrays of ``situation``, side by side (``ARRAYS``), then log c_d."""
         f = (self._features(situation_vector(situation)) - self.mean_) / self.scale_
         return self.mean_y_ + self._kernel(f)[0] @ self.coef_
 
     def predict(self, situation: Situation) -> Demonstration:
         """The regression, a demonstration of ``situation``."""
-        return _demonstration(situation, self.regress(situation), self.ends_)
+        y = self.regress(situation)
+        return _demonstration(situation, y[:-1], self.ends_, np.exp(y[-1]))
 
     def candidates(self, situation: Situation, k: int | None = None) -> list[Demonstration]:
         """The regression, then the ``k - 1`` nearest demonstrations (all of them for ``k=None``)."""

@@ -9,9 +9,11 @@ from pinsts.errors import PinstsError
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
 from pinsts.memory import SHIPPED, Demonstration, Library, NearestNeighbour, load_library
+from pinsts.neighbour import Neighbour
 from pinsts.plan import Method, plan
 from pinsts.predictors import ARRAYS, BlendedNeighbours, KernelRidge, make
 from pinsts.situation import Situation
+from pinsts.tasks.human import HumanTask
 
 SIZES = (35, 56, 25, 40)  # human_w, robot_w, human_qw, robot_qw of the default tasks
 
@@ -27,9 +29,15 @@ def _library(situations) -> tuple[list[Demonstration], list[Situation]]:
     return demos, [d.situation for d in demos]
 
 
+def _costs(situations) -> np.ndarray:
+    """A c_d of each situation, smooth in it: 10 to about 1000."""
+    return np.array([10.0 * np.sqrt(np.prod(s.weights)) ** (2.0 / 9.0) for s in situations])
+
+
 def test_the_blend_weights_nearer_demonstrations_more_and_returns_a_demonstration_at_distance_zero():
     demos, situations = _library(draw_tests(2, 30, 3))
-    blend = BlendedNeighbours("normalised", k=4).fit(situations, demos)
+    costs = _costs(situations)
+    blend = BlendedNeighbours("normalised", k=4).fit(situations, demos, costs)
     assert blend.predict(situations[7]) is demos[7]  # a query at a demonstration is that one
     query = Situation(71.0, 1.74, (5.0, 50.0, 500.0))
     order, a = blend.blend(query)
@@ -39,10 +47,11 @@ def test_the_blend_weights_nearer_demonstrations_more_and_returns_a_demonstratio
     )
     prediction = blend.predict(query)
     assert prediction.situation == query  # a demonstration of the queried situation
+    assert np.isclose(prediction.cost, np.exp(a @ np.log(costs[order])))  # c_d blended in log
     for name in ARRAYS:
         expected = sum(w * getattr(demos[i], name) for i, w in zip(order, a))
         assert np.allclose(getattr(prediction, name), expected)
-    one = BlendedNeighbours("normalised", k=1).fit(situations, demos).predict(query)
+    one = BlendedNeighbours("normalised", k=1).fit(situations, demos, costs).predict(query)
     nearest = NearestNeighbour("normalised").fit(situations, demos).predict(query)
     assert all(np.array_equal(getattr(one, k), getattr(nearest, k)) for k in ARRAYS)
     assert blend.candidates(query, 5)[0].situation == query and len(blend.candidates(query, 5)) == 1
@@ -51,8 +60,9 @@ def test_the_blend_weights_nearer_demonstrations_more_and_returns_a_demonstratio
 def test_kernel_ridge_recovers_a_smooth_function_better_than_the_nearest_neighbour():
     demos, situations = _library(draw_tests(2, 300, 4))
     held_out = draw_tests(2, 40, 5)
-    exact = KernelRidge("normalised", length=1.0, alpha=1e-4).fit(situations, demos)
-    sparse = KernelRidge("normalised", length=1.0, alpha=1e-4, centres=150).fit(situations, demos)
+    costs = _costs(situations)
+    exact = KernelRidge("normalised", length=1.0, alpha=1e-4).fit(situations, demos, costs)
+    sparse = KernelRidge("normalised", length=1.0, alpha=1e-4, centres=150).fit(situations, demos, costs)
     nearest = NearestNeighbour("normalised").fit(situations, demos)
 
     def error(predictor) -> float:
@@ -75,6 +85,8 @@ def test_kernel_ridge_recovers_a_smooth_function_better_than_the_nearest_neighbo
     fitted = exact.predict(situations[11])
     assert fitted.situation == situations[11]
     assert np.abs(fitted.human_w - demos[11].human_w).max() < 0.05
+    truth = _costs(held_out)  # c_d regressed in log: a median error of a few percent at held-out situations
+    assert np.median(np.abs(np.array([exact.predict(s).cost for s in held_out]) / truth - 1)) < 0.05
     # candidates: the regression, then the k - 1 nearest
     query = held_out[0]
     cands = exact.candidates(query, 4)
@@ -92,11 +104,15 @@ def test_bad_predictor_settings_are_refused():
         KernelRidge(centres=0)
     with pytest.raises(PinstsError, match="unknown predictor 'svm'"):
         make("svm", Library((), {}))
+    demos, situations = _library(draw_tests(2, 3, 0))
+    with pytest.raises(PinstsError, match="one positive finite number per demonstration"):
+        KernelRidge().fit(situations, demos, [1.0, np.inf, 2.0])
 
 
 def test_a_regressed_demonstration_is_the_neighbour_of_a_plan_without_retargeting():
     """A plan learns from the regression's demonstration of its own situation: the neighbour's body is
-    the plan's, and its weights are the warm start as they are."""
+    the plan's, its weights are the warm start as they are, and its c_d is the regression's (between
+    the demonstrations' own, not its weights' replay)."""
     library = load_library(SHIPPED[2])
     predictor = make("krr", library)
     situation = Situation(77.0, 1.83, (3.0, 300.0, 30.0))
