@@ -19,7 +19,8 @@ Predictors (``pinsts.predictors``; ``plan.Method.candidates``):
 
 Writes OUTPUT/table.md (per size and predictor: the human problem's and the robot's mean, median and
 95th-percentile iterations, the median final cost over std's, the mean plan time) and
-OUTPUT/iterations.png (mean and p95 of the plan's iterations, human + robot, against the size).
+OUTPUT/iterations.png (the human problem's mean and p95 iterations, the robot's median and p95,
+against the size).
 
     (echo 10 > /proc/self/autogroup; OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/library_size.py \\
         --library results/library_size/demos_exp2_1000.npz --std results/exp2/seed0 --tests 100 \\
@@ -139,6 +140,7 @@ def table(records: list[dict], std: dict) -> tuple[str, dict]:
             }
         total = np.array([r["human"]["iterations"] + r["robot"]["iterations"] for r in rs], dtype=float)
         s["total_mean"], s["total_p95"] = float(total.mean()), float(np.percentile(total, 95))
+        s["robot_capped"] = sum(r["robot"]["iterations"] >= 1000 for r in rs)
         s["converged"] = float(np.mean([r["human"]["converged"] and r["robot"]["converged"] for r in rs]))
         s["wall_s"] = float(np.mean([r["wall_s"] for r in rs]))
         stats[(size, name)] = s
@@ -160,32 +162,35 @@ def table(records: list[dict], std: dict) -> tuple[str, dict]:
 
 
 def figure(stats: dict, path: str) -> None:
+    """Two panels against the library size: the human problem's mean and 95th-percentile iterations,
+    the robot's median and 95th percentile (its mean is a few capped solves), per predictor."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for name in PREDICTORS:
-        rows = sorted((size, s) for (size, n), s in stats.items() if n == name)
-        if not rows:
-            continue
-        sizes = [size for size, _ in rows]
-        line = ax.plot(sizes, [s["total_mean"] for _, s in rows], "o-", label=f"{name} (mean)")[0]
-        ax.plot(
-            sizes,
-            [s["total_p95"] for _, s in rows],
-            "s--",
-            color=line.get_color(),
-            alpha=0.6,
-            label=f"{name} (p95)",
-        )
-    ax.set_xscale("log")
-    ax.set_xlabel("demonstrations in the library")
-    ax.set_ylabel("combined: iterations (human + robot)")
-    ax.set_title("Experiment 2 tests: iterations against library size")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.0))
+    for ax, prob, centre in ((axes[0], "human", "mean"), (axes[1], "robot", "median")):
+        for name in PREDICTORS:
+            rows = sorted((size, s) for (size, n), s in stats.items() if n == name)
+            if not rows:
+                continue
+            sizes = [size for size, _ in rows]
+            line = ax.plot(sizes, [s[prob][centre] for _, s in rows], "o-", label=f"{name} ({centre})")[0]
+            ax.plot(
+                sizes,
+                [s[prob]["p95"] for _, s in rows],
+                "s--",
+                color=line.get_color(),
+                alpha=0.6,
+                label=f"{name} (p95)",
+            )
+        ax.set_xscale("log")
+        ax.set_xlabel("demonstrations in the library")
+        ax.set_ylabel(f"combined: {prob} iterations")
+        ax.set_title(f"Experiment 2 tests: the {prob} problem")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     try:
         write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), suffix=".png")
