@@ -18,6 +18,8 @@ BAD = {
     "experiment, corrupted library": ["experiment", "--experiment", "1", "--library", "{tmp}/bad.npz", "--output", "{tmp}/e"],
     "experiment, output is a file": ["experiment", "--experiment", "1", "--output", "{tmp}/bad.npz"],
     "experiment, negative kappa": ["experiment", "--experiment", "1", "--kappa=-1", "--output", "{tmp}/e"],
+    "demos, scheduler without a port": ["demos", "--experiment", "1", "--scheduler", "tcp://host", "--output", "{tmp}/d.npz"],
+    "experiment, scheduler port 0": ["experiment", "--experiment", "1", "--scheduler", "host:0", "--output", "{tmp}/e"],
 }
 
 
