@@ -120,13 +120,13 @@ def derivative_floor(ocp, calls: int = 2000) -> float:
     return float(np.min(blocks))
 
 
-def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene()) -> dict:
+def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene(), compiled: bool = True) -> dict:
     ocp = human_problem(SITUATION, task, scene)
     settings = Settings(max_iter=iterations)
     w0 = cold_start(ocp)
     per_iter, clocks, rollouts = [], [], []
     for _ in range(reps):
-        solver = TimedSolver(ocp, None, settings)
+        solver = TimedSolver(ocp, None, settings, compiled)
         r = solver.solve(w0)
         assert r.iterations == iterations, (
             f"T={scene.T}, n_basis={task.n_basis}: stopped after {r.iterations} ({r.status})"
@@ -135,7 +135,7 @@ def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene())
         clocks.append(solver.clock)
         rollouts.append(solver.rollouts / r.iterations)
     tracemalloc.start()
-    Solver(ocp, None, settings).solve(w0)
+    Solver(ocp, None, settings, compiled).solve(w0)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     i = int(np.argsort(per_iter)[len(per_iter) // 2])
@@ -171,7 +171,7 @@ def print_table(rows, title):
         )
 
 
-def figure(by_T, by_basis, path: Path):
+def figure(by_T, by_basis, path: Path, python_by_T=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -182,7 +182,10 @@ def figure(by_T, by_basis, path: Path):
     t = np.array([1e3 * r["best_per_iter_s"] for r in by_T])
     f = np.array([1e3 * r["floor_s"] for r in by_T])
     m = np.array([r["peak_mb"] for r in by_T])
-    ax[0].loglog(T, t, "o-", label="pinsts iteration (best of reps)")
+    ax[0].loglog(T, t, "o-", label="pinsts iteration, compiled core (best of reps)")
+    if python_by_T is not None:
+        tp = np.array([1e3 * r["best_per_iter_s"] for r in python_by_T])
+        ax[0].loglog(T, tp, "d-", color="tab:green", label="pinsts iteration, Python path")
     ax[0].loglog(T, f, "s--", label="floor: T x computeABADerivatives")
     ax[0].loglog(T, t[0] * T / T[0], ":", color="gray", label="linear in T")
     ax[0].set_xlabel("horizon T (dt = 2 s / T), 5 RBFs per channel")
@@ -226,19 +229,25 @@ def main(argv=None):
         "--figure", type=Path, default=Path(__file__).resolve().parents[1] / "docs" / "scaling.png"
     )
     a = ap.parse_args(argv)
-    by_T = [measure(HumanTask(), a.reps, a.iterations, Scene(T=T, dt=2.0 / T)) for T in HORIZONS]
-    by_basis = [measure(HumanTask(n_basis=n), a.reps, a.iterations) for n in BASES]
+    runs = {}
+    for compiled in (False, True):  # the Python path and the compiled core, in one run
+        by_T = [measure(HumanTask(), a.reps, a.iterations, Scene(T=T, dt=2.0 / T), compiled) for T in HORIZONS]
+        by_basis = [measure(HumanTask(n_basis=n), a.reps, a.iterations, Scene(), compiled) for n in BASES]
+        runs[compiled] = (by_T, by_basis)
     print(
         f"pinsts {a.iterations} iterations from the cold start, median of {a.reps}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}"
     )
-    print_table(by_T, "Horizon (5 RBFs per channel, 2 s of motion):")
-    T = np.array([r["T"] for r in by_T], dtype=float)
-    slope = np.polyfit(np.log(T), np.log([r["best_per_iter_s"] for r in by_T]), 1)[0]
-    slope_med = np.polyfit(np.log(T), np.log([r["time_per_iter_s"] for r in by_T]), 1)[0]
-    print(
-        f"\nfitted exponent of time per iteration in T: {slope:.2f} on the best times, {slope_med:.2f} on the medians (1 = linear)"
-    )
-    print_table(by_basis, "Bases per channel (T = 100, dt = 0.02 s):")
+    for compiled, (by_T, by_basis) in runs.items():
+        path = "compiled core" if compiled else "Python path"
+        print_table(by_T, f"{path}, horizon (5 RBFs per channel, 2 s of motion):")
+        T = np.array([r["T"] for r in by_T], dtype=float)
+        slope = np.polyfit(np.log(T), np.log([r["best_per_iter_s"] for r in by_T]), 1)[0]
+        slope_med = np.polyfit(np.log(T), np.log([r["time_per_iter_s"] for r in by_T]), 1)[0]
+        print(
+            f"\n{path}: fitted exponent of time per iteration in T: {slope:.2f} on the best times, {slope_med:.2f} on the medians (1 = linear)"
+        )
+        print_table(by_basis, f"{path}, bases per channel (T = 100, dt = 0.02 s):")
+    by_T, by_basis = runs[True]
     print("\nWhere an iteration's time goes (share of the wall time):\n")
     print("| T | bases | " + " | ".join(STAGES) + " |")
     print("|---:|---:|" + "---:|" * len(STAGES))
@@ -248,7 +257,7 @@ def main(argv=None):
             + " | ".join(f"{100 * r['share'][s]:.0f}%" for s in STAGES)
             + " |"
         )
-    figure(by_T, by_basis, a.figure)
+    figure(by_T, by_basis, a.figure, runs[False][0])
     print(f"\nfigure: {a.figure}")
     return {"by_T": by_T, "by_basis": by_basis, "exponent_T": slope}
 
