@@ -197,6 +197,11 @@ class _Direction:
 
 
 _TINY = 1e-300  # keeps D's floor positive when Hw is zero
+# the sensitivity recursion runs in the compiled core up to this size of Su_t (nx * nw), above it in NumPy:
+# the core's Eigen, compiled without AVX to match the pin wheel, beats NumPy's per-step overhead on the
+# human's 10 x 35 blocks (0.25 against 0.60 ms) and loses to OpenBLAS on the robot's 20 x 56 (2.2
+# against 1.5 ms)
+CORE_RECURSION_MAX = 512
 
 
 class Solver:
@@ -273,7 +278,7 @@ class Solver:
         A, B = plant.derivatives(self.data, X, U, kin, compiled) if compiled else plant.derivatives(self.data, X, U, kin)
         Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
         biased = ocp.law.biased
-        if compiled:
+        if compiled and plant.nx * ocp.nw <= CORE_RECURSION_MAX:
             nx, nu, nw = plant.nx, plant.nu, ocp.nw
             bias = (Kx.reshape(T * nv, nx), KF.reshape(T * nv, 2)) if biased else (None, None)
             Su, Uw = core.module().sensitivities(
