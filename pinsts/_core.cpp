@@ -48,8 +48,6 @@ void planar_jacobian(const Model &model, Data &data, int frame, Matrix6x &J6,
   J.row(1) = J6.row(2);
 }
 
-int nu_of(const Mat &U) { return (int)U.cols(); }
-
 // The control law of control.ControlLaw, its parameters in one place.
 struct Law {
   bool gravity = false;
@@ -91,7 +89,7 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
   X.row(0) = x0.transpose();
   Matrix6x J6(6, nv);
   Eigen::Matrix<double, 2, Eigen::Dynamic> Jc(2, nv), Jf(2, nv), Jt(2, nv), Jp(2, nv);
-  Vec q(nv), v(nv), u(nu_of(U)), tau(nv), a(nv);
+  Vec q(nv), v(nv), u(U.cols()), tau(nv), a(nv);
   for (int t = 0; t < T; ++t) {
     q = X.row(t).head(nv).transpose();
     v = X.row(t).tail(nv).transpose();

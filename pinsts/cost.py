@@ -100,9 +100,6 @@ class Cost:
         """Every frame a term reads from the kinematics."""
         return tuple(dict.fromkeys(f for term in self.terms for f in term.frames))
 
-    def weight(self, name: str):
-        return dict((n, w) for n, _, w in self.items)[name]
-
     def residuals(self, kin, X, U, derivatives: bool = False) -> list[Residual]:
         """Each term's weighted residual (and Jacobians), in summing order."""
         out = []
@@ -116,11 +113,6 @@ class Cost:
     def by_name(self, kin, X, U) -> dict[str, float]:
         """{name: that term's weighted cost} at (X, U)."""
         return {name: float(np.sum(res.r**2)) for name, res in zip(self.names, self.residuals(kin, X, U))}
-
-    def __add__(self, other: Cost) -> Cost:
-        if other.dt != self.dt:
-            raise ValueError("costs of different time steps cannot be added")
-        return Cost(self.items + other.items, self.dt)
 
 
 def _scale_rows(s, J: np.ndarray) -> np.ndarray:

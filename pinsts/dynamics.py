@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import core
-from .kinematics import PLANAR, WORLD, Kinematics
+from .kinematics import PLANAR, WORLD, Kinematics, Workspace
 
 
 
@@ -272,14 +272,10 @@ def trajectory_derivatives(
     frames = [frame_id for frame_id, _ in plant.force_points]
     Q, V, tau, F = X[:T, :nv], X[:T, nv:], U[:, :nv], U[:, nv:]
     J = np.empty((T, len(frames), 6, nv))
-    if kin is None:
-        for t in range(T):
-            pin.computeJointJacobians(model, data, Q[t])
-            for i, frame_id in enumerate(frames):
-                J[t, i] = pin.getFrameJacobian(model, data, frame_id, WORLD)
-    else:
-        for i, frame_id in enumerate(frames):
-            J[:, i] = kin.J[frame_id][:T]
+    if kin is None:  # no pass made yet: this function's own, on the caller's data
+        kin = Workspace(model, data).kinematics(X[:T], frames)
+    for i, frame_id in enumerate(frames):
+        J[:, i] = kin.J[frame_id][:T]
     signs = plant.signs
     JF = signs[0] * J[:, 0, PLANAR]  # (T, 2, nv): sum_p sign_p J_p, the (x, z) rows
     for i in range(1, len(frames)):

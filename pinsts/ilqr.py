@@ -1,8 +1,8 @@
 """Batch iLQR over control primitives (paper Section II-B and III-E, eqs. 1-6, 10, 11).
 
 The decision is the vector ``w`` of control-primitive weights. The plant gives the dynamics
-(``Plant.step``, ``Plant.derivatives``: eq. 1), the control law its bias, the cost its residuals. Controls are an open-loop part and a
-control law's bias (``control.ControlLaw``)::
+(``Plant.step``, ``Plant.derivatives``: eq. 1), the control law its bias, the cost its residuals.
+Controls are an open-loop part and a control law's bias (``control.ControlLaw``)::
 
     u_t = u0_t + E Phi_t w  + bias(x_t)                                  (eq. 10, with a bias)
 
@@ -275,7 +275,7 @@ class Solver:
         nv, T = plant.nv, ocp.T
         kin = self.workspace.kinematics(X, self.frames)
         compiled = self.compiled
-        A, B = plant.derivatives(self.data, X, U, kin, compiled) if compiled else plant.derivatives(self.data, X, U, kin)
+        A, B = plant.derivatives(self.data, X, U, kin, compiled)
         Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
         biased = ocp.law.biased
         if compiled and plant.nx * ocp.nw <= CORE_RECURSION_MAX:

@@ -77,15 +77,12 @@ class Workspace:
         frames = tuple(dict.fromkeys(frames))
         if not frames:  # nothing to read: no pass
             return Kinematics({}, {}, self)
-        model, data, nv = self.model, self.data, self.model.nv
+        model, data, nv, K = self.model, self.data, self.model.nv, X.shape[0]
         if self.compiled:
             P, J = core.module().kinematics(model, data, X[:, :nv], [int(f) for f in frames])
-            K, n = X.shape[0], len(frames)
-            P, J = P.reshape(K, n, 3), J.reshape(K, 6, n, nv)
-            return Kinematics(
-                {f: P[:, i].copy() for i, f in enumerate(frames)}, {f: J[:, :, i].copy() for i, f in enumerate(frames)}, self
-            )
-        K = X.shape[0]
+            P, J = P.reshape(K, len(frames), 3), J.reshape(K, 6, len(frames), nv)
+            Ps = {f: P[:, i].copy() for i, f in enumerate(frames)}
+            return Kinematics(Ps, {f: J[:, :, i].copy() for i, f in enumerate(frames)}, self)
         P = {f: np.empty((K, 3)) for f in frames}
         J = {f: np.empty((K, 6, nv)) for f in frames}
         for t in range(K):

@@ -58,7 +58,7 @@ class LinearPlant:
     def step(self, data, x, u):
         return self.A @ x + self.B @ u
 
-    def derivatives(self, data, X, U, kin=None):
+    def derivatives(self, data, X, U, kin=None, compiled=False):
         T = U.shape[0]
         return np.broadcast_to(self.A, (T,) + self.A.shape), np.broadcast_to(self.B, (T,) + self.B.shape)
 
