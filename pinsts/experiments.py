@@ -773,7 +773,8 @@ def normalised_cost_curves(records: list[dict], problem: str, n: int = FIG2_ITER
         lowest = min(p[n] for p in padded.values())
         for m in METHODS:
             curves[m].append(padded[m] / lowest)
-    return {m: np.mean(v, axis=0) for m, v in curves.items()}
+    # no test left: NaN curves (nothing to draw), not np.mean's scalar NaN of an empty list
+    return {m: np.mean(v, axis=0) if v else np.full(n + 1, np.nan) for m, v in curves.items()}
 
 
 def draw_fig2(rows: list[tuple[int, list[dict]]], path: str) -> None:

@@ -301,6 +301,19 @@ def test_fig2_divides_by_the_lowest_cost_at_iteration_60_then_averages():
     assert short["std"] == pytest.approx([(100 / 20 + 2) / 2, (99 / 20 + 2) / 2])
 
 
+def test_fig2_with_no_test_left_gives_nan_curves_and_still_draws(tmp_path):
+    """Every test's robot cost still infinite at iteration 60 (each first rollout diverged): no test is
+    left to average, so each curve is 61 NaNs (not np.mean's scalar NaN), and the figure is drawn."""
+    from pinsts.experiments import draw_fig2
+
+    human = {m: [(0, 0.0, True, 1.0, [2.0, 1.0])] for m in ("std", "warm", "imitation", "combined")}
+    robot = {m: [(0, 0.0, False, float("inf"), [float("inf")])] for m in human}
+    curves = normalised_cost_curves(_records(human, robot), "robot")
+    assert all(c.shape == (61,) and np.all(np.isnan(c)) for c in curves.values())
+    draw_fig2([(1, _records(human, robot))], str(tmp_path / "fig2.png"))
+    assert (tmp_path / "fig2.png").stat().st_size > 0
+
+
 # --- building a library: candidates that do not converge are replaced ------------------------------
 
 FAILING = {1, 3}  # candidate positions whose fake standard solve "does not converge"
