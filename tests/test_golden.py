@@ -30,10 +30,10 @@ from pinsts.tasks.robot import RobotTask
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 
 # README, "Time per iteration" table (bench_ilqr.py, method std, cold start, 80 kg, 1.8 m)
-BENCH_ILQR = {(1.0, 1.0, 1.0): (12, 4), (1.0, 1000.0, 10.0): (20, 9)}
+BENCH_ILQR = {(1.0, 1.0, 1.0): (13, 5), (1.0, 1000.0, 10.0): (23, 6)}
 # README / results/bench_vs_crocoddyl.txt, situation 2 (the second draw of seed 7, R = (7.96, 15.9,
 # 3120)), pinsts rows: method -> (iterations, final cost to 4 significant digits)
-VS_CROCODDYL = {"std": (44, 37.85), "warm": (5, 37.85), "imitation": (12, 37.86), "combined": (4, 37.86)}
+VS_CROCODDYL = {"std": (25, 66.67), "warm": (5, 66.67), "imitation": (11, 66.7), "combined": (5, 66.7)}
 
 
 @pytest.mark.parametrize("weights", list(BENCH_ILQR), ids=["standard", "disabled"])
@@ -74,7 +74,7 @@ def _cheapest_record(folder: Path) -> dict:
 def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     """One test of the committed experiment, rerun with its own library and weights: the same
     situation, neighbour, statuses, iteration counts and cost curves (timings aside). The records were
-    made on the Python path, which reproduces them to 1e-9; the compiled core, whose rounding differs,
+    made on the compiled core, which reproduces them to 1e-9; the Python path, whose rounding differs,
     to the same iteration counts and final costs to 1e-6."""
     monkeypatch.setenv(core.ENV, path)
     folder = RESULTS / f"exp{experiment}" / "seed0"
@@ -96,7 +96,7 @@ def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     for method, problem, got, want in solves:
         label = (experiment, index, method, problem)
         assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
-        if path == "python":
+        if path == "compiled":
             np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
         else:
             np.testing.assert_allclose(got["costs"][-1], want["costs"][-1], rtol=1e-6, err_msg=str(label))

@@ -68,10 +68,11 @@ GRID = [(80.0, 1.8, R) for R in R_SET] + [
 SLOW_CASES = {(80.0, 1.8, (1.0, 1.0, 1.0)), (80.0, 1.8, CORNER_R[1]), (100.0, 1.6, CORNER_R[1]), (100.0, 2.0, CORNER_R[1])}
 
 
-# measured since the held arms' speed is penalised (HumanWeights.arms = 1): the tall, heavy person
-# with a severe knee ends 3.8 deg from vertical at the shank (the effort outweighs the final posture
-# terms), a plan `Plan.outcome` reports as not holding; strict, so that a fix is seen
-KNOWN = {(100.0, 2.0, CORNER_R[1]): "ends 3.8 deg from vertical (> 3) with the arm-speed term"}
+# measured since r_arm = 100 (tasks/human.py): the tall, heavy person with a severe knee now ends
+# upright (0.1 deg; it ended 3.8 deg off with the arm-speed term alone), but the hip passes its range
+# by 3.5 deg early in the rise (knot 21; issue 3 allows 1 deg, the penalty starts 2 deg inside it);
+# strict, so that a fix is seen
+KNOWN = {(100.0, 2.0, CORNER_R[1]): "the hip passes its range by 3.5 deg (> 1) at knot 21"}
 
 
 def _marks(case):

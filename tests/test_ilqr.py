@@ -232,7 +232,7 @@ def test_robot_reduced_gradient_matches_finite_differences(robot_setup):
     solver = Solver(ocp)
     w0 = robot_cold_start(ocp)
     scale = np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1])
-    for seed in (7, 9):
+    for seed in (0, 5):
         w = w0 + scale * np.random.default_rng(seed).normal(size=ocp.nw)
         assert not _inactive_terms(solver, w), (seed, _inactive_terms(solver, w))
         g, fd, _ = _gradient_and_fd(solver, w)

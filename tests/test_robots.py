@@ -174,13 +174,13 @@ def test_solve_with_a_bad_robot_is_one_line_and_writes_nothing(tmp_path, extra, 
 
 
 def test_a_robot_rollout_that_diverges_exits_3_and_writes_the_prediction(tmp_path):
-    """Talos for a person disabled in every joint (R = 1000): its robot problem's first rollout is not
+    """Talos for a person disabled in every joint (R = 3000): its robot problem's first rollout is not
     finite. The plan does not hold (exit 3, one line naming the divergence), and the file is still
     written: the human prediction, no robot arrays, its meta saying why; it loads and replays."""
     from pinsts.solution import load
 
     out = tmp_path / "t.npz"
-    run = _cli("solve", "--mass", "80", "--height", "1.8", "--weights", "1000,1000,1000", "--robot", "talos",
+    run = _cli("solve", "--mass", "80", "--height", "1.8", "--weights", "3000,3000,3000", "--robot", "talos",
                "--output", str(out))
     assert run.returncode == 3, run.stderr
     lines = run.stderr.strip().splitlines()

@@ -28,8 +28,25 @@ between which a demonstration's arm strategy pulls a neighbour into a worse one.
 Experiment 2 tests (seed 1): ``std`` 68.7 -> 51.3 mean iterations (median 47 -> 28), ``combined``
 122.9 -> 24.5 (one test at the cap -> none); the optimum costs a few percent more effort.
 
-``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep a fixed R = ``r_arm`` = 1. A high R_j makes that joint's torque
+``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep a fixed R = ``r_arm`` = 100. A high R_j makes that joint's torque
 expensive, and the optimum shifts the effort to the robot's force.
+
+``r_arm = 100`` is ours too (the paper is silent on the arms' effort). It reads as effort normalised by
+strength: arm joints are several times weaker than healthy leg joints, so a person pulled up by the
+hands lets the pull go through the arms rather than pulling with them. It is also what removes the
+tail: with ``r_arm = 1`` the arms' torque and the robot's force trade almost freely, and ``std`` crawled
+along that valley. Measured from the cold start on the 27 situations of the eight committed seed runs
+where ``std`` needed 240 or more iterations, plus 16 others drawn at random: ``r_arm = 1`` 683 and 55
+mean iterations (8 at the 1000 cap); ``r_arm = 100`` with the two weights below 41 mean, at most 121,
+none capped (``r_arm`` 10: 177, two capped; 30: 158, three capped). With the arms no longer placing
+the hands and helping the trunk for free, two weights went up with it: ``upright`` 1e3 -> 6e3 (at 1e3
+the worst of those 43 ended 9.4 deg from vertical, at 6e3 2.2 deg) and ``reach`` 1e3 -> 3e3 (at 1e3
+the predicted hand of heavily disabled persons left the robot's reach, and the robot controller's
+planned motion could not follow it: of the 16 plans whose robot solve failed in a first run of the
+eight seeds with ``r_arm = 100`` alone, 10 hold with both). Penalising the arms' speed harder instead
+(``arms`` = 50) also ends the crawl, but it carries the hands forward with the trunk, and the robot
+controller then crawls (Experiment 2 seed 2, 40 tests: robot ``std`` 75.6 mean iterations against
+13.5, two at the cap). docs/design.md, "Robust planning", has the rest.
 
 Sitting posture (t = 0, at rest): shank vertical, thigh horizontal, trunk upright, upper arms 10 deg
 below horizontal and forearms 10 deg above, reaching forward to where the robot holds the hands:
@@ -77,11 +94,11 @@ class HumanWeights:
     """The weight of each term of c_H, by the name of the term it weighs (``human_problem``)."""
 
     effort: tuple[float, float] = (1e-4, 2e-4)  # torque r0 [1/(N m)^2 s] (times R_j), force [1/N^2 s]
-    upright: float = 1e3  # final segment angles [1/rad^2]
+    upright: float = 6e3  # final segment angles [1/rad^2] (ours since r_arm = 100: module docstring)
     still: float = 1e3  # final joint speeds [1/(rad/s)^2]
     com: float = 1e4  # final CoM outside the support [1/m^2]
     limits: float = 1e4  # joint ranges [1/(rad^2 s)]
-    reach: float = 1e3  # hand outside the robot's reach [1/(m^2 s)]
+    reach: float = 3e3  # hand outside the robot's reach [1/(m^2 s)] (ours since r_arm = 100)
     between: float = 1e3  # hand outside the space between the agents [1/(m^2 s)]
     hand_speed: float = 50.0  # hand speed [1/((m/s)^2 s)]: the robot holds it
     arms: float = 1.0  # shoulder and elbow speeds [1/((rad/s)^2 s)] (ours, see the module); 0: no term
@@ -95,7 +112,7 @@ class HumanTask:
     n_basis: int = 5
     basis: str = "rbf"
     gravity_feedforward: bool = True  # tau = g(q) + Psi w; False: the paper's plain tau = Psi w
-    r_arm: float = 1.0  # the fixed R of shoulder and elbow
+    r_arm: float = 100.0  # the fixed R of shoulder and elbow (ours: module docstring)
     limit_margin_deg: float = 2.0  # the joint-range penalty starts this far inside each range [deg]
     reach: float = 0.9  # farthest hand from the robot's shoulder, fraction of its arm length
     reach_min: float = 0.0  # nearest
