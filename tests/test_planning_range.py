@@ -49,7 +49,7 @@ def test_the_reference_body_stands_at_every_corner_of_R(R):
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="measured: 25 of 200 plans do not hold, all with R_ankle = R_knee = 1e4 (the robot's ankle beyond "
+    reason="measured: 24 of 200 plans do not hold, all with R_ankle = R_knee = 1e4 (the robot's ankle beyond "
     "its effort limit, its first rollout diverging, a crawl to the cap); docs/design.md",
     strict=False,
 )
