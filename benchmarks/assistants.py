@@ -50,10 +50,7 @@ def run(robot: str, mass: float, weights: tuple[float, float, float]) -> dict:
     start = time.perf_counter()
     p = plan(situation, "std", scene=scene)
     elapsed = time.perf_counter() - start
-    plant = p.robot_ocp.plant
-    tau = p.robot.U[:, plant.layout.robot_tau]
-    names = [plant.model.names[j] for j in range(1, plant.model.njoints)][plant.layout.robot_tau]
-    limit = plant.model.effortLimit[plant.layout.robot_tau]
+    names, tau, limit = p.robot_torques()
     outcome = p.outcome
     return {
         "robot": robot,
@@ -65,7 +62,7 @@ def run(robot: str, mass: float, weights: tuple[float, float, float]) -> dict:
         "standing": not any("standing" in r or "still moving" in r for r in outcome.reasons),
         "within_limits": not p.effort_violations,
         "reasons": list(outcome.reasons),
-        "peak_ratio": {n.removeprefix("robot/"): float(r) for n, r in zip(names, np.abs(tau).max(axis=0) / limit)},
+        "peak_ratio": {n: float(r) for n, r in zip(names, np.abs(tau).max(axis=0) / limit)},
         "human_iterations": p.human.iterations,
         "robot_iterations": p.robot.iterations,
         "time_s": elapsed,

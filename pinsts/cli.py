@@ -118,12 +118,11 @@ def cmd_solve(args) -> dict:
     from .ilqr import Settings
     from .memory import default_library, load_library, settings_signature
     from .plan import Method, plan
+    from .robots import DEFAULT_ROBOT, REGISTRY, check_robot
     from .scene import Scene
     from .solution import save
     from .tasks.human import HumanTask, Situation
     from .tasks.robot import RobotTask
-
-    from .robots import DEFAULT_ROBOT, REGISTRY, build, check_robot
 
     check_robot(args.robot)
     situation = Situation(args.mass, args.height, args.weights)
@@ -136,7 +135,7 @@ def cmd_solve(args) -> dict:
     check_writable(args.output)
     distance = REGISTRY[args.robot].base_distance if args.base_distance is None else args.base_distance
     scene = Scene(base_distance=distance, assistant=args.robot)
-    build(args.robot)  # a missing package: one line, before any solve
+    scene.robot()  # a missing package: one line, before any solve (the plan reuses this robot)
     settings = Settings(max_iter=args.max_iter)
     human_task, robot_task = HumanTask(), RobotTask()
     predictor, library_path = None, None
@@ -186,8 +185,8 @@ def cmd_solve(args) -> dict:
         "max_joint_speed": outcome["max_joint_speed"],
         "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, plant.layout.force] ** 2, axis=1)))),
     }
-    robot_tau = plant.layout.robot_tau
-    peak, limit = np.abs(U[:, robot_tau]).max(axis=0), plant.model.effortLimit[robot_tau]
+    _, tau, limit = p.robot_torques()
+    peak = np.abs(tau).max(axis=0)
     summary["robot_effort"] = {  # the plan's peak joint torques against the robot URDF's effort limits
         "peak_N_m": peak.round(3).tolist(),
         "limit_N_m": limit.tolist(),

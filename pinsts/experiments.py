@@ -29,6 +29,7 @@ from .engine import executor
 from .errors import PinstsError
 from .ilqr import Settings
 from .memory import (
+    DEMO_ARRAYS,
     SHIPPED,
     Demonstration,
     Library,
@@ -125,7 +126,6 @@ def _solve_demo(args):
 
 
 JOURNAL = "pinsts-demos-journal"  # the journal's format (first line), docs/file-formats.md
-DEMO_ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")
 
 
 def journal_path(output: str) -> str:

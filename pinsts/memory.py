@@ -59,6 +59,9 @@ class Demonstration:
     cost: float | None = None
 
 
+DEMO_ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")  # what a demonstration holds besides its situation
+
+
 def situation_vector(s: Situation) -> np.ndarray:
     """(5,) [mass, height, R_ankle, R_knee, R_hip]."""
     return np.array([s.mass, s.height, *s.weights])

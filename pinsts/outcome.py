@@ -108,11 +108,16 @@ def effort_violations(tau: np.ndarray, limit: np.ndarray, names, dt: float) -> l
     return out
 
 
+def finite(result: ILQRResult) -> bool:
+    """Whether a result's states and controls are all finite (a rollout that did not diverge)."""
+    return bool(np.all(np.isfinite(result.X)) and np.all(np.isfinite(result.U)))
+
+
 def assess(human: ILQRResult, robot: ILQRResult | None, violations=()) -> Outcome:
     """The outcome of a plan made of the human problem's result and the robot controller's (or None),
     and the robot's effort-limit ``violations`` (``effort_violations``)."""
     reasons = []
-    if robot is not None and not (np.all(np.isfinite(robot.X)) and np.all(np.isfinite(robot.U))):
+    if robot is not None and not finite(robot):
         reasons.append(f"the robot problem's rollout diverged ({robot.status}, {robot.iterations} iterations): "
                        "no executed motion")
         nan = np.full(3, np.nan)

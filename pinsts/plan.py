@@ -27,7 +27,7 @@ from .ilqr import OCP, ILQRResult, Settings, Solver, solve
 from .memory import Demonstration, NearestNeighbour
 from .models import Agent
 from .neighbour import Neighbour
-from .outcome import EffortViolation, Outcome, assess, effort_violations
+from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
 from .primitives import basis, controls, project
 from .scene import Scene
 from .situation import Situation
@@ -133,17 +133,21 @@ class Plan:
     def converged(self) -> bool:
         return self.human.converged and (self.robot is None or self.robot.converged)
 
+    def robot_torques(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """The robot's joint names, its applied torques (T, nr) [N m] and its URDF effort limits (nr,)
+        [N m] (a plan with a robot)."""
+        plant = self.robot_ocp.plant
+        joints, model = plant.layout.robot_tau, plant.model
+        names = [model.names[j].removeprefix("robot/") for j in range(1, model.njoints)][joints]
+        return names, self.robot.U[:, joints], model.effortLimit[joints]
+
     @property
     def effort_violations(self) -> list[EffortViolation]:
         """The robot joints whose torques went beyond their effort limits (none without a robot)."""
-        if self.robot is None or not _finite(self.robot):  # no robot, or no finite motion to judge
+        if self.robot is None or not finite(self.robot):  # no robot, or no finite motion to judge
             return []
-        plant = self.robot_ocp.plant
-        tau = self.robot.U[:, plant.layout.robot_tau]
-        model = plant.model
-        names = [model.names[j] for j in range(1, model.njoints)][plant.layout.robot_tau]
-        names = [n.removeprefix("robot/") for n in names]
-        return effort_violations(tau, model.effortLimit[plant.layout.robot_tau], names, plant.dt)
+        names, tau, limit = self.robot_torques()
+        return effort_violations(tau, limit, names, self.robot_ocp.plant.dt)
 
     @property
     def outcome(self) -> Outcome:
@@ -179,7 +183,7 @@ class Plan:
             "human": summary["human"],
             "robot": summary["robot"],
             "human_costs": self.human.costs.tolist(),
-            "robot_costs": None if self.robot is None or not _finite(self.robot) else self.robot.costs.tolist(),
+            "robot_costs": None if self.robot is None or not finite(self.robot) else self.robot.costs.tolist(),
             "human_damping": self.human_ocp.plant.damping.tolist(),
             "scene": asdict(self.scene),
             "human_task": asdict(self.human_task),
@@ -202,7 +206,7 @@ class Plan:
             weights=np.array(self.situation.weights),
             meta=meta,
         )
-        if self.robot is not None and not _finite(self.robot):  # a diverged rollout: nothing to store
+        if self.robot is not None and not finite(self.robot):  # a diverged rollout: nothing to store
             meta["robot_motion"] = "diverged: the robot problem's rollout is not finite; no robot arrays"
         elif self.robot is not None:
             X, U, rp = self.robot.X, self.robot.U, self.robot_ocp.plant
@@ -225,11 +229,6 @@ class Plan:
                 executed_human_tau=U[:, rp.layout.human_tau],
             )
         return Solution(**fields)
-
-
-def _finite(result: ILQRResult) -> bool:
-    """Whether a result's states and controls are all finite."""
-    return bool(np.all(np.isfinite(result.X)) and np.all(np.isfinite(result.U)))
 
 
 def joint_angle_weights(Phi_states: np.ndarray, q: np.ndarray) -> np.ndarray:

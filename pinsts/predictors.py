@@ -28,19 +28,17 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import PinstsError
-from .memory import Demonstration, Library, NearestNeighbour, situation_vector
+from .memory import DEMO_ARRAYS, Demonstration, Library, NearestNeighbour, situation_vector
 from .neighbour import Neighbour
 from .scene import Scene
 from .situation import Situation
 from .tasks.human import HumanTask
 
-ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")  # what a demonstration holds besides its situation
-
 
 def _stack(demos) -> tuple[np.ndarray, list[int]]:
     """(N, D) every demonstration's arrays side by side, and where each array ends in a row."""
-    rows = [np.concatenate([getattr(d, k) for k in ARRAYS]) for d in demos]
-    ends = list(np.cumsum([getattr(demos[0], k).size for k in ARRAYS]))
+    rows = [np.concatenate([getattr(d, k) for k in DEMO_ARRAYS]) for d in demos]
+    ends = list(np.cumsum([getattr(demos[0], k).size for k in DEMO_ARRAYS]))
     return np.array(rows, dtype=float), ends
 
 
@@ -163,7 +161,7 @@ class KernelRidge(NearestNeighbour):
         return self
 
     def regress(self, situation: Situation) -> np.ndarray:
-        """(D + 1,) the regressed arrays of ``situation``, side by side (``ARRAYS``), then log c_d."""
+        """(D + 1,) the regressed arrays of ``situation``, side by side (``DEMO_ARRAYS``), then log c_d."""
         f = (self._features(situation_vector(situation)) - self.mean_) / self.scale_
         return self.mean_y_ + self._kernel(f)[0] @ self.coef_
 

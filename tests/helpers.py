@@ -48,6 +48,14 @@ def assert_numdiff(
     )
 
 
+def run_cli(*args, timeout: float = 300):
+    """``python -m pinsts.cli ARGS`` in a subprocess, its stdout and stderr captured as text."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "pinsts.cli", *args], capture_output=True, text=True, timeout=timeout)
+
+
 PREPARED = ["afile", "existing_folder"]  # what every case folder holds before the run
 
 

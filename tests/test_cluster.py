@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from pinsts.errors import PinstsError
 from pinsts.experiments import build_library, journal_path, read_results, run_experiment
@@ -38,9 +39,7 @@ def scheduler():
 
 
 def _cli(*args, timeout=600):
-    run = subprocess.run(
-        [sys.executable, "-m", "pinsts.cli", *args, "--json"], capture_output=True, text=True, timeout=timeout
-    )
+    run = run_cli(*args, "--json", timeout=timeout)
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout)
 

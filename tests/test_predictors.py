@@ -8,12 +8,10 @@ import pytest
 from pinsts.errors import PinstsError
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import SHIPPED, Demonstration, Library, NearestNeighbour, load_library
-from pinsts.neighbour import Neighbour
+from pinsts.memory import DEMO_ARRAYS, SHIPPED, Demonstration, Library, NearestNeighbour, load_library
 from pinsts.plan import Method, plan
-from pinsts.predictors import ARRAYS, BlendedNeighbours, KernelRidge, make
+from pinsts.predictors import BlendedNeighbours, KernelRidge, make
 from pinsts.situation import Situation
-from pinsts.tasks.human import HumanTask
 
 SIZES = (35, 56, 25, 40)  # human_w, robot_w, human_qw, robot_qw of the default tasks
 
@@ -48,12 +46,12 @@ def test_the_blend_weights_nearer_demonstrations_more_and_returns_a_demonstratio
     prediction = blend.predict(query)
     assert prediction.situation == query  # a demonstration of the queried situation
     assert np.isclose(prediction.cost, np.exp(a @ np.log(costs[order])))  # c_d blended in log
-    for name in ARRAYS:
+    for name in DEMO_ARRAYS:
         expected = sum(w * getattr(demos[i], name) for i, w in zip(order, a))
         assert np.allclose(getattr(prediction, name), expected)
     one = BlendedNeighbours("normalised", k=1).fit(situations, demos, costs).predict(query)
     nearest = NearestNeighbour("normalised").fit(situations, demos).predict(query)
-    assert all(np.array_equal(getattr(one, k), getattr(nearest, k)) for k in ARRAYS)
+    assert all(np.array_equal(getattr(one, k), getattr(nearest, k)) for k in DEMO_ARRAYS)
     assert blend.candidates(query, 5)[0].situation == query and len(blend.candidates(query, 5)) == 1
 
 
@@ -70,7 +68,7 @@ def test_kernel_ridge_recovers_a_smooth_function_better_than_the_nearest_neighbo
             np.mean(
                 [
                     np.abs(
-                        np.concatenate([getattr(predictor.predict(s), k) for k in ARRAYS])
+                        np.concatenate([getattr(predictor.predict(s), k) for k in DEMO_ARRAYS])
                         - np.concatenate(_truth(s))
                     ).mean()
                     for s in held_out

@@ -4,12 +4,11 @@ solution file rebuilds it, and a missing package or robot is one line."""
 from __future__ import annotations
 
 import importlib.metadata
-import subprocess
-import sys
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import run_cli
 
 from pinsts import robots
 from pinsts.dynamics import center_of_mass
@@ -149,14 +148,10 @@ def test_talos_plan_holds_the_hand_and_reports_torque_beyond_its_limits(talos_so
         assert v["excess_N_m"] == pytest.approx(v["peak_N_m"] - plant.model.effortLimit[plant.layout.robot_tau][j])
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "pinsts.cli", *args], capture_output=True, text=True, timeout=300)
-
-
 def test_pinsts_robots_lists_both(tmp_path):
     import json
 
-    out = _cli("robots", "--json")
+    out = run_cli("robots", "--json")
     assert out.returncode == 0, out.stderr
     listed = {r["name"]: r for r in json.loads(out.stdout)["robots"]}
     assert listed["anthropometric"]["default"] and listed["talos"]["available"]
@@ -168,7 +163,7 @@ def test_pinsts_robots_lists_both(tmp_path):
 )
 def test_solve_with_a_bad_robot_is_one_line_and_writes_nothing(tmp_path, extra, word):
     out = tmp_path / "out.npz"
-    r = _cli("solve", "--mass", "75", "--height", "1.75", "--weights", "10,300,30", *extra, "--output", str(out))
+    r = run_cli("solve", "--mass", "75", "--height", "1.75", "--weights", "10,300,30", *extra, "--output", str(out))
     assert r.returncode == 2 and word in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not out.exists()
 
@@ -180,7 +175,7 @@ def test_a_robot_rollout_that_diverges_exits_3_and_writes_the_prediction(tmp_pat
     from pinsts.solution import load
 
     out = tmp_path / "t.npz"
-    run = _cli("solve", "--mass", "80", "--height", "1.8", "--weights", "3000,3000,3000", "--robot", "talos",
+    run = run_cli("solve", "--mass", "80", "--height", "1.8", "--weights", "3000,3000,3000", "--robot", "talos",
                "--output", str(out))
     assert run.returncode == 3, run.stderr
     lines = run.stderr.strip().splitlines()
@@ -188,4 +183,4 @@ def test_a_robot_rollout_that_diverges_exits_3_and_writes_the_prediction(tmp_pat
     s = load(out)
     assert not s.meta["ok"] and "diverged" in s.meta["robot_motion"]
     assert s.robot_q is None and np.all(np.isfinite(s.human_q))
-    assert _cli("replay", str(out), "--html", str(tmp_path / "t.html")).returncode == 0
+    assert run_cli("replay", str(out), "--html", str(tmp_path / "t.html")).returncode == 0

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_cli
 
 from pinsts import viz
 from pinsts.errors import PinstsError
@@ -60,15 +61,8 @@ def solution_file(tmp_path_factory):
     return Path(save(tmp_path_factory.mktemp("replay") / "solution.npz", sol))
 
 
-def _cli(*args, **kwargs):
-    return subprocess.run(
-        [sys.executable, "-m", "pinsts.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-        **kwargs,
-    )
+def _cli(*args):
+    return run_cli(*args, timeout=60)
 
 
 def _commands(html: str) -> list[dict]:

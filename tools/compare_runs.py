@@ -16,10 +16,12 @@ import sys
 
 import numpy as np
 
+from pinsts.experiments import read_results
+
 
 def records(folder: str) -> dict:
-    with open(os.path.join(folder, "results.jsonl")) as f:
-        return {r["test"]: r for r in map(json.loads, f.read().splitlines())}
+    """{test: record} of an experiment folder (``experiments.read_results``: checked, a torn line left out)."""
+    return {r["test"]: r for r in read_results(folder)}
 
 
 def main(argv=None) -> None:

@@ -82,10 +82,7 @@ class BoxPenalty(Term):
         k = _running_knots(U)
         y = X[k] @ self.S.T
         if self.smoothing > 0:
-            eps = self.smoothing
-            above, below = (y - self.upper) / eps, (self.lower - y) / eps
-            r = eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below))
-            slope = _sigmoid(above) + _sigmoid(below)  # dr / dy
+            r, slope = _softplus_hinge(y, self.lower, self.upper, self.smoothing)
         else:
             r = y - np.clip(y, self.lower, self.upper)
             slope = (r != 0.0).astype(float)
@@ -107,16 +104,20 @@ class EffortLimits(Term):
 
     def residual(self, kin, X, U, derivatives):
         T, nu = U.shape
-        y = U[:, self.channels] / self.limit
-        eps = self.smoothing
-        above, below = (y - 1.0) / eps, (-1.0 - y) / eps
-        r = eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below))
+        r, slope = _softplus_hinge(U[:, self.channels] / self.limit, -1.0, 1.0, self.smoothing)
         if not derivatives:
             return Residual(np.arange(T), r)
         Ju = np.zeros((T, len(self.channels), nu))
         rows = np.arange(len(self.channels))
-        Ju[:, rows, self.channels] = (_sigmoid(above) + _sigmoid(below)) / self.limit
+        Ju[:, rows, self.channels] = slope / self.limit
         return Residual(np.arange(T), r, None, Ju)
+
+
+def _softplus_hinge(y: np.ndarray, lower, upper, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """The softplus hinge ``eps (softplus((y - upper) / eps) - softplus((lower - y) / eps))`` of y
+    outside [lower, upper] (``BoxPenalty``) and its slope dr/dy, both shaped as y."""
+    above, below = (y - upper) / eps, (lower - y) / eps
+    return eps * (np.logaddexp(0.0, above) - np.logaddexp(0.0, below)), _sigmoid(above) + _sigmoid(below)
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:

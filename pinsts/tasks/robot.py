@@ -32,10 +32,11 @@ each term by its name in the cost, each W its weight in ``RobotWeights`` (``effo
 ``together``'s weight is 1e5 (it was 1e6 until the human problem's ``r_arm`` went to 100,
 tasks/human.py). The Cartesian spring-damper already holds the end-effector on the hand, and at 1e6
 this term made the robot's problem stiff where the robot works at its joint limits (short persons):
-of 7 robot ``std`` solves that crawled to the cap (six of them in Experiment 2), 5 converge at 1e5. Over the four seeds of
-both experiments (100 tests each), robot solves not converged in the pipeline went from 4 and 19 to 2
-and 10 of 1,600, and the 99th percentile of robot ``combined`` from 57 and 127 iterations to 32 and 72.
-The end-effector stays within about a millimetre of the hand (RMS, from the term's cost).
+of 7 robot ``std`` solves that crawled to the cap (six of them in Experiment 2), 5 converge at 1e5.
+Over the four seeds of both experiments (100 tests each), robot solves not converged in the pipeline
+went from 4 and 19 to 2 and 10 of 1,600, and the 99th percentile of robot ``combined`` from 57 and 127
+iterations to 32 and 72. The end-effector stays within about a millimetre of the hand (RMS, from the
+term's cost).
 
 The robot starts at rest, legs upright, its trunk and arm placed by inverse kinematics so that its
 end-effector is on the human's hand with the trunk as upright as possible (``initial_robot_posture``).
