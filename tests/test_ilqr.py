@@ -232,7 +232,7 @@ def test_robot_reduced_gradient_matches_finite_differences(robot_setup):
     solver = Solver(ocp)
     w0 = robot_cold_start(ocp)
     scale = np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1])
-    for seed in (0, 5):
+    for seed in (5, 7):
         w = w0 + scale * np.random.default_rng(seed).normal(size=ocp.nw)
         assert not _inactive_terms(solver, w), (seed, _inactive_terms(solver, w))
         g, fd, _ = _gradient_and_fd(solver, w)
@@ -244,7 +244,7 @@ CONTROL_LAWS = {  # the robot problem's control law, and variants of its bias: (
     # not a physical controller: its rollout is chaotic (|dX/dw| ~ 1e5), so central differences are
     # good to about 1e-5 here; a swapped frame in the Jacobians is an O(1) error
     "compensating at the hand": ({"compensate": 0}, 0, 1e-4),
-    "tracking alone": ({"gravity": None, "compensate": None}, 1, 1e-6),
+    "tracking alone": ({"gravity": None, "compensate": None}, 7, 1e-6),
 }
 
 

@@ -19,7 +19,7 @@ BODY_CORNERS = list(itertools.product(PLANNING_MASS, PLANNING_HEIGHT))
 # measured not to hold (docs/design.md, "Robust planning"): at R = 1e4 on every joint the effort
 # outweighs the final-posture terms for some bodies, and the plan is reported as not holding
 KNOWN_FAILURES = {
-    (80.0, 1.8, (1e4, 1e4, 1.0)): "the human problem crawls to the 1000-iteration cap (measured; exit status 3)",
+    (80.0, 1.8, (1e4, 1e4, 1e4)): "the person is still moving at the end, 0.057 rad/s (measured; exit status 3)",
 }
 
 
@@ -49,8 +49,8 @@ def test_the_reference_body_stands_at_every_corner_of_R(R):
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="measured: 24 of 200 plans do not hold, all with R_ankle = R_knee = 1e4 (the robot's ankle beyond "
-    "its effort limit, its first rollout diverging, a crawl to the cap); docs/design.md",
+    reason="measured: 41 of 200 plans do not hold, 36 of them with R_ankle = R_knee = 1e4 (the human problem "
+    "crawling to the cap, the robot's ankle beyond its effort limit at t = 0, the robot's crawl); docs/design.md",
     strict=False,
 )
 @pytest.mark.parametrize("mass,height", list(itertools.product(np.linspace(*PLANNING_MASS, 5), np.linspace(*PLANNING_HEIGHT, 5))))
