@@ -53,7 +53,8 @@ that a soft ring was worth leaving: the robot's pull carried the hands over the 
 a 1.8-1.9 m person, out of the robot's reach), the robot's planned motion (IK along the hand path)
 spun through thousands of degrees and its first rollout diverged. Over the four seeds
 of both experiments (100 tests each), robot solves not converged went from 2 and 10 (pipeline) and
-5 and 22 (the shared problem) to 1 and 1 of 1,600 each; the 99th percentile of human ``combined`` from
+5 and 22 (the shared problem) to 1 and 1 of 1,600 each (0 since the robot's joint-limit softplus
+is wider, tasks/robot.py); the 99th percentile of human ``combined`` from
 46 and 62 iterations to 34 and 36, of robot ``combined`` from 32 and 72 to 20 and 26. At 3e4 the robot
 solves not converged were 3 and 5; at 1e6 Experiment 2 held 1,464 plans of 1,600 (3e5: 1,550).
 docs/design.md, "Robust planning", has the rest.

@@ -38,6 +38,13 @@ went from 4 and 19 to 2 and 10 of 1,600, and the 99th percentile of robot ``comb
 iterations to 32 and 72. The end-effector stays within about a millimetre of the hand (RMS, from the
 term's cost).
 
+The joint-limit penalty's softplus is 0.05 rad wide (``RobotTask.limit_smoothing``; it was 0.01).
+The last robot solves that crawled to the cap slid along the shoulder's upper limit (Experiment 1
+seed 2 test 30: the cost 22.993 at iteration 10, 22.981 at 300), where the narrow softplus still bent
+the Gauss-Newton model; at 0.05 both such solves converge (in 15 and 14 iterations), and over the four
+seeds of both experiments no robot solve of any method reaches the cap (1 and 1 of 1,600 at 0.01, in
+the pipeline and on the shared problem alike). 0.03 converged both in 31 and 22.
+
 The robot starts at rest, legs upright, its trunk and arm placed by inverse kinematics so that its
 end-effector is on the human's hand with the trunk as upright as possible (``initial_robot_posture``).
 """
@@ -89,7 +96,7 @@ class RobotTask:
 
     n_basis: int = 8
     basis: str = "rbf"
-    limit_smoothing: float = 0.01  # softplus width of the joint-limit penalty [rad] (costs.BoxPenalty)
+    limit_smoothing: float = 0.05  # softplus width of the joint-limit penalty [rad] (costs.BoxPenalty; docstring)
     kp: float = 4000.0  # the controller's Cartesian stiffness to the human's hand [N/m]
     kd: float = 40.0  # and damping [N s/m]
     motion_feedforward: bool = True  # computed torques along the planned hand path in the control law
