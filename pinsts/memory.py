@@ -163,10 +163,7 @@ def save_library(path, library: Library) -> str:
     check_fields("the library to write", "meta", meta, META_TYPES)
     arrays = {
         "situations": np.array([situation_vector(x.situation) for x in d]),
-        "human_w": np.array([x.human_w for x in d]),
-        "robot_w": np.array([x.robot_w for x in d]),
-        "human_qw": np.array([x.human_qw for x in d]),
-        "robot_qw": np.array([x.robot_qw for x in d]),
+        **{name: np.array([getattr(x, name) for x in d]) for name in DEMO_ARRAYS},
         "meta": np.array(json.dumps(meta)),
     }
     return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
@@ -242,10 +239,7 @@ def load_library(path, expect: dict | None = None) -> Library:
         demos = tuple(
             Demonstration(
                 situation=Situation(float(s[0]), float(s[1]), tuple(float(r) for r in s[2:])),
-                human_w=data["human_w"][i].astype(float),
-                robot_w=data["robot_w"][i].astype(float),
-                human_qw=data["human_qw"][i].astype(float),
-                robot_qw=data["robot_qw"][i].astype(float),
+                **{name: data[name][i].astype(float) for name in DEMO_ARRAYS},
             )
             for i, s in enumerate(data["situations"])
         )

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
+from helpers import run_cli
 
 BAD = {
     "demos, unknown experiment": ["demos", "--experiment", "3", "--output", "{tmp}/d.npz"],
@@ -28,7 +26,7 @@ def test_bad_input_is_one_line(tmp_path, label):
     (tmp_path / "bad.npz").write_bytes(b"garbage")
     before = sorted(p.name for p in tmp_path.rglob("*"))
     args = [a.format(tmp=tmp_path) for a in BAD[label]]
-    run = subprocess.run([sys.executable, "-m", "pinsts.cli", *args], capture_output=True, text=True, timeout=120)
+    run = run_cli(*args, timeout=120)
     assert run.returncode != 0, label
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in run.stderr, (label, run.stderr)
@@ -42,12 +40,7 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
 
     out = tmp_path / "e"
     args = ["experiment", "--experiment", "1", "--tests", "1", "--library", SHIPPED[1], "--kappa", "0.2"]
-    run = subprocess.run(
-        [sys.executable, "-m", "pinsts.cli", *args, "--json", "--output", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    run = run_cli(*args, "--json", "--output", str(out), timeout=600)
     assert run.returncode == 0, run.stderr
     summary = json.loads(run.stdout)  # docs/file-formats.md: the statistics per problem and method
     for problem in ("human", "robot"):
@@ -71,8 +64,6 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
             assert stats["cost_ratio"] == pytest.approx(r["cost"] / std_cost, rel=1e-12)
             assert len(r["costs"]) == r["iterations"] + 1 and r["costs"][-1] == r["cost"]
     # rerun without --json on the finished folder: nothing is solved again, the table is printed
-    again = subprocess.run(
-        [sys.executable, "-m", "pinsts.cli", *args, "--output", str(out)], capture_output=True, text=True, timeout=600
-    )
+    again = run_cli(*args, "--output", str(out), timeout=600)
     assert again.returncode == 0 and "Traceback" not in again.stderr, again.stderr
     assert "| Combined |" in again.stdout and (out / "results.jsonl").read_text().count("\n") == 1, again.stdout

@@ -4,10 +4,9 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
+from helpers import run_cli
 
 from pinsts.ilqr import ILQRResult
 from pinsts.outcome import STILL, UPRIGHT_DEG, assess, segments_from_vertical_deg
@@ -69,7 +68,7 @@ def test_solve_exits_3_and_still_writes_a_plan_that_does_not_hold(tmp_path):
     out = tmp_path / "capped.npz"
     args = ["solve", "--mass", "75", "--height", "1.75", "--weights", "10,300,30", "--method", "std",
             "--max-iter", "2", "--json", "--output", str(out)]
-    run = subprocess.run([sys.executable, "-m", "pinsts.cli", *args], capture_output=True, text=True, timeout=300)
+    run = run_cli(*args, timeout=300)
     assert run.returncode == 3, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "does not hold" in lines[0] and "Traceback" not in run.stderr

@@ -51,13 +51,13 @@ controller then crawls (Experiment 2 seed 2, 40 tests: robot ``std`` 75.6 mean i
 ``reach`` 3e3 -> 3e5 (ours): the ring is nearly a constraint. At high R the leg torques cost so much
 that a soft ring was worth leaving: the robot's pull carried the hands over the head (2.1-2.2 m up for
 a 1.8-1.9 m person, out of the robot's reach), the robot's planned motion (IK along the hand path)
-spun through thousands of degrees and its first rollout diverged. Over the four seeds
-of both experiments (100 tests each), robot solves not converged went from 2 and 10 (pipeline) and
-5 and 22 (the shared problem) to 1 and 1 of 1,600 each (0 since the robot's joint-limit softplus
-is wider, tasks/robot.py); the 99th percentile of human ``combined`` from
-46 and 62 iterations to 34 and 36, of robot ``combined`` from 32 and 72 to 20 and 26. At 3e4 the robot
-solves not converged were 3 and 5; at 1e6 Experiment 2 held 1,464 plans of 1,600 (3e5: 1,550).
-docs/design.md, "Robust planning", has the rest.
+spun through thousands of degrees and its first rollout diverged. Over the four seeds of both
+experiments (100 tests each), robot solves not converged went from 2 and 10 (pipeline) and 5 and 22
+(the shared problem) to 1 and 1 of 1,600 each (0 since the robot's joint-limit softplus is wider,
+tasks/robot.py); the 99th percentile of human ``combined`` from 46 and 62 iterations to 34 and 36, of
+robot ``combined`` from 32 and 72 to 20 and 26. At 3e4 the robot solves not converged were 3 and 5;
+at 1e6 Experiment 2 held 1,464 plans of 1,600 (3e5: 1,550). docs/design.md, "Robust planning", has
+the rest.
 
 Sitting posture (t = 0, at rest): shank vertical, thigh horizontal, trunk upright, upper arms 10 deg
 below horizontal and forearms 10 deg above, reaching forward to where the robot holds the hands:
