@@ -12,9 +12,10 @@ For a standard subject (80 kg, 1.8 m, R = (1, 1, 1)) and a disabled one (R = (1,
 The floors are measured in the same run, at the states of the solution, as the median of ``--reps``
 blocks. A per-iteration breakdown follows, from timers around the solver's parts: rollouts (every
 evaluation: line-search trials and the geodesic probe included), cost residuals of those evaluations,
-the dynamics derivatives (``trajectory_derivatives``), the forward sensitivities around them (the
-control law's gravity and force-compensation Jacobians and the recursion Su), the Gauss-Newton assembly
-(residual Jacobians, Jw = Jx Su + Ju Uw, Jw^T Jw) and the rest (Cholesky solves, bookkeeping).
+the linearisation (``Solver.linearise``: the dynamics derivatives A, B, the control law's Jacobians,
+the forward sensitivities Su, Uw and the residuals' Jacobian in w, Jw = Jx Su + Ju Uw; on the compiled
+core one call, on the Python path the derivatives alone are shown beside it), the Gauss-Newton
+assembly (Jw^T r, Jw^T Jw; on the Python path Jw too) and the rest (Cholesky solves, bookkeeping).
 The paper reports about 0.13 s per iteration (its Section IV); ours is printed beside it.
 
 Run single-threaded::
@@ -48,7 +49,7 @@ SUBJECTS = {
     "disabled": Situation(80.0, 1.8, (1.0, 1000.0, 10.0)),
 }
 PATHS = {False: "Python path", True: "compiled core"}  # pinsts.core: both, side by side in one run
-PARTS = ("rollouts", "cost residuals", "derivatives", "sensitivities", "Gauss-Newton assembly", "rest")
+PARTS = ("rollouts", "cost residuals", "linearisation", "Gauss-Newton assembly", "rest")
 
 
 class TimedSolver(Solver):
@@ -73,8 +74,8 @@ class TimedSolver(Solver):
     def evaluate(self, w):
         return self._timed("evaluate", super().evaluate, w)
 
-    def linearise(self, X, U):  # the kinematics pass, A/B, the law's Jacobians, Su/Uw, residual Jacobians
-        return self._timed("sensitivities+derivatives", super().linearise, X, U)
+    def linearise(self, X, U, sensitivities=True):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
+        return self._timed("linearisation", super().linearise, X, U, sensitivities)
 
     def gauss_newton(self, *args):
         return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
@@ -100,12 +101,12 @@ def timed_solve(ocp, w0, reps: int, compiled: bool):
         parts = {
             "rollouts": t["rollouts"],
             "cost residuals": t["evaluate"] - t["rollouts"],
-            "derivatives": t["derivatives"],
-            "sensitivities": t["sensitivities+derivatives"] - t["derivatives"],
+            "linearisation": t["linearisation"],
             "Gauss-Newton assembly": t["Gauss-Newton assembly"],
         }
         parts["rest"] = result.time_s - sum(parts.values())
-        runs.append((result, parts, solver.counts["rollouts"], solver.counts["derivatives"]))
+        parts["derivatives"] = t["derivatives"]  # within the linearisation (the Python path's only)
+        runs.append((result, parts, solver.counts["rollouts"], solver.counts["linearisation"]))
     runs.sort(key=lambda run: run[0].time_s)
     return runs[len(runs) // 2]
 
@@ -145,6 +146,7 @@ def report_problem(label, result, parts, rollouts, derivatives, floors):
         + ", ".join(
             f"{p} {1e3 * parts[p] / it:.2f} ms ({100 * parts[p] / result.time_s:.0f}%)" for p in PARTS
         )
+        + (f"; derivatives alone {1e3 * parts['derivatives'] / it:.2f} ms" if parts["derivatives"] else "")
     )
     return per_it
 

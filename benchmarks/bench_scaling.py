@@ -12,8 +12,9 @@ jobs the best is the steadier estimate of the intrinsic cost, and the figure and
 geodesic probe), peak traced memory (``tracemalloc``, a separate solve: tracing slows numpy), and the
 ratio to the Pinocchio derivative floor ``T * t(pin.computeABADerivatives)`` (the bare analytical
 derivatives of one step, on the same model, timed here). Where the time goes in an iteration: the
-solver's stages timed by wrappers (rollouts, cost terms, A and B, the sensitivity recursion with the
-gravity derivatives, the Gauss-Newton assembly, the rest). The exponent of time per iteration in T
+solver's stages timed by wrappers (rollouts, cost terms, the linearisation: A and B, the law's
+Jacobians, the sensitivity recursion and the cost terms' Jacobian in w, one call on the compiled core;
+the Gauss-Newton assembly, the rest). The exponent of time per iteration in T
 is fitted by least squares on the log-log points.
 
 Run::
@@ -35,7 +36,6 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from pinsts import dynamics
 from pinsts.ilqr import Settings, Solver
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
@@ -43,7 +43,7 @@ from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 SITUATION = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
 HORIZONS = (50, 100, 200, 400)
 BASES = (5, 10, 20, 40)
-STAGES = ("rollout", "cost terms", "A, B", "sensitivity recursion", "Gauss-Newton assembly", "other")
+STAGES = ("rollout", "cost terms", "linearisation", "Gauss-Newton assembly", "other")
 
 
 class TimedSolver(Solver):
@@ -71,38 +71,11 @@ class TimedSolver(Solver):
         self.clock["cost terms"] += time.perf_counter() - start - (self.clock["rollout"] - before)
         return out
 
-    def linearise(self, X, U):  # the kinematics pass, A/B, Su/Uw, and the residual Jacobians
-        start = time.perf_counter()
-        t_ab = _time_call(dynamics.trajectory_derivatives, self)
-        out = super().linearise(X, U)
-        ab = t_ab()
-        self.clock["A, B"] += ab
-        self.clock["sensitivity recursion"] += time.perf_counter() - start - ab
-        return out
+    def linearise(self, X, U, sensitivities=True):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
+        return self._timed("linearisation", super().linearise, X, U, sensitivities)
 
     def gauss_newton(self, *args):
         return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
-
-
-def _time_call(fn, owner):
-    """Patch ``pinsts.dynamics.trajectory_derivatives`` for one call; returns a getter of its duration."""
-    spent = [0.0]
-
-    def wrapped(*args, **kwargs):
-        start = time.perf_counter()
-        try:
-            return fn(*args, **kwargs)
-        finally:
-            spent[0] += time.perf_counter() - start
-            dynamics.trajectory_derivatives = fn
-
-    dynamics.trajectory_derivatives = wrapped
-
-    def getter():
-        dynamics.trajectory_derivatives = fn
-        return spent[0]
-
-    return getter
 
 
 def derivative_floor(ocp, calls: int = 2000) -> float:

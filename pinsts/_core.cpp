@@ -2,11 +2,13 @@
 //
 // Every function here has a Python twin that stays the reference (pinsts/core.py says which): the
 // closed-loop rollout of a control law (control.rollout), the kinematics pass of a trajectory
-// (kinematics.Workspace.kinematics), the per-knot Pinocchio calls of the dynamics' derivatives
-// (dynamics.trajectory_derivatives) and of the gravity feed-forward's (control.ControlLaw.jacobians),
-// and the forward sensitivity recursion of eqs. (2)-(3) (ilqr.Solver.linearise). No rigid-body
-// algorithm is written here: ABA, its derivatives, the generalised gravity and its derivatives, the
-// joint and frame Jacobians are Pinocchio's. The Python pin.Model and pin.Data are taken as they are
+// (kinematics.Workspace.kinematics), the dynamics' derivatives A, B (dynamics.trajectory_derivatives),
+// the control law's Jacobians (control.ControlLaw.jacobians), the forward sensitivity recursion of eqs.
+// (2)-(3) (ilqr.Solver.linearise), the cost terms and their Jacobian in w (tasks.costs: CostProgram),
+// the whole linearisation in one call (linearise), the motion torques along a motion
+// (dynamics.motion_torques) and the robot's IK (tasks.robot). No rigid-body algorithm is written here:
+// ABA, its derivatives, RNEA, the generalised gravity and its derivatives, the centre of mass, the joint
+// and frame Jacobians are Pinocchio's. The Python pin.Model and pin.Data are taken as they are
 // (boost.python converters registered by `import pinocchio`).
 //
 // Conventions (docs/design.md): planar x-z model, x = [q, v], u = [tau, F], F = (Fx, Fz) a world-frame
@@ -15,6 +17,7 @@
 
 #include <pinocchio/algorithm/aba-derivatives.hpp>
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/rnea-derivatives.hpp>
@@ -25,6 +28,10 @@
 #include <boost/python/tuple.hpp>
 #include <eigenpy/eigenpy.hpp>
 
+#include <algorithm>
+#include <cmath>
+#include <memory>
+#include <stdexcept>
 #include <vector>
 
 namespace bp = boost::python;
@@ -33,6 +40,7 @@ using pinocchio::Model;
 using Mat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Vec = Eigen::VectorXd;
 using Matrix6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+using Matrix3x = Eigen::Matrix<double, 3, Eigen::Dynamic>;
 using RefMat = Eigen::Ref<const Mat>;
 using RefVec = Eigen::Ref<const Vec>;
 constexpr auto WORLD = pinocchio::LOCAL_WORLD_ALIGNED;
@@ -59,15 +67,7 @@ struct Law {
   Vec tracking_mask;
 };
 
-}  // namespace
-
-// X (T+1, nx), U (T, nu) of the closed loop: the law's torques added to the open-loop controls U0 step by
-// step, each step x+ = f(x, u) (control.rollout and dynamics.step).
-bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
-                  const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
-                  const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
-                  const bp::object &tracking) {
-  const int nv = model.nv, T = (int)U0.rows(), nx = 2 * nv;
+Law make_law(const bp::object &gravity_mask, int compensate_frame, double compensate_sign, const bp::object &tracking) {
   Law law;
   if (!gravity_mask.is_none()) {
     law.gravity = true;
@@ -82,13 +82,111 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
     law.Kd = bp::extract<double>(tracking[3]);
     law.tracking_mask = bp::extract<Vec>(tracking[4]);
   }
+  return law;
+}
+
+// d(sum_p J_p^T F_p)/dq (nv, nv) for world-constant forces F_p (x, z) at points of world-aligned Jacobians
+// J_p (6, nv) (dynamics.force_torque_derivative): C[j, k] = sum_p (F_p x w_j) . J_k, mirrored from its
+// upper triangle, d tau_k / dq_j = C[min(j, k), max(j, k)].
+Mat force_torque_derivative(const std::vector<Matrix6x> &J, const std::vector<Eigen::Vector2d> &F) {
+  const int nv = (int)J[0].cols();
+  Mat C = Mat::Zero(nv, nv);
+  Matrix3x fxw(3, nv);
+  for (size_t p = 0; p < J.size(); ++p) {
+    const Eigen::Vector3d f(F[p][0], 0.0, F[p][1]);
+    for (int j = 0; j < nv; ++j) fxw.col(j) = f.cross(Eigen::Vector3d(J[p].col(j).tail<3>()));
+    C.noalias() += fxw.transpose() * J[p].topRows<3>();
+  }
+  for (int j = 0; j < nv; ++j)
+    for (int k = 0; k < j; ++k) C(j, k) = C(k, j);
+  return C;
+}
+
+// d(J v)/dq (3, nv) of a frame origin's world velocity J v at fixed v (dynamics.point_velocity_derivative):
+// column j is w_j x (sum_{k >= j} J_k v_k) + (sum_{k < j} w_k v_k) x J_j.
+Matrix3x point_velocity_derivative(const Matrix6x &J, const Vec &v) {
+  const int nv = (int)J.cols();
+  Matrix3x after(3, nv), out(3, nv);
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero(), before = Eigen::Vector3d::Zero();
+  for (int j = nv - 1; j >= 0; --j) {
+    sum += J.col(j).head<3>() * v[j];
+    after.col(j) = sum;
+  }
+  for (int j = 0; j < nv; ++j) {
+    const Eigen::Vector3d w = J.col(j).tail<3>(), lin = J.col(j).head<3>();
+    out.col(j) = w.cross(Eigen::Vector3d(after.col(j))) + before.cross(lin);
+    before += w * v[j];
+  }
+  return out;
+}
+
+// One kinematics pass over the knots of a trajectory, shared by the steps of the solver's linearisation:
+// each frame's world position P[slot][t] (3) and world-aligned Jacobian J[slot][t] (6, nv), one
+// computeJointJacobians per knot (the same values each step would compute on its own).
+struct Pass {
   std::vector<int> frames;
-  for (int i = 0; i < bp::len(force_frames); ++i) frames.push_back(bp::extract<int>(force_frames[i]));
+  std::vector<std::vector<Eigen::Vector3d>> P;
+  std::vector<std::vector<Matrix6x>> J;
+
+  int slot(int frame) const {
+    for (size_t i = 0; i < frames.size(); ++i)
+      if (frames[i] == frame) return (int)i;
+    return -1;
+  }
+  void add(int frame) {
+    if (frame >= 0 && slot(frame) < 0) frames.push_back(frame);
+  }
+  void run(const Model &model, Data &data, const RefMat &X, int K) {
+    const int nv = model.nv;
+    P.assign(frames.size(), std::vector<Eigen::Vector3d>(K));
+    J.assign(frames.size(), std::vector<Matrix6x>(K, Matrix6x::Zero(6, nv)));
+    for (int t = 0; t < K; ++t) {
+      pinocchio::computeJointJacobians(model, data, X.row(t).head(nv).transpose());
+      for (size_t f = 0; f < frames.size(); ++f) {
+        P[f][t] = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)frames[f]).translation();
+        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[f], WORLD, J[f][t]);
+      }
+    }
+  }
+  const Matrix6x &jacobian(int frame, int t) const { return J[slot(frame)][t]; }
+  const Eigen::Vector3d &position(int frame, int t) const { return P[slot(frame)][t]; }
+};
+
+std::vector<int> int_list(const bp::list &list) {
+  std::vector<int> out;
+  for (int i = 0; i < bp::len(list); ++i) out.push_back(bp::extract<int>(list[i]));
+  return out;
+}
+
+}  // namespace
+
+// X (T+1, nx), U (T, nu) of the closed loop: the law's torques added to the open-loop controls U0 step by
+// step, each step x+ = f(x, u) (control.rollout and dynamics.step).
+bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
+                  const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
+                  const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
+                  const bp::object &tracking) {
+  const int nv = model.nv, T = (int)U0.rows(), nx = 2 * nv;
+  const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
+  const std::vector<int> frames = int_list(force_frames);
+
+  // each frame the step reads, once: the force points', the compensated one's, the spring-damper's
+  std::vector<int> unique;
+  auto slot = [&unique](int frame) {
+    for (size_t i = 0; i < unique.size(); ++i)
+      if (unique[i] == frame) return (int)i;
+    unique.push_back(frame);
+    return (int)unique.size() - 1;
+  };
+  std::vector<int> force_slot;
+  for (int f : frames) force_slot.push_back(slot(f));
+  const int comp = law.compensate_frame >= 0 ? slot(law.compensate_frame) : -1;
+  const int fol = law.follower >= 0 ? slot(law.follower) : -1, tar = law.follower >= 0 ? slot(law.target) : -1;
+  std::vector<Eigen::Matrix<double, 2, Eigen::Dynamic>> Jp(unique.size(), Eigen::Matrix<double, 2, Eigen::Dynamic>(2, nv));
 
   Mat X(T + 1, nx), U = U0;
   X.row(0) = x0.transpose();
   Matrix6x J6(6, nv);
-  Eigen::Matrix<double, 2, Eigen::Dynamic> Jc(2, nv), Jf(2, nv), Jt(2, nv), Jp(2, nv);
   Vec q(nv), v(nv), u(U.cols()), tau(nv), a(nv);
   for (int t = 0; t < T; ++t) {
     q = X.row(t).head(nv).transpose();
@@ -98,13 +196,10 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
     // kinematics pass at q, after the gravity's own, serves them all (the Python path makes one per use)
     if (law.gravity) u.head(nv) += law.gravity_mask.cwiseProduct(pinocchio::computeGeneralizedGravity(model, data, q));
     pinocchio::computeJointJacobians(model, data, q);
-    if (law.compensate_frame >= 0) {
-      planar_jacobian(model, data, law.compensate_frame, J6, Jc);
-      u.head(nv) -= (law.compensate_sign * Jc).transpose() * u.tail(2);
-    }
-    if (law.follower >= 0) {
-      planar_jacobian(model, data, law.follower, J6, Jf);
-      planar_jacobian(model, data, law.target, J6, Jt);
+    for (size_t i = 0; i < unique.size(); ++i) planar_jacobian(model, data, unique[i], J6, Jp[i]);
+    if (comp >= 0) u.head(nv) -= (law.compensate_sign * Jp[comp]).transpose() * u.tail(2);
+    if (fol >= 0) {
+      const auto &Jf = Jp[fol], &Jt = Jp[tar];
       const auto &pt = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)law.target).translation();
       const auto &pf = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)law.follower).translation();
       const Eigen::Vector2d gap(pt[0] - pf[0], pt[2] - pf[2]);
@@ -114,15 +209,27 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
     U.row(t) = u.transpose();
     // the step (dynamics.acceleration): tau - b v + sum_i s_i J_i^T F, then ABA
     tau = u.head(nv) - damping.cwiseProduct(v);
-    for (size_t i = 0; i < frames.size(); ++i) {
-      planar_jacobian(model, data, frames[i], J6, Jp);
-      tau += Jp.transpose() * (signs[i] * u.tail(2));
-    }
+    for (size_t i = 0; i < frames.size(); ++i) tau += Jp[force_slot[i]].transpose() * (signs[i] * u.tail(2));
     a = pinocchio::aba(model, data, q, v, tau);
     X.row(t + 1).tail(nv) = (v + dt * a).transpose();
     X.row(t + 1).head(nv) = (q + dt * X.row(t + 1).tail(nv).transpose()).transpose();
   }
   return bp::make_tuple(X, U);
+}
+
+
+// M(q) a + C(q, v) v at each knot (T, nv) (dynamics.motion_torques): Pinocchio's RNEA at (Q, V, A) (T, nv)
+// less its generalised gravity.
+Mat motion_torques(const Model &model, Data &data, const RefMat &Q, const RefMat &V, const RefMat &A) {
+  const int nv = model.nv, T = (int)A.rows();
+  Mat tau(T, nv);
+  Vec q(nv);
+  for (int t = 0; t < T; ++t) {
+    q = Q.row(t).transpose();
+    tau.row(t) = pinocchio::rnea(model, data, q, V.row(t).transpose(), A.row(t).transpose()).transpose();
+    tau.row(t) -= pinocchio::computeGeneralizedGravity(model, data, q).transpose();
+  }
+  return tau;
 }
 
 // One kinematics pass (kinematics.Workspace.kinematics): P (K, 3 n_frames), J (K * 6, nv n_frames),
@@ -147,69 +254,183 @@ bp::tuple kinematics(const Model &model, Data &data, const RefMat &Q, const bp::
   return bp::make_tuple(P, J);
 }
 
-// Pinocchio's ABA derivatives at each knot (dynamics.trajectory_derivatives): ddq_dq, ddq_dv and Minv,
-// each (T * nv, nv), at Q, V, TAU (T, nv).
-bp::tuple aba_derivatives(const Model &model, Data &data, const RefMat &Q, const RefMat &V, const RefMat &TAU) {
-  const int nv = model.nv, T = (int)Q.rows();
-  Mat dq(T * nv, nv), dv(T * nv, nv), Minv(T * nv, nv);
+// The exact Jacobians of the step along a trajectory (dynamics.trajectory_derivatives, eq. 1): A (T nx, nx),
+// B (T nx, nu) at (X[t], U[t]). Per knot: the force points' Jacobians, Pinocchio's ABA derivatives at the
+// effective torque tau - b v + J^T F, the world-force term M^-1 dJ^T F/dq, the damping and the integrator:
+//   dv+/dx = dt [a_q, a_v] + [0, I]     dv+/du = dt [M^-1, M^-1 J^T]     dq+/d. = dt dv+/d. (+ [I, 0])
+void derivatives_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
+                      const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, Mat &A, Mat &B,
+                      const Pass *pass = nullptr) {
+  const int nv = model.nv, T = (int)U.rows(), nx = 2 * nv, nu = nv + 2;
+  const size_t np = frames.size();
+  A.resize(T * nx, nx);
+  B.resize(T * nx, nu);
+  Mat Minv(nv, nv), a_q(nv, nv), a_v(nv, nv);
+  std::vector<Matrix6x> Jp(np, Matrix6x::Zero(6, nv));
+  std::vector<Eigen::Vector2d> Fp(np);
+  Eigen::Matrix<double, 2, Eigen::Dynamic> JF(2, nv);
+  Vec q(nv), v(nv), tau(nv);
   for (int t = 0; t < T; ++t) {
-    pinocchio::computeABADerivatives(model, data, Q.row(t).transpose(), V.row(t).transpose(), TAU.row(t).transpose());
+    q = X.row(t).head(nv).transpose();
+    v = X.row(t).segment(nv, nv).transpose();
+    const Eigen::Vector2d F = U.row(t).tail(2).transpose();
+    if (!pass) pinocchio::computeJointJacobians(model, data, q);
+    JF.setZero();
+    for (size_t i = 0; i < np; ++i) {
+      if (pass) Jp[i] = pass->jacobian(frames[i], t);
+      else {
+        Jp[i].setZero();
+        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[i], WORLD, Jp[i]);
+      }
+      JF.row(0) += signs[i] * Jp[i].row(0);
+      JF.row(1) += signs[i] * Jp[i].row(2);
+      Fp[i] = signs[i] * F;
+    }
+    tau = U.row(t).head(nv).transpose() - damping.cwiseProduct(v) + JF.transpose() * F;
+    pinocchio::computeABADerivatives(model, data, q, v, tau);
     data.Minv.triangularView<Eigen::StrictlyLower>() = data.Minv.transpose().triangularView<Eigen::StrictlyLower>();
-    dq.block(t * nv, 0, nv, nv) = data.ddq_dq;
-    dv.block(t * nv, 0, nv, nv) = data.ddq_dv;
-    Minv.block(t * nv, 0, nv, nv) = data.Minv;
+    Minv = data.Minv;
+    a_q = data.ddq_dq;
+    a_q.noalias() += Minv * force_torque_derivative(Jp, Fp);  // the world-force term
+    a_v = data.ddq_dv - Minv * damping.asDiagonal();           // tau_eff = tau - b v
+    auto At = A.block(t * nx, 0, nx, nx);
+    auto Bt = B.block(t * nx, 0, nx, nu);
+    At.block(nv, 0, nv, nv) = dt * a_q;
+    At.block(nv, nv, nv, nv) = dt * a_v + Mat::Identity(nv, nv);
+    Bt.block(nv, 0, nv, nv) = dt * Minv;
+    Bt.block(nv, nv, nv, 2) = dt * (Minv * JF.transpose());
+    At.topRows(nv) = dt * At.bottomRows(nv);
+    At.block(0, 0, nv, nv) += Mat::Identity(nv, nv);
+    Bt.topRows(nv) = dt * Bt.bottomRows(nv);
   }
-  return bp::make_tuple(dq, dv, Minv);
 }
 
-// d g(q) / dq at each knot (T * nv, nv) (control.ControlLaw.jacobians' gravity feed-forward).
-Mat gravity_derivatives(const Model &model, Data &data, const RefMat &Q) {
-  const int nv = model.nv, T = (int)Q.rows();
-  Mat out(T * nv, nv);
+bp::tuple derivatives(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
+                      const RefVec &damping, const bp::list &force_frames, const RefVec &signs) {
+  Mat A, B;
+  derivatives_into(model, data, X, U, dt, damping, int_list(force_frames), signs, A, B);
+  return bp::make_tuple(A, B);
+}
+
+// How the control law's bias moves the torques along a trajectory (control.ControlLaw.jacobians):
+// Kx (T nv, nx) = dtau/dx and KF (T nv, 2) = dtau/dF, from the gravity feed-forward, the force
+// compensation -s J_c^T F and the Cartesian spring-damper J_f^T (Kp gap + Kd gap_dot), masked.
+void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, const Law &law, Mat &Kx, Mat &KF,
+              const Pass *pass = nullptr) {
+  const int nv = model.nv, T = (int)U.rows(), nx = 2 * nv;
+  Kx.setZero(T * nv, nx);
+  KF.setZero(T * nv, 2);
   Eigen::MatrixXd dg(nv, nv);
+  Matrix6x Jc = Matrix6x::Zero(6, nv), Jf = Matrix6x::Zero(6, nv), Jt = Matrix6x::Zero(6, nv);
+  Vec q(nv), v(nv);
   for (int t = 0; t < T; ++t) {
-    dg.setZero();
-    pinocchio::computeGeneralizedGravityDerivatives(model, data, Q.row(t).transpose(), dg);
-    out.block(t * nv, 0, nv, nv) = dg;
+    q = X.row(t).head(nv).transpose();
+    v = X.row(t).segment(nv, nv).transpose();
+    auto Kq = Kx.block(t * nv, 0, nv, nv);
+    auto Kv = Kx.block(t * nv, nv, nv, nv);
+    if (law.gravity) {
+      dg.setZero();
+      pinocchio::computeGeneralizedGravityDerivatives(model, data, q, dg);
+      Kq = law.gravity_mask.asDiagonal() * dg;
+    }
+    if (law.compensate_frame < 0 && law.follower < 0) continue;
+    if (!pass) pinocchio::computeJointJacobians(model, data, q);
+    if (law.compensate_frame >= 0) {
+      if (pass) Jc = pass->jacobian(law.compensate_frame, t);
+      else {
+        Jc.setZero();
+        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)law.compensate_frame, WORLD, Jc);
+      }
+      const Eigen::Vector2d F = law.compensate_sign * U.row(t).tail(2).transpose();
+      Kq -= force_torque_derivative({Jc}, {F});
+      KF.block(t * nv, 0, nv, 1) -= law.compensate_sign * Jc.row(0).transpose();
+      KF.block(t * nv, 1, nv, 1) -= law.compensate_sign * Jc.row(2).transpose();
+    }
+    if (law.follower >= 0) {
+      Eigen::Vector3d pf, pt;
+      if (pass) {
+        Jf = pass->jacobian(law.follower, t);
+        Jt = pass->jacobian(law.target, t);
+        pf = pass->position(law.follower, t);
+        pt = pass->position(law.target, t);
+      } else {
+        Jf.setZero();
+        Jt.setZero();
+        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)law.follower, WORLD, Jf);
+        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)law.target, WORLD, Jt);
+        pf = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)law.follower).translation();
+        pt = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)law.target).translation();
+      }
+      Eigen::Matrix<double, 2, Eigen::Dynamic> Jf2(2, nv), gapJ(2, nv), dgap(2, nv);
+      Jf2.row(0) = Jf.row(0);
+      Jf2.row(1) = Jf.row(2);
+      gapJ.row(0) = Jt.row(0) - Jf.row(0);
+      gapJ.row(1) = Jt.row(2) - Jf.row(2);
+      const Eigen::Vector2d gap(pt[0] - pf[0], pt[2] - pf[2]);
+      const Eigen::Vector2d force = law.Kp * gap + law.Kd * (gapJ * v);
+      const Matrix3x dvf = point_velocity_derivative(Jf, v), dvt = point_velocity_derivative(Jt, v);
+      dgap.row(0) = dvt.row(0) - dvf.row(0);
+      dgap.row(1) = dvt.row(2) - dvf.row(2);
+      const Mat dtau_dq = force_torque_derivative({Jf}, {force}) + Jf2.transpose() * (law.Kp * gapJ + law.Kd * dgap);
+      const Mat dtau_dv = Jf2.transpose() * (law.Kd * gapJ);
+      Kq += law.tracking_mask.asDiagonal() * dtau_dq;
+      Kv += law.tracking_mask.asDiagonal() * dtau_dv;
+    }
   }
-  return out;
+}
+
+bp::tuple law_jacobians(const Model &model, Data &data, const RefMat &X, const RefMat &U,
+                        const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
+                        const bp::object &tracking) {
+  Mat Kx, KF;
+  law_into(model, data, X, U, make_law(gravity_mask, compensate_frame, compensate_sign, tracking), Kx, KF);
+  return bp::make_tuple(Kx, KF);
 }
 
 // The forward sensitivities of eqs. (2)-(3) (ilqr.Solver.linearise): with A (T * nx, nx), B (T * nx, nu),
 // EPhi (T * nu, nw), and the law's Kx (T * nv, nx), KF (T * nv, 2) (None: no bias),
-//   Uw_t = EPhi_t (+ [Kx_t Su_t + KF_t Uw_t[nv:]] on the torque rows),  Su_{t+1} = A_t Su_t + B_t Uw_t.
-// Returns Su ((T+1) * nx, nw) and Uw (T * nu, nw).
-bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj,
-                        const bp::object &KF_obj, int nv) {
+//   Uw_t = EPhi_t (+ [Kx_t Su_t + KF_t Uw_t[nv:]] on the torque rows),  Su_{t+1} = A_t Su_t + B_t Uw_t,
+// the q rows by the integrator's own rule, q+ = q + dt v+ (A's and B's q rows are [I, 0] + dt times their
+// v rows): half the products of the dense recursion. Returns Su ((T+1) * nx, nw) and Uw (T * nu, nw).
+void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, const Mat *KF, int nv,
+                        double dt, Mat &Su, Mat &Uw) {
   const int nx = (int)A.cols(), nu = (int)B.cols(), nw = (int)EPhi.cols(), T = (int)(A.rows() / nx);
+  const bool biased = Kx != nullptr;
+  Su.resize((T + 1) * nx, nw);
+  Uw = EPhi;
+  Su.topRows(nx).setZero();
+  for (int t = 0; t < T; ++t) {
+    const auto Su_t = Su.block(t * nx, 0, nx, nw);
+    auto Uw_t = Uw.block(t * nu, 0, nu, nw);
+    if (biased) {
+      Uw_t.topRows(nv).noalias() += Kx->block(t * nv, 0, nv, nx) * Su_t;
+      Uw_t.topRows(nv).noalias() += KF->block(t * nv, 0, nv, 2) * Uw_t.bottomRows(nu - nv);
+    }
+    auto Sv = Su.block((t + 1) * nx + nv, 0, nv, nw);
+    Sv.noalias() = A.block(t * nx + nv, 0, nv, nx) * Su_t;
+    Sv.noalias() += B.block(t * nx + nv, 0, nv, nu) * Uw_t;
+    Su.block((t + 1) * nx, 0, nv, nw) = Su_t.topRows(nv) + dt * Sv;
+  }
+}
+
+bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj,
+                        const bp::object &KF_obj, int nv, double dt) {
+  Mat Su, Uw, Kx, KF;
   const bool biased = !Kx_obj.is_none();
-  Mat Kx, KF;
   if (biased) {
     Kx = bp::extract<Mat>(Kx_obj);
     KF = bp::extract<Mat>(KF_obj);
   }
-  Mat Su = Mat::Zero((T + 1) * nx, nw), Uw = EPhi;
-  for (int t = 0; t < T; ++t) {
-    auto Su_t = Su.block(t * nx, 0, nx, nw);
-    auto Uw_t = Uw.block(t * nu, 0, nu, nw);
-    if (biased) {
-      const Mat bias = Kx.block(t * nv, 0, nv, nx) * Su_t + KF.block(t * nv, 0, nv, 2) * Uw_t.bottomRows(nu - nv);
-      Uw_t.topRows(nv) += bias;
-    }
-    Su.block((t + 1) * nx, 0, nx, nw) = A.block(t * nx, 0, nx, nx) * Su_t + B.block(t * nx, 0, nx, nu) * Uw_t;
-  }
+  sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
   return bp::make_tuple(Su, Uw);
 }
 
 // The robot's damped least-squares IK (tasks.robot._ik): from q0 (nv,), on the joints ``joints`` (the
 // others kept), the end-effector ``tip`` to (tx, tz) in the robot's own frame, the joints ``pull`` (indices
 // into ``joints``) pulled back to 0 in the null space (gain 0.1); at most ``iterations`` steps.
-Vec ik(const Model &model, Data &data, int tip, double tx, double tz, const RefVec &q0, const bp::list &joint_list,
-       const bp::list &pull_list, int iterations) {
-  const int nv = model.nv, n = (int)bp::len(joint_list);
-  std::vector<int> joints, pull;
-  for (int i = 0; i < n; ++i) joints.push_back(bp::extract<int>(joint_list[i]));
-  for (int i = 0; i < bp::len(pull_list); ++i) pull.push_back(bp::extract<int>(pull_list[i]));
+Vec ik_impl(const Model &model, Data &data, int tip, double tx, double tz, const Vec &q0, const std::vector<int> &joints,
+            const std::vector<int> &pull, int iterations) {
+  const int nv = model.nv, n = (int)joints.size();
   Vec q = q0, upright(n);
   Matrix6x J6(6, nv);
   Eigen::Matrix<double, 2, Eigen::Dynamic> J(2, n);
@@ -238,15 +459,443 @@ Vec ik(const Model &model, Data &data, int tip, double tx, double tz, const RefV
   return q;
 }
 
+Vec ik(const Model &model, Data &data, int tip, double tx, double tz, const RefVec &q0, const bp::list &joint_list,
+       const bp::list &pull_list, int iterations) {
+  return ik_impl(model, data, tip, tx, tz, q0, int_list(joint_list), int_list(pull_list), iterations);
+}
+
+// The robot's planned motion (tasks.robot.planned_robot_motion): from q0, the IK of each world target
+// (K, 2) (x, z) [m] in turn, each started from the previous answer, the target taken into the robot's own
+// frame by its base placement. Returns Q (K + 1, nv), q0 first.
+Mat ik_path(const Model &model, Data &data, int tip, const pinocchio::SE3 &base, const RefMat &targets,
+            const RefVec &q0, const bp::list &joint_list, const bp::list &pull_list, int iterations) {
+  const std::vector<int> joints = int_list(joint_list), pull = int_list(pull_list);
+  const pinocchio::SE3 inverse = base.inverse();
+  Mat Q(targets.rows() + 1, model.nv);
+  Q.row(0) = q0.transpose();
+  Vec q = q0;
+  for (int k = 0; k < targets.rows(); ++k) {
+    const Eigen::Vector3d p = inverse.act(Eigen::Vector3d(targets(k, 0), 0.0, targets(k, 1)));
+    q = ik_impl(model, data, tip, p[0], p[2], q, joints, pull, iterations);
+    Q.row(k + 1) = q.transpose();
+  }
+  return Q;
+}
+
+
+// ---- the cost terms (tasks.costs, cost.Cost): residuals and their Jacobians in w ----------------------
+//
+// A CostProgram holds the terms of a problem's costs (the emulation cost's, then the extra's), each from
+// the spec its Python twin gives (``Term.compiled_spec``, a dict) with the weight's scale s per row. It
+// evaluates the weighted residuals r (m,) of a trajectory, stacked term by term, knot-major (the order of
+// ilqr.Solver.evaluate), and their Jacobian in the weights Jw = (Jx Su + Ju Uw) (m, nw) (the order of
+// ilqr.Solver.gauss_newton). The frame terms read one kinematics pass of its own over the knots they use.
+
+namespace {
+
+enum Kind { STATE = 0, CONTROL = 1, BOX = 2, EFFORT = 3, COM = 4, FRAME_TRACK = 5, ANNULUS = 6, FRAME_BOX = 7,
+            FRAME_SPEED = 8 };
+
+// numpy's logaddexp(0, z), the softplus, in its own arithmetic (npy_logaddexp)
+inline double softplus(double z) {
+  if (z == 0.0) return M_LN2;
+  const double tmp = -z;
+  if (tmp > 0) return std::log1p(std::exp(-tmp));
+  if (tmp <= 0) return z + std::log1p(std::exp(tmp));
+  return tmp;  // NaN
+}
+
+inline double sigmoid(double z) { return 0.5 * (1.0 + std::tanh(0.5 * z)); }
+
+inline double clip(double y, double lo, double hi) { return std::min(std::max(y, lo), hi); }
+
+// costs._softplus_hinge (eps > 0) or the hinge y - clip(y, lo, hi) (eps = 0): the residual and its slope
+inline void hinge(double y, double lo, double hi, double eps, double &r, double &slope) {
+  if (eps > 0) {
+    const double above = (y - hi) / eps, below = (lo - y) / eps;
+    r = eps * (softplus(above) - softplus(below));
+    slope = sigmoid(above) + sigmoid(below);
+  } else {
+    r = y - clip(y, lo, hi);
+    slope = r != 0.0 ? 1.0 : 0.0;
+  }
+}
+
+struct CostTerm {
+  int kind = STATE, m = 0;
+  std::vector<int> knots;
+  Vec s;                                        // the weight's scale per residual row (m,)
+  Mat S;                                        // STATE, BOX: (m, nx)
+  std::vector<std::vector<std::pair<int, double>>> S_rows;  // S's nonzeros, row by row
+  Mat target;                                   // STATE: (K, m); CONTROL: (T, nu); FRAME_TRACK: (T+1, 2)
+  Vec lower, upper;                             // BOX, COM, FRAME_BOX, ANNULUS: (inner, outer)
+  double eps = 0.0;                             // BOX, EFFORT: the softplus width
+  int frame = -1, other = -1;                   // frame terms: their kinematics slots
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  std::vector<int> channels;                    // EFFORT
+  Vec limit;                                    // EFFORT
+  bp::object model_object;                      // COM: the agent's own model, kept alive
+  const Model *model = nullptr;
+  std::shared_ptr<Data> data;
+  int q_start = 0;
+};
+
+Mat as_mat(const bp::dict &d, const char *key) { return bp::extract<Mat>(d[key]); }
+Vec as_vec(const bp::dict &d, const char *key) { return bp::extract<Vec>(d[key]); }
+std::vector<int> as_ints(const bp::dict &d, const char *key) {
+  const bp::object o = d[key];
+  std::vector<int> out;
+  for (int i = 0; i < bp::len(o); ++i) out.push_back(bp::extract<int>(o[i]));
+  return out;
+}
+
+}  // namespace
+
+class CostProgram {
+ public:
+  // specs: the terms' dicts in summing order; n_emulation: how many of them make the emulation cost
+  CostProgram(const bp::list &specs, int n_emulation) : n_emulation_(n_emulation) {
+    for (int i = 0; i < bp::len(specs); ++i) {
+      const bp::dict d = bp::extract<bp::dict>(specs[i]);
+      CostTerm c;
+      c.kind = bp::extract<int>(d["kind"]);
+      c.knots = as_ints(d, "knots");
+      c.s = as_vec(d, "scale");
+      c.m = (int)c.s.size();
+      switch (c.kind) {
+        case STATE:
+        case BOX:
+          c.S = as_mat(d, "S");
+          for (int row = 0; row < c.S.rows(); ++row) {
+            c.S_rows.emplace_back();
+            for (int j = 0; j < c.S.cols(); ++j)
+              if (c.S(row, j) != 0.0) c.S_rows.back().emplace_back(j, c.S(row, j));
+          }
+          if (c.kind == STATE) c.target = as_mat(d, "target");
+          else {
+            c.lower = as_vec(d, "lower");
+            c.upper = as_vec(d, "upper");
+            c.eps = bp::extract<double>(d["eps"]);
+          }
+          break;
+        case CONTROL: c.target = as_mat(d, "target"); break;
+        case EFFORT:
+          c.channels = as_ints(d, "channels");
+          c.limit = as_vec(d, "limit");
+          c.eps = bp::extract<double>(d["eps"]);
+          break;
+        case COM:
+          c.model_object = d["model"];
+          c.model = &bp::extract<const Model &>(c.model_object)();
+          c.data = std::make_shared<Data>(*c.model);
+          c.q_start = bp::extract<int>(d["q_start"]);
+          c.lower = as_vec(d, "lower");
+          c.upper = as_vec(d, "upper");
+          break;
+        case FRAME_TRACK:
+          c.frame = slot(bp::extract<int>(d["frame"]));
+          c.other = bp::extract<int>(d["other"]);
+          if (c.other >= 0) c.other = slot(c.other);
+          else c.target = as_mat(d, "target");
+          break;
+        case ANNULUS:
+          c.frame = slot(bp::extract<int>(d["frame"]));
+          c.centre = as_vec(d, "centre");
+          c.lower = as_vec(d, "lower");
+          c.upper = as_vec(d, "upper");
+          break;
+        case FRAME_BOX:
+          c.frame = slot(bp::extract<int>(d["frame"]));
+          c.lower = as_vec(d, "lower");
+          c.upper = as_vec(d, "upper");
+          break;
+        case FRAME_SPEED: c.frame = slot(bp::extract<int>(d["frame"])); break;
+        default: throw std::invalid_argument("CostProgram: unknown term kind");
+      }
+      if (c.frame >= 0)
+        for (int t : c.knots) frame_knots_.push_back(t);
+      rows_ += (int)c.knots.size() * c.m;
+      terms_.push_back(std::move(c));
+    }
+    std::sort(frame_knots_.begin(), frame_knots_.end());
+    frame_knots_.erase(std::unique(frame_knots_.begin(), frame_knots_.end()), frame_knots_.end());
+  }
+
+  // The weighted residuals r (m,) at (X, U), with the emulation cost and the total (sums of r^2).
+  bp::tuple evaluate(const Model &model, Data &data, const RefMat &X, const RefMat &U) {
+    Vec r(rows_);
+    kinematics(model, data, X);
+    run(model, X, U, r, nullptr, nullptr, nullptr);
+    double cost = 0.0, total = 0.0;
+    int row = 0;
+    for (size_t i = 0; i < terms_.size(); ++i) {
+      const int n = (int)terms_[i].knots.size() * terms_[i].m;
+      const double c = r.segment(row, n).squaredNorm();
+      ((int)i < n_emulation_ ? cost : total) += c;
+      row += n;
+    }
+    return bp::make_tuple(r, cost, cost + total);
+  }
+
+  // The weighted residuals r (m,) and their Jacobian in the weights Jw (m, nw), from the sensitivities
+  // Su ((T+1) nx, nw) and Uw (T nu, nw) (ilqr.Solver.gauss_newton's Jw = Jx Su + Ju Uw).
+  // ``pass``: the frames' kinematics already computed (the fused linearisation's), else its own
+  bp::tuple jacobian(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
+                     const RefMat &Uw, const Pass *pass = nullptr) {
+    Vec r(rows_);
+    Mat Jw(rows_, Su.cols());
+    kinematics(model, data, X, pass);
+    run(model, X, U, r, &Jw, &Su, &Uw);
+    return bp::make_tuple(Jw, r);
+  }
+
+  bp::tuple jacobian_py(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
+                        const RefMat &Uw) {
+    return jacobian(model, data, X, U, Su, Uw);
+  }
+
+  int rows() const { return rows_; }
+  const std::vector<int> &frames() const { return frames_; }
+
+ private:
+  int slot(int frame) {
+    for (size_t i = 0; i < frames_.size(); ++i)
+      if (frames_[i] == frame) return (int)i;
+    frames_.push_back(frame);
+    return (int)frames_.size() - 1;
+  }
+
+  // the frames' world positions P[slot][t] (3) and world-aligned Jacobians J[slot][t] (6, nv) at the knots
+  // the frame terms read
+  void kinematics(const Model &model, Data &data, const RefMat &X, const Pass *pass = nullptr) {
+    const int nv = model.nv, K = (int)X.rows();
+    P_.resize(frames_.size());
+    J_.resize(frames_.size());
+    for (size_t f = 0; f < frames_.size(); ++f) {
+      P_[f].resize(K);
+      J_[f].resize(K, Matrix6x::Zero(6, nv));
+    }
+    for (int t : frame_knots_) {
+      if (pass) {
+        for (size_t f = 0; f < frames_.size(); ++f) {
+          P_[f][t] = pass->position(frames_[f], t);
+          J_[f][t] = pass->jacobian(frames_[f], t);
+        }
+        continue;
+      }
+      pinocchio::computeJointJacobians(model, data, X.row(t).head(nv).transpose());
+      for (size_t f = 0; f < frames_.size(); ++f) {
+        P_[f][t] = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)frames_[f]).translation();
+        J_[f][t].setZero();
+        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames_[f], WORLD, J_[f][t]);
+      }
+    }
+  }
+
+  // Every term's rows: r, and with Jw (not null) their Jacobian in w.
+  void run(const Model &model, const RefMat &X, const RefMat &U, Vec &r, Mat *Jw, const RefMat *Su,
+           const RefMat *Uw) const {
+    const int nv = model.nv, nx = 2 * nv, nu = (int)U.cols();
+    const int nw = Jw ? (int)Jw->cols() : 0;
+    int row = 0;
+    Eigen::Matrix<double, 2, Eigen::Dynamic> Jq(2, nv), Jv(2, nv);
+    for (const CostTerm &c : terms_) {
+      for (size_t i = 0; i < c.knots.size(); ++i) {
+        const int t = c.knots[i];
+        const auto x = X.row(t);
+        // Su_t = dx_t/dw (nx, nw), its q rows first; Uw_t = du_t/dw (nu, nw)
+        auto Su_t = [&](int j) { return Su->row(t * nx + j); };
+        auto Uw_t = [&](int j) { return Uw->row(t * nu + j); };
+        switch (c.kind) {
+          case STATE:  // S x_t - target
+            for (int k = 0; k < c.m; ++k) {
+              double y = 0.0;
+              for (const auto &[j, a] : c.S_rows[k]) y += a * x[j];
+              r[row + k] = c.s[k] * (y - c.target(i, k));
+              if (Jw) {
+                Jw->row(row + k).setZero();
+                for (const auto &[j, a] : c.S_rows[k]) Jw->row(row + k) += (c.s[k] * a) * Su_t(j);
+              }
+            }
+            break;
+          case BOX:  // hinge(S x_t) outside [lower, upper]
+            for (int k = 0; k < c.m; ++k) {
+              double y = 0.0, rk, slope;
+              for (const auto &[j, a] : c.S_rows[k]) y += a * x[j];
+              hinge(y, c.lower[k], c.upper[k], c.eps, rk, slope);
+              r[row + k] = c.s[k] * rk;
+              if (Jw) {
+                Jw->row(row + k).setZero();
+                for (const auto &[j, a] : c.S_rows[k]) Jw->row(row + k) += (c.s[k] * slope * a) * Su_t(j);
+              }
+            }
+            break;
+          case CONTROL:  // u_t - reference_t
+            for (int k = 0; k < c.m; ++k) {
+              r[row + k] = c.s[k] * (U(t, k) - c.target(t, k));
+              if (Jw) Jw->row(row + k) = c.s[k] * Uw_t(k);
+            }
+            break;
+          case EFFORT:  // softplus hinge of u_t / limit outside [-1, 1]
+            for (int k = 0; k < c.m; ++k) {
+              const int ch = c.channels[k];
+              double rk, slope;
+              hinge(U(t, ch) / c.limit[k], -1.0, 1.0, c.eps, rk, slope);
+              r[row + k] = c.s[k] * rk;
+              if (Jw) Jw->row(row + k) = (c.s[k] * (slope / c.limit[k])) * Uw_t(ch);
+            }
+            break;
+          case COM: {  // dynamics.center_of_mass's x outside [lower, upper]
+            const int n = c.model->nv;
+            const Vec q = x.segment(c.q_start, n).transpose();
+            const Eigen::Vector3d com = pinocchio::centerOfMass(*c.model, *c.data, q);
+            const Matrix3x Jc = pinocchio::jacobianCenterOfMass(*c.model, *c.data, q);
+            const double m_moving = c.data->mass[0], root = c.model->inertias[0].mass();
+            const double total = m_moving + root;
+            const double cx = (m_moving * com[0] + root * c.model->inertias[0].lever()[0]) / total;
+            const double rk = cx - clip(cx, c.lower[0], c.upper[0]);
+            r[row] = c.s[0] * rk;
+            if (Jw) {
+              Jw->row(row).setZero();
+              if (rk != 0.0)
+                for (int j = 0; j < n; ++j) Jw->row(row) += (c.s[0] * ((m_moving / total) * Jc(0, j))) * Su_t(c.q_start + j);
+            }
+            break;
+          }
+          case FRAME_TRACK:
+          case ANNULUS:
+          case FRAME_BOX:
+          case FRAME_SPEED:
+            frame_term(c, t, X, nv, r.data() + row, Jw ? &Jq : nullptr, Jv);
+            if (Jw) {
+              const auto Sq = Su->block(t * nx, 0, nv, nw), Sv = Su->block(t * nx + nv, 0, nv, nw);
+              for (int k = 0; k < c.m; ++k) {
+                Jw->row(row + k).noalias() = (c.s[k] * Jq.row(k)) * Sq;
+                if (c.kind == FRAME_SPEED) Jw->row(row + k).noalias() += (c.s[k] * Jv.row(k)) * Sv;
+              }
+            }
+            for (int k = 0; k < c.m; ++k) r[row + k] *= c.s[k];
+            break;
+        }
+        row += c.m;
+      }
+    }
+  }
+
+  // A frame term's unweighted rows at knot t into r (m); with Jq, their Jacobian in q (m, nv) and, for the
+  // frame speed, in v (Jv).
+  void frame_term(const CostTerm &c, int t, const RefMat &X, int nv, double *r,
+                  Eigen::Matrix<double, 2, Eigen::Dynamic> *Jq, Eigen::Matrix<double, 2, Eigen::Dynamic> &Jv) const {
+    const Eigen::Vector3d &p = P_[c.frame][t];
+    const Matrix6x &J = J_[c.frame][t];
+    switch (c.kind) {
+      case FRAME_TRACK:  // p_frame - target_t, or p_frame - p_other
+        if (c.other < 0) {
+          r[0] = p[0] - c.target(t, 0);
+          r[1] = p[2] - c.target(t, 1);
+          if (Jq) {
+            Jq->row(0) = J.row(0);
+            Jq->row(1) = J.row(2);
+          }
+        } else {
+          const Eigen::Vector3d d = p - P_[c.other][t];
+          r[0] = d[0];
+          r[1] = d[2];
+          if (Jq) {
+            const Matrix6x &J2 = J_[c.other][t];
+            Jq->row(0) = J.row(0) - J2.row(0);
+            Jq->row(1) = J.row(2) - J2.row(2);
+          }
+        }
+        break;
+      case ANNULUS: {  // the distance to the centre outside [inner, outer]
+        const double dx = p[0] - c.centre[0], dz = p[2] - c.centre[1];
+        const double dist = std::hypot(dx, dz);
+        r[0] = dist - clip(dist, c.lower[0], c.upper[0]);
+        if (Jq) {
+          Jq->row(0).setZero();
+          if (r[0] != 0.0) Jq->row(0) = (dx / dist) * J.row(0) + (dz / dist) * J.row(2);
+        }
+        break;
+      }
+      case FRAME_BOX:  // (x, z) outside [lower, upper]
+        for (int k = 0; k < 2; ++k) {
+          const double y = p[2 * k];
+          r[k] = y - clip(y, c.lower[k], c.upper[k]);
+          if (Jq) {
+            if (r[k] != 0.0) Jq->row(k) = J.row(2 * k);
+            else Jq->row(k).setZero();
+          }
+        }
+        break;
+      case FRAME_SPEED: {  // J(q) v, and d(J v)/dq (dynamics.point_velocity_derivative)
+        const Vec v = X.row(t).tail(nv).transpose();
+        r[0] = J.row(0).dot(v);
+        r[1] = J.row(2).dot(v);
+        if (Jq) {
+          Jv.row(0) = J.row(0);
+          Jv.row(1) = J.row(2);
+          const Matrix3x dv = point_velocity_derivative(J, v);
+          Jq->row(0) = dv.row(0);
+          Jq->row(1) = dv.row(2);
+        }
+        break;
+      }
+    }
+  }
+
+  int n_emulation_ = 0, rows_ = 0;
+  std::vector<CostTerm> terms_;
+  std::vector<int> frames_, frame_knots_;
+  std::vector<std::vector<Eigen::Vector3d>> P_;
+  std::vector<std::vector<Matrix6x>> J_;
+};
+
+// The solver's whole linearisation in one call (ilqr.Solver.linearise with the costs' compiled twin):
+// derivatives, the law's Jacobians, the sensitivities and the cost terms' Jacobian in w, the functions
+// above in turn on one kinematics pass (Pass), without handing A, B, Kx, Su or Uw back to Python.
+// Returns (Jw (m, nw), r (m,)).
+bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt, const RefVec &damping,
+                    const bp::list &force_frames, const RefVec &signs, const bp::object &gravity_mask,
+                    int compensate_frame, double compensate_sign, const bp::object &tracking, bool biased,
+                    const RefMat &EPhi, CostProgram &program) {
+  const int nv = model.nv, T = (int)U.rows();
+  const std::vector<int> frames = int_list(force_frames);
+  const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
+  Pass pass;  // one kinematics pass for every step: the force points', the law's and the costs' frames
+  for (int f : frames) pass.add(f);
+  for (int f : {law.compensate_frame, law.follower, law.target}) pass.add(f);
+  for (int f : program.frames()) pass.add(f);
+  pass.run(model, data, X, T + 1);
+  Mat A, B, Kx, KF, Su, Uw;
+  derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, &pass);
+  if (biased) law_into(model, data, X, U, law, Kx, KF, &pass);
+  sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
+  return program.jacobian(model, data, X, U, Su, Uw, &pass);
+}
+
 BOOST_PYTHON_MODULE(_core) {
   eigenpy::enableEigenPy();
   eigenpy::enableEigenPySpecific<Mat>();
   bp::def("rollout", &rollout,
           "rollout(model, data, x0, U0, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
           "compensate_sign, tracking) -> (X, U)");
+  bp::def("motion_torques", &motion_torques, "motion_torques(model, data, Q, V, A) -> (T, nv)");
   bp::def("kinematics", &kinematics, "kinematics(model, data, Q, frames) -> (P, J), stacked");
-  bp::def("aba_derivatives", &aba_derivatives, "aba_derivatives(model, data, Q, V, TAU) -> (ddq_dq, ddq_dv, Minv)");
-  bp::def("gravity_derivatives", &gravity_derivatives, "gravity_derivatives(model, data, Q) -> (T * nv, nv)");
   bp::def("ik", &ik, "ik(model, data, tip, tx, tz, q0, joints, pull, iterations) -> q");
-  bp::def("sensitivities", &sensitivities, "sensitivities(A, B, EPhi, Kx, KF, nv) -> (Su, Uw), stacked");
+  bp::def("ik_path", &ik_path, "ik_path(model, data, tip, base, targets, q0, joints, pull, iterations) -> Q");
+  bp::def("sensitivities", &sensitivities, "sensitivities(A, B, EPhi, Kx, KF, nv, dt) -> (Su, Uw), stacked");
+  bp::def("derivatives", &derivatives,
+          "derivatives(model, data, X, U, dt, damping, force_frames, signs) -> (A, B), stacked");
+  bp::def("law_jacobians", &law_jacobians,
+          "law_jacobians(model, data, X, U, gravity_mask, compensate_frame, compensate_sign, tracking) -> (Kx, KF)");
+  bp::class_<CostProgram, boost::noncopyable>(
+      "CostProgram", "CostProgram(specs, n_emulation): a problem's cost terms (Term.compiled_spec dicts)",
+      bp::init<bp::list, int>())
+      .def("evaluate", &CostProgram::evaluate, "evaluate(model, data, X, U) -> (r, emulation cost, total cost)")
+      .def("jacobian", &CostProgram::jacobian_py, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
+      .add_property("rows", &CostProgram::rows);
+  bp::def("linearise", &linearise,
+          "linearise(model, data, X, U, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
+          "compensate_sign, tracking, biased, EPhi, program) -> (Jw, r)");
 }

@@ -108,14 +108,14 @@ class ControlLaw:
     ):
         """How the bias moves the torques, for all T steps at once: Kx (T, nv, nx) = dtau/dx and
         KF (T, nv, 2) = dtau/dF (through the force compensation); zeros without a bias. ``kin`` holds
-        ``frames(plant)`` along X; ``compiled``: the gravity derivatives' loop in the compiled core."""
+        ``frames(plant)`` along X (the Python path's); ``compiled``: in the compiled core."""
         model, nv, T = plant.model, plant.nv, U.shape[0]
+        if compiled:  # the same, in the compiled core (its own kinematics pass)
+            Kx, KF = core.module().law_jacobians(model, data, X[:T], U, *core_law(plant, self))
+            return Kx.reshape(T, nv, plant.nx), KF.reshape(T, nv, 2)
         Kx = np.zeros((T, nv, plant.nx))
         KF = np.zeros((T, nv, 2))
-        if self.gravity is not None and compiled:  # g(q)
-            dg = core.module().gravity_derivatives(model, data, X[:T, :nv]).reshape(T, nv, nv)
-            Kx[:, :, :nv] = self.gravity[:, None] * dg
-        elif self.gravity is not None:
+        if self.gravity is not None:
             for t in range(T):
                 Kx[t, :, :nv] = self.gravity[:, None] * pin.computeGeneralizedGravityDerivatives(
                     model, data, X[t, :nv]
@@ -166,10 +166,16 @@ def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np
 
 def _compiled_rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray):
     """``rollout`` in the compiled core: the same law, the same steps."""
+    return core.module().rollout(
+        plant.model, data, x0, U, plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs,
+        *core_law(plant, law),
+    )
+
+
+def core_law(plant: Plant, law: ControlLaw) -> tuple:
+    """The law as the compiled core's functions take it: (gravity mask or None, compensated frame or -1, its sign,
+    (follower, target, Kp, Kd, mask) or None)."""
     frame, sign = (-1, 0.0) if law.compensate is None else plant.force_points[law.compensate]
     tr = law.tracking
     tracking = None if tr is None else (tr.follower, tr.target, float(tr.Kp), float(tr.Kd), tr.mask)
-    return core.module().rollout(
-        plant.model, data, x0, U, plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs,
-        law.gravity, int(frame), float(sign), tracking,
-    )
+    return law.gravity, int(frame), float(sign), tracking

@@ -1,19 +1,25 @@
 """The compiled core (``pinsts/_core.cpp``) and the choice between it and the Python path.
 
-The compiled core runs the solver's per-knot loops in C++ on Pinocchio's own algorithms: the
-closed-loop rollout of a control law, the kinematics pass of a trajectory, the per-knot ABA
-derivatives and gravity derivatives, and the forward sensitivity recursion (eqs. 2-3). Each has its
-Python twin, which stays the reference and the fallback (``tests/test_core.py`` holds the two to
-1e-12):
+The compiled core runs the solver's per-knot loops in C++ on Pinocchio's own algorithms. Each
+function has its Python twin, which stays the reference and the fallback (``tests/test_core.py``
+holds the two to 1e-12):
 
 =================================  ==========================================
 compiled (``pinsts._core``)         Python
 =================================  ==========================================
 ``rollout``                         ``control.rollout``
 ``kinematics``                      ``kinematics.Workspace.kinematics``
-``aba_derivatives``                 the loop of ``dynamics.trajectory_derivatives``
-``gravity_derivatives``             the gravity loop of ``control.ControlLaw.jacobians``
+``derivatives``                     ``dynamics.trajectory_derivatives``
+``law_jacobians``                   ``control.ControlLaw.jacobians``
 ``sensitivities``                   the recursion of ``ilqr.Solver.linearise``
+``CostProgram``                     the cost terms (``tasks.costs``) of
+                                    ``ilqr.Solver.evaluate`` and their
+                                    Jacobian in w (``Solver.gauss_newton``)
+``linearise``                       ``ilqr.Solver.linearise``: the four
+                                    above in one call, one kinematics pass
+``motion_torques``                  ``dynamics.motion_torques``
+``ik``, ``ik_path``                 ``tasks.robot._ik``,
+                                    ``tasks.robot.planned_robot_motion``
 =================================  ==========================================
 
 Which path runs: ``compiled=True`` / ``False`` where a function takes it (``ilqr.Solver``,
@@ -72,6 +78,19 @@ def _say_once(message: str) -> None:
     if message not in _said:
         _said.add(message)
         print(message, file=sys.stderr)
+
+
+def cost_program(costs, T: int, nx: int, nu: int):
+    """The compiled twin (``_core.CostProgram``) of the costs ``costs`` (``cost.Cost``, the emulation
+    cost first), or None when a term has none (``Term.compiled_spec``): those costs then run on the
+    Python path."""
+    specs = []
+    for cost in costs:
+        more = cost.compiled_specs(T, nx, nu)
+        if more is None:
+            return None
+        specs += more
+    return _core.CostProgram(specs, len(costs[0].items))
 
 
 def module():

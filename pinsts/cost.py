@@ -53,6 +53,12 @@ class Term:
     def residual(self, kin: Kinematics | None, X: np.ndarray, U: np.ndarray, derivatives: bool) -> Residual:
         raise NotImplementedError
 
+    def compiled_spec(self, T: int, nx: int, nu: int) -> dict | None:
+        """The term's twin in the compiled core (``pinsts.core``; its kind and parameters, a dict), or
+        None: the term then runs on the Python path. A subclass has a twin only if it defines this
+        method itself (one inherited is ignored: the subclass may compute something else)."""
+        return None
+
     def calc(self, kin, X, U) -> Residual:
         """The residuals only."""
         return self.residual(kin, X, U, False)
@@ -109,6 +115,25 @@ class Cost:
             Ju = None if res.Ju is None else _scale_rows(s, res.Ju)
             out.append(Residual(res.knots, s * res.r, Jx, Ju))
         return out
+
+    def compiled_specs(self, T: int, nx: int, nu: int) -> list[dict] | None:
+        """Each term's ``compiled_spec`` with its weight's scale per row (``scale``, (m,)), in summing
+        order; None if a term has no twin in the compiled core (the cost then runs on the Python path).
+        Made once per (T, nx, nu) and kept (the cost and its terms are frozen)."""
+        kept = self.__dict__.setdefault("_kept_specs", {})
+        if (T, nx, nu) not in kept:
+            kept[T, nx, nu] = self._compiled_specs(T, nx, nu)
+        return kept[T, nx, nu]
+
+    def _compiled_specs(self, T: int, nx: int, nu: int) -> list[dict] | None:
+        specs = []
+        for (_, term, _), s in zip(self.items, self.scales):
+            spec = term.compiled_spec(T, nx, nu) if "compiled_spec" in type(term).__dict__ else None
+            if spec is None:
+                return None
+            ints = {key: [int(i) for i in spec[key]] for key in ("knots", "channels") if key in spec}
+            specs.append({**spec, **ints, "scale": np.broadcast_to(np.asarray(s, dtype=float), (spec["rows"],)).copy()})
+        return specs
 
     def by_name(self, kin, X, U) -> dict[str, float]:
         """{name: that term's weighted cost} at (X, U)."""

@@ -259,7 +259,8 @@ def trajectory_derivatives(
 
     ``kin``: the trajectory's kinematics with the force points' frames, if a pass has computed them
     (``kinematics.Workspace``); else this function runs its own. ``compiled``: the per-knot ABA
-    derivatives in the compiled core (``pinsts.core``), else the Python loop, the reference.
+    derivatives and their assembly into A and B in the compiled core (``pinsts.core``), else the Python
+    loop, the reference.
 
     Per step, Pinocchio's kinematics (the force points' Jacobians), then its analytical ABA derivatives
     at the effective torque; for all steps at once, the force's generalised torque, the world-force
@@ -270,6 +271,9 @@ def trajectory_derivatives(
     """
     T, nv, dt, model = U.shape[0], plant.nv, plant.dt, plant.model
     frames = [frame_id for frame_id, _ in plant.force_points]
+    if compiled:  # the same per knot, in the compiled core
+        A, B = core.module().derivatives(model, data, X[:T], U, dt, plant.damping, frames, plant.signs)
+        return A.reshape(T, 2 * nv, 2 * nv), B.reshape(T, 2 * nv, nv + 2)
     Q, V, tau, F = X[:T, :nv], X[:T, nv:], U[:, :nv], U[:, nv:]
     J = np.empty((T, len(frames), 6, nv))
     if kin is None:  # no pass made yet: this function's own, on the caller's data
@@ -288,18 +292,12 @@ def trajectory_derivatives(
     Minv, a_F = B[:, nv:, :nv], B[:, nv:, nv:]
     # Pinocchio's results, read through views of data's own storage (attribute access copies nothing
     # but costs; these arrays alias data.ddq_dq, data.ddq_dv, data.Minv, refreshed by every call)
-    if compiled:
-        dq, dv, M = core.module().aba_derivatives(model, data, Q, V, tau_eff)
-        a_q[:] = dq.reshape(T, nv, nv)
-        a_v[:] = dv.reshape(T, nv, nv)
-        Minv[:] = M.reshape(T, nv, nv)
-    else:
-        ddq_dq, ddq_dv, data_Minv = data.ddq_dq, data.ddq_dv, data.Minv
-        for t in range(T):
-            pin.computeABADerivatives(model, data, Q[t], V[t], tau_eff[t])
-            a_q[t] = ddq_dq
-            a_v[t] = ddq_dv
-            Minv[t] = data_Minv
+    ddq_dq, ddq_dv, data_Minv = data.ddq_dq, data.ddq_dv, data.Minv
+    for t in range(T):
+        pin.computeABADerivatives(model, data, Q[t], V[t], tau_eff[t])
+        a_q[t] = ddq_dq
+        a_v[t] = ddq_dv
+        Minv[t] = data_Minv
     a_q += Minv @ force_torque_derivative(J, signs[:, None] * F[:, None, :])  # world-force term
     a_v -= Minv * plant.damping  # tau_eff = tau - b v
     np.matmul(Minv, np.swapaxes(JF, 1, 2), out=a_F)  # da/dF = M^-1 J^T
@@ -327,13 +325,18 @@ def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray)
 # --- kinematics: Pinocchio's own functions -------------------------------------------------------
 
 
-def motion_torques(model: pin.Model, Q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def motion_torques(
+    model: pin.Model, Q: np.ndarray, dt: float, compiled: bool | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """``M(q) a + C(q, v) v`` (T, nv) along joint angles Q (T+1, nv), gravity excluded, with v_t (T+1, nv)
     and a_t the finite differences of Q that the semi-implicit Euler step integrates exactly
-    (v_0 = 0: at rest). Returns the torques and V."""
+    (v_0 = 0: at rest). Returns the torques and V. ``compiled``: the RNEA loop in the compiled core
+    (``pinsts.core.use_compiled``)."""
     data = model.createData()
     V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])
     A = np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
+    if core.use_compiled(compiled):
+        return core.module().motion_torques(model, data, Q, V, A), V
     tau = np.array(
         [pin.rnea(model, data, Q[t], V[t], A[t]) - pin.computeGeneralizedGravity(model, data, Q[t]) for t in range(len(A))]
     )

@@ -38,11 +38,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from . import core
-from .control import ControlLaw, rollout
+from .control import ControlLaw, core_law, rollout
 from .cost import Cost, Residual, Term  # noqa: F401 (Residual and Term: the cost API, importable here)
 from .dynamics import Plant
 from .kinematics import Workspace
@@ -185,6 +186,14 @@ class _Eval:
     r: np.ndarray | None = None  # all residuals stacked, emulation terms first
 
 
+class Stacked(NamedTuple):
+    """Every weighted residual r (m,) and its Jacobian in the weights Jw (m, nw), stacked in summing
+    order (what ``Solver.linearise`` returns from the costs' compiled twin)."""
+
+    Jw: np.ndarray
+    r: np.ndarray
+
+
 @dataclass
 class _Direction:
     """The Gauss-Newton model at the current weights (eq. 11): gw (nw,), Hw (nw, nw), the stacked
@@ -197,11 +206,6 @@ class _Direction:
 
 
 _TINY = 1e-300  # keeps D's floor positive when Hw is zero
-# the sensitivity recursion runs in the compiled core up to this size of Su_t (nx * nw), above it in NumPy:
-# the core's Eigen, compiled without AVX to match the pin wheel, beats NumPy's per-step overhead on the
-# human's 10 x 35 blocks (0.25 against 0.60 ms) and loses to OpenBLAS on the robot's 20 x 56 (2.2
-# against 1.5 ms)
-CORE_RECURSION_MAX = 512
 
 
 class Solver:
@@ -221,8 +225,11 @@ class Solver:
         self.data = self.workspace.data
         costs = (ocp.cost,) if extra is None else (ocp.cost, extra)
         self.cost_frames = tuple(dict.fromkeys(f for c in costs for f in c.frames))
+        # the costs' compiled twin (None: a term without one, or the Python path); it reads its own frames
+        self.program = core.cost_program(costs, ocp.T, ocp.plant.nx, ocp.plant.nu) if self.compiled else None
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
-        self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + self.cost_frames))
+        cost_frames = () if self.program is not None else self.cost_frames
+        self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
         T, nu = ocp.T, ocp.plant.nu
         nb, nc = ocp.Phi.shape[1], len(ocp.channels)
         # E Phi_t (T, nu, nw): basis k of channel c at w[k * nc + c]
@@ -248,6 +255,11 @@ class Solver:
         X, U = self.rollout(w)
         if not np.all(np.isfinite(X)):
             return _Eval(w, X, U, np.inf, np.inf)
+        if self.program is not None:  # the same residuals and sums, in the compiled core
+            r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
+            if not np.isfinite(total):
+                return _Eval(w, X, U, np.inf, np.inf)
+            return _Eval(w, X, U, cost, total, r)
         n = len(self.ocp.cost.items)
         kin = self.workspace.kinematics(X, self.cost_frames)
         r = [res.r.reshape(-1) for res in self.residuals(kin, X, U, False)]
@@ -268,30 +280,52 @@ class Solver:
         return out if self.extra is None else {**out, **self.extra.by_name(kin, X, U)}
 
     # --- linearisation ---------------------------------------------------------------------------
-    def linearise(self, X: np.ndarray, U: np.ndarray):
+    def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True):
         """Su (T+1, nx, nw) = dx_t/dw, Uw (T, nu, nw) = du_t/dw (forward recursion, eqs. 2-3) and the
-        weighted residuals with their Jacobians, all from one kinematics pass over X."""
+        weighted residuals with their Jacobians, all from one kinematics pass over X: a list of
+        ``Residual`` (the Python path), or, from the costs' compiled twin, ``Stacked``: the residuals
+        and their Jacobian in w already assembled (each compiled step makes its own pass).
+
+        ``sensitivities=False`` (the solver's own use: the Gauss-Newton model needs only Jw and r): with
+        the costs' compiled twin, the whole linearisation is one call of the compiled core, the same
+        steps without handing A, B, Su, Uw back, and Su, Uw are None."""
         ocp, plant = self.ocp, self.ocp.plant
         nv, T = plant.nv, ocp.T
-        kin = self.workspace.kinematics(X, self.frames)
         compiled = self.compiled
+        if not sensitivities and self.program is not None:
+            law, nw = ocp.law, ocp.nw
+            Jw, r = core.module().linearise(
+                plant.model, self.data, X, U, plant.dt, plant.damping, [f for f, _ in plant.force_points],
+                plant.signs, *core_law(plant, law), law.biased, self.EPhi.reshape(-1, nw), self.program,
+            )
+            return None, None, Stacked(Jw, r)
+        kin = None if self.program is not None else self.workspace.kinematics(X, self.frames)
         A, B = plant.derivatives(self.data, X, U, kin, compiled)
         Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
         biased = ocp.law.biased
-        if compiled and plant.nx * ocp.nw <= CORE_RECURSION_MAX:
+        if compiled:
             nx, nu, nw = plant.nx, plant.nu, ocp.nw
             bias = (Kx.reshape(T * nv, nx), KF.reshape(T * nv, 2)) if biased else (None, None)
             Su, Uw = core.module().sensitivities(
-                A.reshape(T * nx, nx), B.reshape(T * nx, nu), self.EPhi.reshape(T * nu, nw), *bias, nv
+                A.reshape(T * nx, nx), B.reshape(T * nx, nu), self.EPhi.reshape(T * nu, nw), *bias, nv, plant.dt
             )
-            return Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw), self.residuals(kin, X, U, True)
-        Su = np.zeros((T + 1, plant.nx, ocp.nw))
-        Uw = self.EPhi.copy()
-        for t in range(T):
-            if biased:  # du/dw through the control law's bias: K_t Su_t (+ its force dependence)
-                Uw[t, :nv] += Kx[t] @ Su[t] + KF[t] @ Uw[t, nv:]
-            Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
+            Su, Uw = Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw)
+        else:
+            Su = np.zeros((T + 1, plant.nx, ocp.nw))
+            Uw = self.EPhi.copy()
+            for t in range(T):
+                if biased:  # du/dw through the control law's bias: K_t Su_t (+ its force dependence)
+                    Uw[t, :nv] += Kx[t] @ Su[t] + KF[t] @ Uw[t, nv:]
+                Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
+        if self.program is not None:
+            return Su, Uw, self.program_jacobian(X, U, Su, Uw)
         return Su, Uw, self.residuals(kin, X, U, True)
+
+    def program_jacobian(self, X: np.ndarray, U: np.ndarray, Su: np.ndarray, Uw: np.ndarray) -> Stacked:
+        """The residuals at (X, U) and their Jacobian in w from Su, Uw, by the costs' compiled twin."""
+        nw = self.ocp.nw
+        Jw, r = self.program.jacobian(self.ocp.plant.model, self.data, X, U, Su.reshape(-1, nw), Uw.reshape(-1, nw))
+        return Stacked(Jw, r)
 
     def sensitivities(self, X: np.ndarray, U: np.ndarray):
         """Su (T+1, nx, nw) = dx_t/dw and Uw (T, nu, nw) = du_t/dw by forward recursion (eqs. 2-3)."""
@@ -299,7 +333,10 @@ class Solver:
 
     def gauss_newton(self, Su, Uw, residuals):
         """Gradient gw (nw,) and Gauss-Newton Hessian Hw (nw, nw) of sum ||r||^2 / 2 (eq. 11), with the
-        stacked residual Jacobian Jw (m, nw) and residuals r (m,)."""
+        stacked residual Jacobian Jw (m, nw) and residuals r (m,). ``residuals``: ``linearise``'s."""
+        if isinstance(residuals, Stacked):  # assembled by the compiled core
+            J, r = residuals.Jw, residuals.r
+            return J.T @ r, J.T @ J, J, r
         nw = self.ocp.nw
         blocks = []
         for res in residuals:
@@ -315,25 +352,26 @@ class Solver:
         r = np.concatenate([b[1] for b in blocks])
         return J.T @ r, J.T @ J, J, r
 
-    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M: np.ndarray):
+    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M):
         """Second-order correction along the valley (Transtrum and Sethna's geodesic acceleration).
 
         r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) is the residuals' second directional derivative;
-        a = -M^-1 Jw^T r_vv. Returned only when it is small beside v (2|a| <= ratio |v|), else None.
+        a = -M^-1 Jw^T r_vv (M: the step's damped matrix, factored, ``_Factor``). Returned only when it
+        is small beside v (2|a| <= ratio |v|), else None.
         """
         h = self.settings.geodesic_h
         probe = self.evaluate(cur.w + h * v)
         if probe.r is None:
             return None
         r_vv = (2.0 / h) * ((probe.r - cur.r) / h - Jw @ v)
-        a = _solve_spd(M, -(Jw.T @ r_vv))
+        a = M.solve(-(Jw.T @ r_vv))
         return a if 2.0 * np.linalg.norm(a) <= self.settings.geodesic_ratio * np.linalg.norm(v) else None
 
     # --- the iterations --------------------------------------------------------------------------
     def direction(self, cur: _Eval) -> _Direction:
         """The Gauss-Newton model at ``cur`` (eq. 11) and the scaling D of its damping."""
         s = self.settings
-        Su, Uw, residuals = self.linearise(cur.X, cur.U)
+        Su, Uw, residuals = self.linearise(cur.X, cur.U, sensitivities=False)
         gw, Hw, Jw, _ = self.gauss_newton(Su, Uw, residuals)
         diag = np.diag(Hw)
         D = np.diag(np.maximum(diag, s.diag_floor * max(np.max(diag), _TINY)))
@@ -349,8 +387,9 @@ class Solver:
         """The step of damping mu (eq. 11, Levenberg-Marquardt), with its geodesic correction,
         backtracked until the Armijo condition holds. Returns (accepted _Eval or None, last alpha)."""
         s = self.settings
-        v = _solve_spd(d.Hw + mu * d.D, -d.gw)
-        a = self._geodesic_acceleration(cur, d.Jw, v, d.Hw + mu * d.D) if s.geodesic else None
+        M = _Factor(d.Hw + mu * d.D)  # factored once for the step and its geodesic correction
+        v = M.solve(-d.gw)
+        a = self._geodesic_acceleration(cur, d.Jw, v, M) if s.geodesic else None
         slope = 2.0 * d.gw @ v  # d c / d alpha at alpha = 0 (c = sum r^2)
         alpha = 1.0
         while alpha >= s.alpha_min:
@@ -419,11 +458,24 @@ class Solver:
 
 def _solve_spd(H: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Solve H x = b for a symmetric positive (semi-)definite H: Cholesky, least squares as fallback."""
-    try:
-        L = np.linalg.cholesky(H)
-        return np.linalg.solve(L.T, np.linalg.solve(L, b))
-    except np.linalg.LinAlgError:
-        return np.linalg.lstsq(H, b, rcond=None)[0]
+    return _Factor(H).solve(b)
+
+
+class _Factor:
+    """A symmetric positive (semi-)definite H (n, n) factored once for several right-hand sides:
+    Cholesky, or least squares where it fails."""
+
+    def __init__(self, H: np.ndarray):
+        self.H = H
+        try:
+            self.L = np.linalg.cholesky(H)
+        except np.linalg.LinAlgError:
+            self.L = None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.L is None:
+            return np.linalg.lstsq(self.H, b, rcond=None)[0]
+        return np.linalg.solve(self.L.T, np.linalg.solve(self.L, b))
 
 
 def solve(

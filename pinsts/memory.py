@@ -117,6 +117,20 @@ class NearestNeighbour:
         order = np.argsort(self.distances(situation), kind="stable")
         return [self.demos_[i] for i in order[:k]]
 
+    def neighbour(self, demo: Demonstration, task, scene):
+        """``demo`` seen through the human ``task`` on ``scene`` (``neighbour.Neighbour``: its replay,
+        c_d and its body's inertial torques, the same for every plan), kept by the predictor for its
+        own demonstrations: a plan for a new situation does not replay the library again."""
+        from .neighbour import Neighbour  # (it imports this module)
+
+        if not any(demo is d for d in self.demos_):  # a prediction of the plan's own: not kept
+            return Neighbour(demo, task, scene)
+        kept = self.__dict__.setdefault("_neighbours", {})
+        key = (id(demo), task, scene)
+        if key not in kept:
+            kept[key] = Neighbour(demo, task, scene)
+        return kept[key]
+
 
 @dataclass(frozen=True, eq=False)
 class Library:

@@ -20,7 +20,7 @@ from .ilqr import OCP, Solver
 from .memory import Demonstration
 from .models import Agent
 from .scene import Scene
-from .tasks.human import HumanTask, human_problem, retarget, same_body
+from .tasks.human import HumanTask, human_problem, inertial_torques, retarget, same_body
 
 
 @dataclass(frozen=True, eq=False)
@@ -76,6 +76,12 @@ class Neighbour:
     def F(self) -> np.ndarray:
         return self.U[:, self.problem.plant.layout.force]
 
+    @cached_property
+    def torques(self) -> np.ndarray:
+        """(T, 5) its body's inertial torques along its motion (``tasks.human.inertial_torques``) [N m]:
+        what a warm start for another body is corrected from."""
+        return inertial_torques(self.body, self.Q, self.problem.plant.dt, self.F)
+
     @property
     def cost(self) -> float:
         """c_d: the demonstration's own (``Demonstration.cost``) if it has one, else its replay's."""
@@ -87,4 +93,4 @@ class Neighbour:
         w = np.array(self.demo.human_w, dtype=float)
         if same_body(self.demo.situation, agent):
             return w
-        return retarget(ocp, w, self.body, self.Q, self.F, agent)
+        return retarget(ocp, w, self.body, self.Q, self.F, agent, self.torques)

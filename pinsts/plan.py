@@ -262,12 +262,16 @@ def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray
     return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
 
 
-def _warm_starts(ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene()) -> list[tuple]:
+def _warm_starts(
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None
+) -> list[tuple]:
     """(``Neighbour``, its warm start on ``ocp``, that start's emulation cost) for each candidate
     demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer
-    one first. The neighbours are the plan's: each is replayed at most once."""
+    one first. The neighbours are the plan's, each replayed at most once, or the ``predictor``'s where
+    it keeps them (``memory.NearestNeighbour.neighbour``: replayed once for every plan)."""
     solver = Solver(ocp)
-    neighbours = [Neighbour(d, human_task, scene) for d in candidates]
+    make = getattr(predictor, "neighbour", None) or Neighbour
+    neighbours = [make(d, human_task, scene) for d in candidates]
     starts = [(n, n.warm_start(ocp, agent)) for n in neighbours]
     costs = [solver.emulation_cost(w) for _, w in starts]
     return [(*starts[i], costs[i]) for i in np.argsort(costs, kind="stable")]
@@ -368,7 +372,7 @@ def plan(
         hres = solve(hocp, cold, None, settings, cb)
     else:  # the cheapest warm starts first, each given `patience` iterations (Method)
         candidates = neighbour_candidates(predictor, situation, method.candidates)
-        starts = _warm_starts(hocp, h, candidates, human_task, scene)[: method.attempts]
+        starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor)[: method.attempts]
         cold_cost = Solver(hocp).emulation_cost(cold)
         prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
         k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)

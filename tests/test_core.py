@@ -87,11 +87,75 @@ def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems,
     Su_c, Uw_c, res_c = c.linearise(X, U)
     _close(Su_c, Su_py, f"{problem} Su", rtol=1e-11)
     _close(Uw_c, Uw_py, f"{problem} Uw", rtol=1e-11)
-    for name, a, b in zip(ocp.cost.names, res_c, res_py):
-        _close(a.r, b.r, f"{problem} {name} residuals")
-        for J_c, J_py in ((a.Jx, b.Jx), (a.Ju, b.Ju)):
-            if J_py is not None and np.any(J_py):
-                _close(J_c, J_py, f"{problem} {name} Jacobian")
+    # the cost terms: the compiled twin's residuals and their Jacobian in w, stacked, against the
+    # Python terms' assembled by the Python path's Gauss-Newton (from the same Su, Uw), term by term
+    assert c.program is not None, "every term of the task costs has a compiled twin"
+    gw_py, Hw_py, Jw_py, r_py = py.gauss_newton(Su_py, Uw_py, res_py)
+    gw_c, Hw_c, Jw_c, r_c = c.gauss_newton(Su_py, Uw_py, c.program_jacobian(X, U, Su_py, Uw_py))
+    rows = np.cumsum([0] + [res.r.size for res in res_py])
+    for i, name in enumerate(ocp.cost.names):
+        block = slice(rows[i], rows[i + 1])
+        _close(r_c[block], r_py[block], f"{problem} {name} residuals")
+        if np.any(Jw_py[block]):
+            _close(Jw_c[block], Jw_py[block], f"{problem} {name} Jacobian in w")
+    _close(gw_c, gw_py, f"{problem} gradient gw")
+    _close(Hw_c, Hw_py, f"{problem} Gauss-Newton Hessian Hw")
+    # the solver's own call: the whole linearisation at once, the same Jw and r as step by step
+    _, _, fused = c.linearise(X, U, sensitivities=False)
+    Jw_steps, r_steps = c.linearise(X, U)[2]
+    _close(fused.Jw, Jw_steps, f"{problem} Jw in one call", rtol=1e-14)
+    _close(fused.r, r_steps, f"{problem} r in one call", rtol=1e-14)
+    e_py, e_c = py.evaluate(w), c.evaluate(w)
+    _close(e_c.r, e_py.r, f"{problem} evaluated residuals")
+    _close([e_c.cost, e_c.total], [e_py.cost, e_py.total], f"{problem} emulation and total cost")
+
+
+def test_every_term_kind_has_its_twin_and_a_user_subclass_runs_in_python(problems):
+    """The terms the task costs do not hold (the imitation of eq. 9, the torque limits of a real robot's
+    problem, a hinged box penalty) against the Python path; and a user's subclass of a built-in term,
+    which may compute something else, runs on the Python path (its inherited twin is not used)."""
+    from pinsts.cost import Cost
+    from pinsts.tasks.costs import BoxPenalty, EffortLimits, Imitation, StateTarget
+
+    ocp = problems["human"]
+    T, nx = ocp.T, ocp.plant.nx
+    rng = np.random.default_rng(5)
+    S = np.eye(nx)[[0, 2, 7]]
+    extra = Cost(
+        (
+            ("imitation", Imitation(rng.normal(size=(T + 1, 3)), np.array([0, 1, 3])), 2.0),
+            ("torques", EffortLimits(np.array([0, 1, 2]), np.array([40.0, 30.0, 20.0])), 5.0),
+            ("box", BoxPenalty(S, -0.2, np.array([0.3, 0.1, 0.5])), np.array([1.0, 2.0, 3.0])),
+            ("at_knots", StateTarget(S, rng.normal(size=(2, 3)), knots=[40, -1]), 7.0),
+        ),
+        ocp.cost.dt,
+    )
+    py, c = Solver(ocp, extra, compiled=False), Solver(ocp, extra, compiled=True)
+    assert c.program is not None
+    w = _sample(ocp, 3)
+    X, U = py.rollout(w)
+    Su, Uw, res_py = py.linearise(X, U)
+    _, _, Jw_py, r_py = py.gauss_newton(Su, Uw, res_py)
+    _, _, Jw_c, r_c = c.gauss_newton(Su, Uw, c.program_jacobian(X, U, Su, Uw))
+    n = sum(res.r.size for res in res_py[: len(ocp.cost.items)])
+    for i, name in enumerate(extra.names):
+        lo = n + sum(res.r.size for res in res_py[len(ocp.cost.items) : len(ocp.cost.items) + i])
+        block = slice(lo, lo + res_py[len(ocp.cost.items) + i].r.size)
+        assert np.any(r_py[block] != 0.0), f"{name}: the sample leaves the term inactive"
+        _close(r_c[block], r_py[block], f"{name} residuals")
+        _close(Jw_c[block], Jw_py[block], f"{name} Jacobian in w")
+
+    class Shifted(StateTarget):  # a user's term: its own residual, no twin of its own
+        def residual(self, kin, X, U, derivatives):
+            res = super().residual(kin, X, U, derivatives)
+            return type(res)(res.knots, res.r + 1.0, res.Jx, res.Ju)
+
+    user = Cost((("shifted", Shifted(S, np.zeros(3)), 1.0),), ocp.cost.dt)
+    assert Solver(ocp, user, compiled=True).program is None
+    a, b = Solver(ocp, user, compiled=True).evaluate(w), Solver(ocp, user, compiled=False).evaluate(w)
+    _close(a.r, b.r, "a user's term, evaluated on the Python path beside the compiled rollout")
+    plain = Cost((("plain", StateTarget(S, np.zeros(3)), 1.0),), ocp.cost.dt)
+    assert np.allclose(a.r[-3:] - Solver(ocp, plain, compiled=True).evaluate(w).r[-3:], 1.0)
 
 
 @pytest.mark.parametrize("problem", ["human", "robot"])
@@ -129,6 +193,26 @@ def test_the_robot_ik_equals_the_python_path(problems, monkeypatch, assistant):
         monkeypatch.setenv(core.ENV, path)
         out[path] = robot_task.robot_motion_along(r, h, X[:, :5])
     _close(out["compiled"], out["python"], f"{assistant} IK motion")
+
+
+def test_motion_torques_and_a_retargeted_warm_start_equal_the_python_path(problems, monkeypatch):
+    """The RNEA loop of ``dynamics.motion_torques`` and the frame Jacobians of
+    ``tasks.human.inertial_torques`` (a warm start retargeted to another body) on both paths."""
+    from pinsts.dynamics import motion_torques
+    from pinsts.tasks.human import inertial_torques
+
+    ocp = problems["human"]
+    X, U = rollout(ocp.plant, ocp.law, ocp.plant.create_data(), ocp.x0, ocp.weights_to_controls(_sample(ocp, 4)))
+    Q, F = X[:, :5], U[:, 5:]
+    tau_py, V_py = motion_torques(ocp.plant.model, Q, 0.02, compiled=False)
+    tau_c, V_c = motion_torques(ocp.plant.model, Q, 0.02, compiled=True)
+    assert np.array_equal(V_c, V_py) and np.abs(tau_py).max() > 1.0
+    _close(tau_c, tau_py, "motion torques")
+    out = {}
+    for path in ("python", "compiled"):
+        monkeypatch.setenv(core.ENV, path)
+        out[path] = inertial_torques(human(60.0, 1.6), Q, 0.02, F)
+    _close(out["compiled"], out["python"], "inertial torques")
 
 
 def test_without_the_core_pinsts_runs_on_the_python_path_and_says_so_once():

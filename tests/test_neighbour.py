@@ -133,7 +133,9 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the plan replayed or costed a demonstration outside its Neighbour")
 
-    monkeypatch.setattr(plan_module, "Neighbour", counting("neighbours", neighbour_module.Neighbour))
+    made = counting("neighbours", neighbour_module.Neighbour)
+    monkeypatch.setattr(plan_module, "Neighbour", made)  # made by the plan, or kept by the predictor:
+    monkeypatch.setattr(neighbour_module, "Neighbour", made)
     scene_human = Scene.human
     monkeypatch.setattr(Scene, "human", lambda self, m, h: counts["bodies"].append(m) or scene_human(self, m, h))
     monkeypatch.setattr(neighbour_module, "human_problem", counting("problems", neighbour_module.human_problem))
@@ -144,7 +146,8 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     library = load_library(SHIPPED[2])
     situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
     quick = Settings(max_iter=2)
-    p = plan(situation, Method("combined", candidates=3), library.predictor(), settings=quick)
+    predictor = library.predictor()
+    p = plan(situation, Method("combined", candidates=3), predictor, settings=quick)
     plan_module.plan_robot(  # the experiments' shared robot problem, from the same neighbour
         human(75.0, 1.75, damping=Scene().human_joint_damping), p.human_ocp, p.human, p.method, p.neighbour,
         p.human_task, p.robot_task, quick,
@@ -156,3 +159,8 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     assert len(counts["bodies"]) == 4 and counts["bodies"].count(75.0) == 1
     assert sorted(id(s) for s in counts["problems"]) == sorted(id(d.situation) for d in counts["neighbours"])
     assert len(counts["rollouts"]) == len(set(counts["rollouts"])) == 3  # one rollout per neighbour
+    # the predictor keeps its demonstrations' neighbours: the next plan, for another person, with the
+    # same candidates, replays none of them again, and learns from the same neighbour's motion
+    again = plan(Situation(76.0, 1.75, (10.0, 300.0, 30.0)), Method("combined", candidates=3), predictor, settings=quick)
+    assert len(counts["neighbours"]) == 3 and len(counts["rollouts"]) == 3 and len(counts["bodies"]) == 5
+    assert again.neighbour in [predictor.neighbour(d, p.human_task, Scene()) for d in counts["neighbours"]]

@@ -45,6 +45,11 @@ class StateTarget(Term):
         Jx = np.broadcast_to(self.S, (len(k),) + self.S.shape) if derivatives else None
         return Residual(k, r, Jx, None)
 
+    def compiled_spec(self, T, nx, nu):
+        k = np.atleast_1d(_knots(self.knots, T) % (T + 1))
+        m = self.S.shape[0]
+        return {"kind": 0, "rows": m, "knots": k, "S": _f(self.S), "target": _f(np.broadcast_to(self.target, (len(k), m)))}
+
 
 @dataclass(frozen=True, eq=False)
 class ControlRegularisation(Term):
@@ -58,6 +63,10 @@ class ControlRegularisation(Term):
         r = U if self.reference is None else U - self.reference
         Ju = np.broadcast_to(np.eye(nu), (T, nu, nu)) if derivatives else None
         return Residual(np.arange(T), r, None, Ju)
+
+    def compiled_spec(self, T, nx, nu):
+        reference = np.zeros((T, nu)) if self.reference is None else self.reference
+        return {"kind": 1, "rows": nu, "knots": np.arange(T), "target": _f(np.broadcast_to(reference, (T, nu)))}
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,6 +99,13 @@ class BoxPenalty(Term):
             return Residual(k, r)
         return Residual(k, r, slope[:, :, None] * self.S[None], None)
 
+    def compiled_spec(self, T, nx, nu):
+        m = self.S.shape[0]
+        return {
+            "kind": 2, "rows": m, "knots": np.arange(1, T + 1), "S": _f(self.S), "eps": float(self.smoothing),
+            "lower": _f(np.broadcast_to(self.lower, (m,))), "upper": _f(np.broadcast_to(self.upper, (m,))),
+        }
+
 
 @dataclass(frozen=True, eq=False)
 class EffortLimits(Term):
@@ -111,6 +127,13 @@ class EffortLimits(Term):
         rows = np.arange(len(self.channels))
         Ju[:, rows, self.channels] = slope / self.limit
         return Residual(np.arange(T), r, None, Ju)
+
+    def compiled_spec(self, T, nx, nu):
+        channels = np.atleast_1d(np.asarray(self.channels, dtype=int))
+        return {
+            "kind": 3, "rows": len(channels), "knots": np.arange(T), "channels": channels,
+            "limit": _f(np.broadcast_to(self.limit, channels.shape)), "eps": float(self.smoothing),
+        }
 
 
 def _softplus_hinge(y: np.ndarray, lower, upper, eps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -153,6 +176,15 @@ class ComOverSupport(Term):
                 Jx[i, 0, self.q_slice] = Jc[0]
         return Residual(k, r, Jx, None)
 
+    def compiled_spec(self, T, nx, nu):
+        start, stop, step = self.q_slice.indices(nx)
+        if step != 1 or stop - start != self.model.nv:
+            return None
+        return {
+            "kind": 4, "rows": 1, "knots": np.atleast_1d(_knots(self.knots, T) % (T + 1)), "model": self.model,
+            "q_start": start, "lower": _f([self.lower]), "upper": _f([self.upper]),
+        }
+
 
 @dataclass(frozen=True, eq=False)
 class Imitation(Term):
@@ -170,6 +202,12 @@ class Imitation(Term):
         S = np.zeros((len(self.q_index), X.shape[1]))
         S[np.arange(len(self.q_index)), self.q_index] = 1.0
         return Residual(k, r, np.broadcast_to(S, (len(k),) + S.shape), None)
+
+    def compiled_spec(self, T, nx, nu):  # a state target at knots 1..T
+        n = len(self.q_index)
+        S = np.zeros((n, nx))
+        S[np.arange(n), self.q_index] = 1.0
+        return {"kind": 0, "rows": n, "knots": np.arange(1, T + 1), "S": S, "target": _f(self.q_desired[1 : T + 1])}
 
 
 class FrameTerm(Term):
@@ -222,6 +260,12 @@ class FrameTracking(FrameTerm):
             J = J - J2
         return r, (J[k][:, PLANAR] if derivatives else None), None
 
+    def compiled_spec(self, T, nx, nu):
+        other = -1 if self.other_frame is None else int(self.other_frame)
+        target = np.zeros((T + 1, 2)) if self.target is None else _f(self.target)
+        return {"kind": 5, "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame), "other": other,
+                "target": target}
+
 
 @dataclass(frozen=True, eq=False)
 class FrameInAnnulus(FrameTerm):
@@ -246,6 +290,12 @@ class FrameInAnnulus(FrameTerm):
         Jq[active, 0] = np.einsum("kc,kcj->kj", unit, J[k][active][:, PLANAR])
         return r, Jq, None
 
+    def compiled_spec(self, T, nx, nu):
+        return {
+            "kind": 6, "rows": 1, "knots": np.arange(1, T + 1), "frame": int(self.frame),
+            "centre": _f(self.centre), "lower": _f([self.inner]), "upper": _f([self.outer]),
+        }
+
 
 @dataclass(frozen=True, eq=False)
 class FrameInBox(FrameTerm):
@@ -261,6 +311,12 @@ class FrameInBox(FrameTerm):
         r = p - np.clip(p, self.lower, self.upper)
         return r, ((r != 0.0)[:, :, None] * J[k][:, PLANAR] if derivatives else None), None
 
+    def compiled_spec(self, T, nx, nu):
+        return {
+            "kind": 7, "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame),
+            "lower": _f(np.broadcast_to(self.lower, (2,))), "upper": _f(np.broadcast_to(self.upper, (2,))),
+        }
+
 
 @dataclass(frozen=True, eq=False)
 class FrameSpeed(FrameTerm):
@@ -274,3 +330,11 @@ class FrameSpeed(FrameTerm):
         if not derivatives:
             return r, None, None
         return r, point_velocity_derivative(J, V)[:, PLANAR], J[:, PLANAR]
+
+    def compiled_spec(self, T, nx, nu):
+        return {"kind": 8, "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame)}
+
+
+def _f(a) -> np.ndarray:
+    """A float64, C-ordered copy (what the compiled core's specs hold)."""
+    return np.array(a, dtype=float, order="C")

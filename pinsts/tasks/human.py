@@ -77,11 +77,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import core
 from ..control import ControlLaw
 from ..cost import Cost
 from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
+from ..kinematics import PLANAR, Workspace
 from ..models import Agent, check_damping, human_plant
 from ..primitives import basis
 from ..scene import Scene
@@ -220,11 +222,9 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
     under the hand force F (T, 2): ``M(q) a + C(q, v) v - J(q)^T F``, with v and a the finite
     differences of Q that the semi-implicit Euler step integrates exactly."""
     tau, _ = motion_torques(agent.model, Q, dt)
-    data = agent.model.createData()
-    for t in range(len(tau)):
-        J = pin.computeFrameJacobian(agent.model, data, Q[t], agent.tip, pin.LOCAL_WORLD_ALIGNED)
-        tau[t] -= J[[0, 2]].T @ F[t]
-    return tau
+    T = len(tau)
+    J = Workspace(agent.model, compiled=core.use_compiled()).kinematics(Q[:T], [agent.tip]).J[agent.tip]
+    return tau - np.einsum("tcj,tc->tj", J[:, PLANAR], F)
 
 
 def replay(demo, task: HumanTask = HumanTask(), scene: Scene = Scene()) -> tuple[Agent, np.ndarray, np.ndarray]:
@@ -263,15 +263,19 @@ def same_body(situation: Situation, agent: Agent) -> bool:
 
 
 def retarget(
-    ocp: OCP, w: np.ndarray, demo_body: Agent, Q: np.ndarray, F: np.ndarray, agent: Agent
+    ocp: OCP, w: np.ndarray, demo_body: Agent, Q: np.ndarray, F: np.ndarray, agent: Agent,
+    demo_torques: np.ndarray | None = None,
 ) -> np.ndarray:
     """The weights w (nw,) of a demonstration of ``demo_body``, corrected for ``agent`` along the
     demonstration's motion, joint angles Q (T+1, 5) [rad] under the hand force F (T, 2) [N]:
-    ``w + Psi^+ (tau_agent - tau_demo)`` on the torque channels (``warm_start``)."""
+    ``w + Psi^+ (tau_agent - tau_demo)`` on the torque channels (``warm_start``). ``demo_torques``:
+    ``inertial_torques(demo_body, Q, dt, F)`` if already computed (``neighbour.Neighbour`` keeps it)."""
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
     W = np.array(w, dtype=float).reshape(nb, nc)
     torques = ocp.plant.layout.human_tau  # the problem decides every control, in order (channels = range(nu))
-    dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - inertial_torques(demo_body, Q, ocp.plant.dt, F)
+    if demo_torques is None:
+        demo_torques = inertial_torques(demo_body, Q, ocp.plant.dt, F)
+    dtau = inertial_torques(agent, Q, ocp.plant.dt, F) - demo_torques
     W[:, torques] += np.linalg.lstsq(ocp.Phi, dtau, rcond=None)[0]
     return W.reshape(-1)
 

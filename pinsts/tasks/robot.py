@@ -62,6 +62,7 @@ from ..cost import Cost
 from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult
+from ..kinematics import PLANAR, Workspace
 from ..models import Agent, check_damping, coupled_plant
 from ..primitives import basis
 from ..scene import Scene
@@ -196,6 +197,11 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
     [m]: the IK of each knot started from the previous knot's answer (a continuous motion from q0).
     Where the path leaves the robot's reach the IK stops at its nearest point."""
     Q, data = [np.array(q0, dtype=float)], r.model.createData()
+    if core.use_compiled():  # the same, knot after knot, in the compiled core
+        joints, pull, _ = _reach(r)
+        index = list(range(r.model.nv)[joints]) if isinstance(joints, slice) else [int(j) for j in joints]
+        targets = np.asarray(hand_path[1:], dtype=float).reshape(-1, 2)
+        return core.module().ik_path(r.model, data, int(r.tip), r.base, targets, Q[0], index, [int(k) for k in pull], 50)
     for target in hand_path[1:]:
         Q.append(_ik(r, target, Q[-1], iterations=50, data=data))
     return np.array(Q)
@@ -203,8 +209,8 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
 
 def hand_path(h: Agent, Q_H: np.ndarray) -> np.ndarray:
     """World (x, z) [m] of the human's hand (K, 2) along its joint angles Q_H (K, 5) [rad]."""
-    data = h.model.createData()
-    return np.array([_frame_xz(h.model, data, q, h.tip) for q in Q_H])
+    P = Workspace(h.model, compiled=core.use_compiled()).kinematics(Q_H, [h.tip]).P[h.tip]
+    return P[:, PLANAR].copy()
 
 
 def robot_motion_along(r: Agent, h: Agent, Q_H: np.ndarray) -> np.ndarray:
@@ -330,11 +336,6 @@ def robot_problem(
         u0=u0,
         law=law,
     )
-
-
-def _frame_xz(model, data, q, frame_id) -> np.ndarray:
-    pin.framesForwardKinematics(model, data, q)
-    return data.oMf[frame_id].translation[[0, 2]].copy()
 
 
 def cold_start(ocp: OCP) -> np.ndarray:
