@@ -116,6 +116,10 @@ class Cost:
             out.append(Residual(res.knots, s * res.r, Jx, Ju))
         return out
 
+    def __getstate__(self) -> dict:
+        """Pickled without the compiled specs it keeps (``compiled_specs``): they are remade on use."""
+        return {k: v for k, v in self.__dict__.items() if k != "_kept_specs"}
+
     def compiled_specs(self, T: int, nx: int, nu: int) -> list[dict] | None:
         """Each term's ``compiled_spec`` with its weight's scale per row (``scale``, (m,)), in summing
         order; None if a term has no twin in the compiled core (the cost then runs on the Python path).

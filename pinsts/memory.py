@@ -117,6 +117,10 @@ class NearestNeighbour:
         order = np.argsort(self.distances(situation), kind="stable")
         return [self.demos_[i] for i in order[:k]]
 
+    def __getstate__(self) -> dict:
+        """Pickled (e.g. to a Dask worker) without the neighbours it keeps: they are remade on use."""
+        return {k: v for k, v in self.__dict__.items() if k != "_neighbours"}
+
     def neighbour(self, demo: Demonstration, task, scene):
         """``demo`` seen through the human ``task`` on ``scene`` (``neighbour.Neighbour``: its replay,
         c_d and its body's inertial torques, the same for every plan), kept by the predictor for its

@@ -164,3 +164,9 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     again = plan(Situation(76.0, 1.75, (10.0, 300.0, 30.0)), Method("combined", candidates=3), predictor, settings=quick)
     assert len(counts["neighbours"]) == 3 and len(counts["rollouts"]) == 3 and len(counts["bodies"]) == 5
     assert again.neighbour in [predictor.neighbour(d, p.human_task, Scene()) for d in counts["neighbours"]]
+    # sent to another process (a Dask worker), the predictor leaves what it keeps behind
+    import pickle
+
+    copy = pickle.loads(pickle.dumps(predictor))
+    assert "_neighbours" not in copy.__dict__ and len(pickle.dumps(predictor)) < 100_000
+    assert copy.predict(situation).situation == predictor.predict(situation).situation
