@@ -24,6 +24,7 @@
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
 
+#include <Eigen/Cholesky>
 #include <boost/python.hpp>
 #include <boost/python/tuple.hpp>
 #include <eigenpy/eigenpy.hpp>
@@ -874,6 +875,19 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
   return program.jacobian(model, data, X, U, Su, Uw, &pass);
 }
 
+// The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
+// Levenberg-Marquardt step and its geodesic correction, ilqr._Factor): Eigen's LLT; ``ok`` is False
+// where H is not numerically positive definite (the caller then solves by least squares).
+class Cholesky {
+ public:
+  explicit Cholesky(const RefMat &H) : llt_(Eigen::MatrixXd(H)) {}
+  bool ok() const { return llt_.info() == Eigen::Success; }
+  Vec solve(const RefVec &b) const { return llt_.solve(b); }
+
+ private:
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+};
+
 BOOST_PYTHON_MODULE(_core) {
   eigenpy::enableEigenPy();
   eigenpy::enableEigenPySpecific<Mat>();
@@ -895,6 +909,9 @@ BOOST_PYTHON_MODULE(_core) {
       .def("evaluate", &CostProgram::evaluate, "evaluate(model, data, X, U) -> (r, emulation cost, total cost)")
       .def("jacobian", &CostProgram::jacobian_py, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
       .add_property("rows", &CostProgram::rows);
+  bp::class_<Cholesky>("Cholesky", "Cholesky(H): H = L L^T, for solve(b)", bp::init<const RefMat &>())
+      .add_property("ok", &Cholesky::ok)
+      .def("solve", &Cholesky::solve, "solve(b) -> H^-1 b");
   bp::def("linearise", &linearise,
           "linearise(model, data, X, U, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
           "compensate_sign, tracking, biased, EPhi, program) -> (Jw, r)");

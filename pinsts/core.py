@@ -20,6 +20,8 @@ compiled (``pinsts._core``)         Python
 ``motion_torques``                  ``dynamics.motion_torques``
 ``ik``, ``ik_path``                 ``tasks.robot._ik``,
                                     ``tasks.robot.planned_robot_motion``
+``Cholesky``                        NumPy's, in ``ilqr._Factor`` (the damped
+                                    step and its geodesic correction)
 =================================  ==========================================
 
 Which path runs: ``compiled=True`` / ``False`` where a function takes it (``ilqr.Solver``,

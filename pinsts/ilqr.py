@@ -380,14 +380,14 @@ class Solver:
     def converged(self, d: _Direction, cur: _Eval) -> bool:
         """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
         at most ``tol``."""
-        dw_gn = _solve_spd(d.Hw + self.settings.diag_floor * d.D, -d.gw)
+        dw_gn = _Factor(d.Hw + self.settings.diag_floor * d.D, self.compiled).solve(-d.gw)
         return -d.gw @ dw_gn <= self.settings.tol * cur.total
 
     def line_search(self, d: _Direction, cur: _Eval, mu: float):
         """The step of damping mu (eq. 11, Levenberg-Marquardt), with its geodesic correction,
         backtracked until the Armijo condition holds. Returns (accepted _Eval or None, last alpha)."""
         s = self.settings
-        M = _Factor(d.Hw + mu * d.D)  # factored once for the step and its geodesic correction
+        M = _Factor(d.Hw + mu * d.D, self.compiled)  # factored once for the step and its geodesic correction
         v = M.solve(-d.gw)
         a = self._geodesic_acceleration(cur, d.Jw, v, M) if s.geodesic else None
         slope = 2.0 * d.gw @ v  # d c / d alpha at alpha = 0 (c = sum r^2)
@@ -456,26 +456,28 @@ class Solver:
         )
 
 
-def _solve_spd(H: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve H x = b for a symmetric positive (semi-)definite H: Cholesky, least squares as fallback."""
-    return _Factor(H).solve(b)
-
-
 class _Factor:
     """A symmetric positive (semi-)definite H (n, n) factored once for several right-hand sides:
-    Cholesky, or least squares where it fails."""
+    Cholesky (NumPy's, or with ``compiled`` Eigen's in the compiled core), least squares where it
+    fails."""
 
-    def __init__(self, H: np.ndarray):
+    def __init__(self, H: np.ndarray, compiled: bool = False):
         self.H = H
+        self._solve = None
+        if compiled:
+            factor = core.module().Cholesky(H)
+            self._solve = factor.solve if factor.ok else None
+            return
         try:
-            self.L = np.linalg.cholesky(H)
+            L = np.linalg.cholesky(H)
         except np.linalg.LinAlgError:
-            self.L = None
+            return
+        self._solve = lambda b: np.linalg.solve(L.T, np.linalg.solve(L, b))
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        if self.L is None:
+        if self._solve is None:
             return np.linalg.lstsq(self.H, b, rcond=None)[0]
-        return np.linalg.solve(self.L.T, np.linalg.solve(self.L, b))
+        return self._solve(b)
 
 
 def solve(

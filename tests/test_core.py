@@ -195,6 +195,23 @@ def test_the_robot_ik_equals_the_python_path(problems, monkeypatch, assistant):
     _close(out["compiled"], out["python"], f"{assistant} IK motion")
 
 
+def test_the_damped_step_solves_equal_the_python_path():
+    """The Levenberg-Marquardt step's factor (``ilqr._Factor``): Eigen's Cholesky in the core and
+    NumPy's give the same solutions to 1e-12 on a Gauss-Newton-like system (conditioning 1e8), and
+    both fall back to least squares on an indefinite matrix."""
+    from pinsts.ilqr import _Factor
+
+    rng = np.random.default_rng(6)
+    J = rng.normal(size=(300, 35)) * np.logspace(0, -4, 35)
+    H, b = J.T @ J + 1e-12 * np.eye(35), rng.normal(size=35)
+    x_py, x_c = _Factor(H, compiled=False).solve(b), _Factor(H, compiled=True).solve(b)
+    assert np.linalg.norm(H @ x_py - b) <= 1e-6 * np.linalg.norm(b)
+    _close(x_c, x_py, "Cholesky solve")
+    indefinite = np.diag([1.0, -1.0, 2.0])
+    for compiled in (False, True):
+        assert np.allclose(_Factor(indefinite, compiled).solve(np.ones(3)), [1.0, -1.0, 0.5])
+
+
 def test_motion_torques_and_a_retargeted_warm_start_equal_the_python_path(problems, monkeypatch):
     """The RNEA loop of ``dynamics.motion_torques`` and the frame Jacobians of
     ``tasks.human.inertial_torques`` (a warm start retargeted to another body) on both paths."""
