@@ -10,9 +10,9 @@ For a standard subject (80 kg, 1.8 m, R = (1, 1, 1)) and a disabled one (R = (1,
   agent and step).
 
 The floors are measured in the same run, at the states of the solution, as the median of ``--reps``
-blocks. A per-iteration breakdown follows, from timers around the solver's parts: rollouts (every
-evaluation: line-search trials and the geodesic probe included), cost residuals of those evaluations,
-the linearisation (``Solver.linearise``: the dynamics derivatives A, B, the control law's Jacobians,
+blocks. A per-iteration breakdown follows, from timers around the solver's parts: the evaluations
+(every rollout with its cost terms, one compiled call: line-search trials and the geodesic probe
+included; on the Python path the rollouts alone are shown beside them), the linearisation (``Solver.linearise``: the dynamics derivatives A, B, the control law's Jacobians,
 the forward sensitivities Su, Uw and the residuals' Jacobian in w, Jw = Jx Su + Ju Uw; on the compiled
 core one call, on the Python path the derivatives alone are shown beside it), the Gauss-Newton
 assembly (Jw^T r, Jw^T Jw; on the Python path Jw too) and the rest (Cholesky solves, bookkeeping).
@@ -49,7 +49,7 @@ SUBJECTS = {
     "disabled": Situation(80.0, 1.8, (1.0, 1000.0, 10.0)),
 }
 PATHS = {False: "Python path", True: "compiled core"}  # pinsts.core: both, side by side in one run
-PARTS = ("rollouts", "cost residuals", "linearisation", "Gauss-Newton assembly", "rest")
+PARTS = ("evaluations", "linearisation", "Gauss-Newton assembly", "rest")
 
 
 class TimedSolver(Solver):
@@ -99,14 +99,14 @@ def timed_solve(ocp, w0, reps: int, compiled: bool):
             dynamics.trajectory_derivatives = original
         t = solver.timers
         parts = {
-            "rollouts": t["rollouts"],
-            "cost residuals": t["evaluate"] - t["rollouts"],
+            "evaluations": t["evaluate"],
             "linearisation": t["linearisation"],
             "Gauss-Newton assembly": t["Gauss-Newton assembly"],
         }
         parts["rest"] = result.time_s - sum(parts.values())
+        parts["rollouts"] = t["rollouts"]  # within the evaluations (the Python path's only)
         parts["derivatives"] = t["derivatives"]  # within the linearisation (the Python path's only)
-        runs.append((result, parts, solver.counts["rollouts"], solver.counts["linearisation"]))
+        runs.append((result, parts, solver.counts["evaluate"], solver.counts["linearisation"]))
     runs.sort(key=lambda run: run[0].time_s)
     return runs[len(runs) // 2]
 
@@ -138,7 +138,7 @@ def report_problem(label, result, parts, rollouts, derivatives, floors):
         print(f"      / {name} ({1e3 * floor:.2f} ms): {per_it / floor:.1f}x")
     print(
         f"      paper: {PAPER_S_PER_ITERATION:.2f} s/iteration; ours {1e3 * per_it:.1f} ms = "
-        f"{PAPER_S_PER_ITERATION / per_it:.1f}x faster ({rollouts / it:.1f} rollouts and "
+        f"{PAPER_S_PER_ITERATION / per_it:.1f}x faster ({rollouts / it:.1f} evaluations and "
         f"{derivatives / it:.1f} linearisations per iteration)"
     )
     print(
@@ -146,7 +146,8 @@ def report_problem(label, result, parts, rollouts, derivatives, floors):
         + ", ".join(
             f"{p} {1e3 * parts[p] / it:.2f} ms ({100 * parts[p] / result.time_s:.0f}%)" for p in PARTS
         )
-        + (f"; derivatives alone {1e3 * parts['derivatives'] / it:.2f} ms" if parts["derivatives"] else "")
+        + (f"; rollouts alone {1e3 * parts['rollouts'] / it:.2f} ms" if parts["rollouts"] else "")
+        + (f", derivatives alone {1e3 * parts['derivatives'] / it:.2f} ms" if parts["derivatives"] else "")
     )
     return per_it
 

@@ -12,9 +12,9 @@ jobs the best is the steadier estimate of the intrinsic cost, and the figure and
 geodesic probe), peak traced memory (``tracemalloc``, a separate solve: tracing slows numpy), and the
 ratio to the Pinocchio derivative floor ``T * t(pin.computeABADerivatives)`` (the bare analytical
 derivatives of one step, on the same model, timed here). Where the time goes in an iteration: the
-solver's stages timed by wrappers (rollouts, cost terms, the linearisation: A and B, the law's
-Jacobians, the sensitivity recursion and the cost terms' Jacobian in w, one call on the compiled core;
-the Gauss-Newton assembly, the rest). The exponent of time per iteration in T
+solver's stages timed by wrappers (the evaluations: each rollout and its cost terms, one call on the
+compiled core; the linearisation: A and B, the law's Jacobians, the sensitivity recursion and the cost
+terms' Jacobian in w, one call on the compiled core; the Gauss-Newton assembly, the rest). The exponent of time per iteration in T
 is fitted by least squares on the log-log points.
 
 Run::
@@ -43,7 +43,7 @@ from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 SITUATION = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
 HORIZONS = (50, 100, 200, 400)
 BASES = (5, 10, 20, 40)
-STAGES = ("rollout", "cost terms", "linearisation", "Gauss-Newton assembly", "other")
+STAGES = ("evaluations", "linearisation", "Gauss-Newton assembly", "other")
 
 
 class TimedSolver(Solver):
@@ -60,16 +60,9 @@ class TimedSolver(Solver):
         self.clock[stage] += time.perf_counter() - start
         return out
 
-    def rollout(self, w):
+    def evaluate(self, w):  # a rollout and its cost terms
         self.rollouts += 1
-        return self._timed("rollout", super().rollout, w)
-
-    def evaluate(self, w):
-        before = self.clock["rollout"]
-        start = time.perf_counter()
-        out = super().evaluate(w)
-        self.clock["cost terms"] += time.perf_counter() - start - (self.clock["rollout"] - before)
-        return out
+        return self._timed("evaluations", super().evaluate, w)
 
     def linearise(self, X, U, sensitivities=True):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
         return self._timed("linearisation", super().linearise, X, U, sensitivities)

@@ -137,16 +137,23 @@ struct Pass {
   void add(int frame) {
     if (frame >= 0 && slot(frame) < 0) frames.push_back(frame);
   }
-  void run(const Model &model, Data &data, const RefMat &X, int K) {
-    const int nv = model.nv;
+  void reset(int K, int nv) {
     P.assign(frames.size(), std::vector<Eigen::Vector3d>(K));
     J.assign(frames.size(), std::vector<Matrix6x>(K, Matrix6x::Zero(6, nv)));
+  }
+  // knot t's frames, after computeJointJacobians at its q
+  void record(const Model &model, Data &data, int t) {
+    for (size_t f = 0; f < frames.size(); ++f) {
+      P[f][t] = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)frames[f]).translation();
+      pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[f], WORLD, J[f][t]);
+    }
+  }
+  void run(const Model &model, Data &data, const RefMat &X, int K) {
+    const int nv = model.nv;
+    reset(K, nv);
     for (int t = 0; t < K; ++t) {
       pinocchio::computeJointJacobians(model, data, X.row(t).head(nv).transpose());
-      for (size_t f = 0; f < frames.size(); ++f) {
-        P[f][t] = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)frames[f]).translation();
-        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[f], WORLD, J[f][t]);
-      }
+      record(model, data, t);
     }
   }
   const Matrix6x &jacobian(int frame, int t) const { return J[slot(frame)][t]; }
@@ -163,13 +170,12 @@ std::vector<int> int_list(const bp::list &list) {
 
 // X (T+1, nx), U (T, nu) of the closed loop: the law's torques added to the open-loop controls U0 step by
 // step, each step x+ = f(x, u) (control.rollout and dynamics.step).
-bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
-                  const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
-                  const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
-                  const bp::object &tracking) {
+// ``record``: also each knot's kinematics of its frames, from the step's own pass (the cost terms' frames:
+// CostProgram::evaluate_rollout), and the last knot's.
+void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt, const RefVec &damping,
+                  const std::vector<int> &frames, const RefVec &signs, const Law &law, Mat &X, Mat &U,
+                  Pass *record = nullptr) {
   const int nv = model.nv, T = (int)U0.rows(), nx = 2 * nv;
-  const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
-  const std::vector<int> frames = int_list(force_frames);
 
   // each frame the step reads, once: the force points', the compensated one's, the spring-damper's
   std::vector<int> unique;
@@ -185,10 +191,12 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
   const int fol = law.follower >= 0 ? slot(law.follower) : -1, tar = law.follower >= 0 ? slot(law.target) : -1;
   std::vector<Eigen::Matrix<double, 2, Eigen::Dynamic>> Jp(unique.size(), Eigen::Matrix<double, 2, Eigen::Dynamic>(2, nv));
 
-  Mat X(T + 1, nx), U = U0;
+  X.resize(T + 1, nx);
+  U = U0;
   X.row(0) = x0.transpose();
   Matrix6x J6(6, nv);
   Vec q(nv), v(nv), u(U.cols()), tau(nv), a(nv);
+  if (record) record->reset(T + 1, nv);
   for (int t = 0; t < T; ++t) {
     q = X.row(t).head(nv).transpose();
     v = X.row(t).tail(nv).transpose();
@@ -198,6 +206,7 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
     if (law.gravity) u.head(nv) += law.gravity_mask.cwiseProduct(pinocchio::computeGeneralizedGravity(model, data, q));
     pinocchio::computeJointJacobians(model, data, q);
     for (size_t i = 0; i < unique.size(); ++i) planar_jacobian(model, data, unique[i], J6, Jp[i]);
+    if (record) record->record(model, data, t);
     if (comp >= 0) u.head(nv) -= (law.compensate_sign * Jp[comp]).transpose() * u.tail(2);
     if (fol >= 0) {
       const auto &Jf = Jp[fol], &Jt = Jp[tar];
@@ -211,10 +220,23 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
     // the step (dynamics.acceleration): tau - b v + sum_i s_i J_i^T F, then ABA
     tau = u.head(nv) - damping.cwiseProduct(v);
     for (size_t i = 0; i < frames.size(); ++i) tau += Jp[force_slot[i]].transpose() * (signs[i] * u.tail(2));
-    a = pinocchio::aba(model, data, q, v, tau);
+    a = pinocchio::aba(model, data, q, v, tau, pinocchio::Convention::WORLD);
     X.row(t + 1).tail(nv) = (v + dt * a).transpose();
     X.row(t + 1).head(nv) = (q + dt * X.row(t + 1).tail(nv).transpose()).transpose();
   }
+  if (record) {
+    pinocchio::computeJointJacobians(model, data, X.row(T).head(nv).transpose());
+    record->record(model, data, T);
+  }
+}
+
+bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
+                  const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
+                  const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
+                  const bp::object &tracking) {
+  Mat X, U;
+  rollout_into(model, data, x0, U0, dt, damping, int_list(force_frames), signs,
+               make_law(gravity_mask, compensate_frame, compensate_sign, tracking), X, U);
   return bp::make_tuple(X, U);
 }
 
@@ -627,15 +649,27 @@ class CostProgram {
     Vec r(rows_);
     kinematics(model, data, X);
     run(model, X, U, r, nullptr, nullptr, nullptr);
-    double cost = 0.0, total = 0.0;
-    int row = 0;
-    for (size_t i = 0; i < terms_.size(); ++i) {
-      const int n = (int)terms_[i].knots.size() * terms_[i].m;
-      const double c = r.segment(row, n).squaredNorm();
-      ((int)i < n_emulation_ ? cost : total) += c;
-      row += n;
-    }
-    return bp::make_tuple(r, cost, cost + total);
+    const Eigen::Vector2d sums = costs(r);
+    return bp::make_tuple(r, sums[0], sums[1]);
+  }
+
+  // The rollout of the control law from x0 under the open-loop controls U0 (the function rollout) and
+  // its residuals in one call, the cost terms' frames read from the rollout's own kinematics passes:
+  // (X, U, r, emulation cost, total cost), the same as rollout then evaluate.
+  bp::tuple evaluate_rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
+                             const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
+                             const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
+                             const bp::object &tracking) {
+    Mat X, U;
+    Pass pass;
+    for (int f : frames_) pass.add(f);
+    rollout_into(model, data, x0, U0, dt, damping, int_list(force_frames), signs,
+                 make_law(gravity_mask, compensate_frame, compensate_sign, tracking), X, U, &pass);
+    Vec r(rows_);
+    kinematics(model, data, X, &pass);
+    run(model, X, U, r, nullptr, nullptr, nullptr);
+    const Eigen::Vector2d sums = costs(r);
+    return bp::make_tuple(X, U, r, sums[0], sums[1]);
   }
 
   // The weighted residuals r (m,) and their Jacobian in the weights Jw (m, nw), from the sensitivities
@@ -650,6 +684,29 @@ class CostProgram {
     return bp::make_tuple(Jw, r);
   }
 
+  // The same, only the rows whose Jacobian in w is not zero (an inactive hinge's, an unweighted
+  // channel's): (Jw (k, nw), r (k,), their indices (k,) in the stack). The Gauss-Newton model is the same.
+  bp::tuple jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
+                          const RefMat &Uw, const Pass *pass) {
+    Vec r(rows_);
+    Mat Jw(rows_, Su.cols());
+    kinematics(model, data, X, pass);
+    run(model, X, U, r, &Jw, &Su, &Uw);
+    std::vector<int> keep;
+    for (int i = 0; i < rows_; ++i)
+      if ((Jw.row(i).array() != 0.0).any()) keep.push_back(i);
+    const int k = (int)keep.size();
+    Mat Jk(k, Jw.cols());
+    Vec rk(k);
+    Eigen::VectorXi index(k);
+    for (int i = 0; i < k; ++i) {
+      Jk.row(i) = Jw.row(keep[i]);
+      rk[i] = r[keep[i]];
+      index[i] = keep[i];
+    }
+    return bp::make_tuple(Jk, rk, index);
+  }
+
   bp::tuple jacobian_py(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
                         const RefMat &Uw) {
     return jacobian(model, data, X, U, Su, Uw);
@@ -657,6 +714,22 @@ class CostProgram {
 
   int rows() const { return rows_; }
   const std::vector<int> &frames() const { return frames_; }
+
+ private:
+  // (emulation cost, total cost): the sums of r^2 over the emulation terms' rows and over all
+  Eigen::Vector2d costs(const Vec &r) const {
+    double cost = 0.0, total = 0.0;
+    int row = 0;
+    for (size_t i = 0; i < terms_.size(); ++i) {
+      const int n = (int)terms_[i].knots.size() * terms_[i].m;
+      const double c = r.segment(row, n).squaredNorm();
+      ((int)i < n_emulation_ ? cost : total) += c;
+      row += n;
+    }
+    return Eigen::Vector2d(cost, cost + total);
+  }
+
+ public:
 
  private:
   int slot(int frame) {
@@ -855,7 +928,7 @@ class CostProgram {
 // The solver's whole linearisation in one call (ilqr.Solver.linearise with the costs' compiled twin):
 // derivatives, the law's Jacobians, the sensitivities and the cost terms' Jacobian in w, the functions
 // above in turn on one kinematics pass (Pass), without handing A, B, Kx, Su or Uw back to Python.
-// Returns (Jw (m, nw), r (m,)).
+// Returns the rows of nonzero Jacobian (CostProgram::jacobian_rows): (Jw (k, nw), r (k,), rows (k,)).
 bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt, const RefVec &damping,
                     const bp::list &force_frames, const RefVec &signs, const bp::object &gravity_mask,
                     int compensate_frame, double compensate_sign, const bp::object &tracking, bool biased,
@@ -872,7 +945,7 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
   derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, &pass);
   if (biased) law_into(model, data, X, U, law, Kx, KF, &pass);
   sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
-  return program.jacobian(model, data, X, U, Su, Uw, &pass);
+  return program.jacobian_rows(model, data, X, U, Su, Uw, &pass);
 }
 
 // The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
@@ -907,6 +980,9 @@ BOOST_PYTHON_MODULE(_core) {
       "CostProgram", "CostProgram(specs, n_emulation): a problem's cost terms (Term.compiled_spec dicts)",
       bp::init<bp::list, int>())
       .def("evaluate", &CostProgram::evaluate, "evaluate(model, data, X, U) -> (r, emulation cost, total cost)")
+      .def("evaluate_rollout", &CostProgram::evaluate_rollout,
+           "evaluate_rollout(model, data, x0, U0, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
+           "compensate_sign, tracking) -> (X, U, r, emulation cost, total cost)")
       .def("jacobian", &CostProgram::jacobian_py, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
       .add_property("rows", &CostProgram::rows);
   bp::class_<Cholesky>("Cholesky", "Cholesky(H): H = L L^T, for solve(b)", bp::init<const RefMat &>())
@@ -914,5 +990,5 @@ BOOST_PYTHON_MODULE(_core) {
       .def("solve", &Cholesky::solve, "solve(b) -> H^-1 b");
   bp::def("linearise", &linearise,
           "linearise(model, data, X, U, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
-          "compensate_sign, tracking, biased, EPhi, program) -> (Jw, r)");
+          "compensate_sign, tracking, biased, EPhi, program) -> (Jw, r, rows)");
 }

@@ -13,7 +13,8 @@ compiled (``pinsts._core``)         Python
 ``law_jacobians``                   ``control.ControlLaw.jacobians``
 ``sensitivities``                   the recursion of ``ilqr.Solver.linearise``
 ``CostProgram``                     the cost terms (``tasks.costs``) of
-                                    ``ilqr.Solver.evaluate`` and their
+                                    ``ilqr.Solver.evaluate`` (with the
+                                    rollout: ``evaluate_rollout``) and their
                                     Jacobian in w (``Solver.gauss_newton``)
 ``linearise``                       ``ilqr.Solver.linearise``: the four
                                     above in one call, one kinematics pass

@@ -188,21 +188,25 @@ class _Eval:
 
 class Stacked(NamedTuple):
     """Every weighted residual r (m,) and its Jacobian in the weights Jw (m, nw), stacked in summing
-    order (what ``Solver.linearise`` returns from the costs' compiled twin)."""
+    order (what ``Solver.linearise`` returns from the costs' compiled twin); or, with ``rows`` (k,),
+    only those rows of the stack, the others' Jacobian being zero (the solver's own linearisation)."""
 
     Jw: np.ndarray
     r: np.ndarray
+    rows: np.ndarray | None = None
 
 
 @dataclass
 class _Direction:
     """The Gauss-Newton model at the current weights (eq. 11): gw (nw,), Hw (nw, nw), the stacked
-    residual Jacobian Jw (m, nw) and the damping's scaling D (nw, nw)."""
+    residual Jacobian Jw (m, nw) and the damping's scaling D (nw, nw); ``rows``: the rows of the
+    residual stack Jw holds (None: all)."""
 
     gw: np.ndarray
     Hw: np.ndarray
     Jw: np.ndarray
     D: np.ndarray
+    rows: np.ndarray | None = None
 
 
 _TINY = 1e-300  # keeps D's floor positive when Hw is zero
@@ -228,6 +232,7 @@ class Solver:
         # the costs' compiled twin (None: a term without one, or the Python path); it reads its own frames
         self.program = core.cost_program(costs, ocp.T, ocp.plant.nx, ocp.plant.nu) if self.compiled else None
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
+        self._force_frames = list(force_frames)
         cost_frames = () if self.program is not None else self.cost_frames
         self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
         T, nu = ocp.T, ocp.plant.nu
@@ -252,14 +257,18 @@ class Solver:
         return out
 
     def evaluate(self, w: np.ndarray) -> _Eval:
+        if self.program is not None:  # the rollout and the same residuals and sums, one compiled call
+            ocp, plant = self.ocp, self.ocp.plant
+            X, U, r, cost, total = self.program.evaluate_rollout(
+                plant.model, self.data, ocp.x0, ocp.weights_to_controls(w), plant.dt, plant.damping,
+                self._force_frames, plant.signs, *core_law(plant, ocp.law),
+            )
+            if not (np.all(np.isfinite(X)) and np.isfinite(total)):
+                return _Eval(w, X, U, np.inf, np.inf)
+            return _Eval(w, X, U, cost, total, r)
         X, U = self.rollout(w)
         if not np.all(np.isfinite(X)):
             return _Eval(w, X, U, np.inf, np.inf)
-        if self.program is not None:  # the same residuals and sums, in the compiled core
-            r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
-            if not np.isfinite(total):
-                return _Eval(w, X, U, np.inf, np.inf)
-            return _Eval(w, X, U, cost, total, r)
         n = len(self.ocp.cost.items)
         kin = self.workspace.kinematics(X, self.cost_frames)
         r = [res.r.reshape(-1) for res in self.residuals(kin, X, U, False)]
@@ -288,17 +297,18 @@ class Solver:
 
         ``sensitivities=False`` (the solver's own use: the Gauss-Newton model needs only Jw and r): with
         the costs' compiled twin, the whole linearisation is one call of the compiled core, the same
-        steps without handing A, B, Su, Uw back, and Su, Uw are None."""
+        steps without handing A, B, Su, Uw back, only the rows of nonzero Jacobian (``Stacked.rows``),
+        and Su, Uw are None."""
         ocp, plant = self.ocp, self.ocp.plant
         nv, T = plant.nv, ocp.T
         compiled = self.compiled
         if not sensitivities and self.program is not None:
             law, nw = ocp.law, ocp.nw
-            Jw, r = core.module().linearise(
-                plant.model, self.data, X, U, plant.dt, plant.damping, [f for f, _ in plant.force_points],
+            Jw, r, rows = core.module().linearise(
+                plant.model, self.data, X, U, plant.dt, plant.damping, self._force_frames,
                 plant.signs, *core_law(plant, law), law.biased, self.EPhi.reshape(-1, nw), self.program,
             )
-            return None, None, Stacked(Jw, r)
+            return None, None, Stacked(Jw, r, rows)
         kin = None if self.program is not None else self.workspace.kinematics(X, self.frames)
         A, B = plant.derivatives(self.data, X, U, kin, compiled)
         Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
@@ -352,18 +362,20 @@ class Solver:
         r = np.concatenate([b[1] for b in blocks])
         return J.T @ r, J.T @ J, J, r
 
-    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M):
+    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M, rows=None):
         """Second-order correction along the valley (Transtrum and Sethna's geodesic acceleration).
 
         r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) is the residuals' second directional derivative;
-        a = -M^-1 Jw^T r_vv (M: the step's damped matrix, factored, ``_Factor``). Returned only when it
-        is small beside v (2|a| <= ratio |v|), else None.
+        a = -M^-1 Jw^T r_vv (M: the step's damped matrix, factored, ``_Factor``; ``rows``: the rows of
+        the residuals Jw holds, None for all). Returned only when it is small beside v
+        (2|a| <= ratio |v|), else None.
         """
         h = self.settings.geodesic_h
         probe = self.evaluate(cur.w + h * v)
         if probe.r is None:
             return None
-        r_vv = (2.0 / h) * ((probe.r - cur.r) / h - Jw @ v)
+        dr = probe.r - cur.r if rows is None else probe.r[rows] - cur.r[rows]
+        r_vv = (2.0 / h) * (dr / h - Jw @ v)
         a = M.solve(-(Jw.T @ r_vv))
         return a if 2.0 * np.linalg.norm(a) <= self.settings.geodesic_ratio * np.linalg.norm(v) else None
 
@@ -375,7 +387,7 @@ class Solver:
         gw, Hw, Jw, _ = self.gauss_newton(Su, Uw, residuals)
         diag = np.diag(Hw)
         D = np.diag(np.maximum(diag, s.diag_floor * max(np.max(diag), _TINY)))
-        return _Direction(gw, Hw, Jw, D)
+        return _Direction(gw, Hw, Jw, D, residuals.rows if isinstance(residuals, Stacked) else None)
 
     def converged(self, d: _Direction, cur: _Eval) -> bool:
         """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
@@ -389,7 +401,7 @@ class Solver:
         s = self.settings
         M = _Factor(d.Hw + mu * d.D, self.compiled)  # factored once for the step and its geodesic correction
         v = M.solve(-d.gw)
-        a = self._geodesic_acceleration(cur, d.Jw, v, M) if s.geodesic else None
+        a = self._geodesic_acceleration(cur, d.Jw, v, M, d.rows) if s.geodesic else None
         slope = 2.0 * d.gw @ v  # d c / d alpha at alpha = 0 (c = sum r^2)
         alpha = 1.0
         while alpha >= s.alpha_min:

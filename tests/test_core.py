@@ -100,11 +100,13 @@ def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems,
             _close(Jw_c[block], Jw_py[block], f"{problem} {name} Jacobian in w")
     _close(gw_c, gw_py, f"{problem} gradient gw")
     _close(Hw_c, Hw_py, f"{problem} Gauss-Newton Hessian Hw")
-    # the solver's own call: the whole linearisation at once, the same Jw and r as step by step
+    # the solver's own call: the whole linearisation at once, the same Jw and r as step by step, but
+    # only the rows whose Jacobian in w is not zero
     _, _, fused = c.linearise(X, U, sensitivities=False)
-    Jw_steps, r_steps = c.linearise(X, U)[2]
-    _close(fused.Jw, Jw_steps, f"{problem} Jw in one call", rtol=1e-14)
-    _close(fused.r, r_steps, f"{problem} r in one call", rtol=1e-14)
+    Jw_steps, r_steps, _ = c.linearise(X, U)[2]
+    dropped = np.setdiff1d(np.arange(len(r_steps)), fused.rows)
+    assert 0 < len(dropped) < len(r_steps) and not np.any(Jw_steps[dropped])
+    assert np.array_equal(fused.Jw, Jw_steps[fused.rows]) and np.array_equal(fused.r, r_steps[fused.rows])
     e_py, e_c = py.evaluate(w), c.evaluate(w)
     _close(e_c.r, e_py.r, f"{problem} evaluated residuals")
     _close([e_c.cost, e_c.total], [e_py.cost, e_py.total], f"{problem} emulation and total cost")
