@@ -21,6 +21,7 @@ from .memory import Demonstration
 from .models import Agent
 from .scene import Scene
 from .tasks.human import HumanTask, human_problem, inertial_torques, retarget, same_body
+from .tasks.robot import robot_motion_along
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,6 +82,12 @@ class Neighbour:
         """(T, 5) its body's inertial torques along its motion (``tasks.human.inertial_torques``) [N m]:
         what a warm start for another body is corrected from."""
         return inertial_torques(self.body, self.Q, self.problem.plant.dt, self.F)
+
+    @cached_property
+    def robot_motion(self) -> np.ndarray:
+        """(T+1, nr) the scene's robot's planned motion along its human motion
+        (``tasks.robot.robot_motion_along``) [rad]: what the robot's imitation target is measured from."""
+        return robot_motion_along(self.scene.robot(), self.body, self.Q)
 
     @property
     def cost(self) -> float:

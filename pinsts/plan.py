@@ -410,7 +410,8 @@ def plan_robot(
     extra = None
     if neighbour is not None and method.imitation:
         demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), neighbour.demo.robot_qw)
-        q_desired = robot_task_module.imitation_target(r, Q_plan, neighbour.body, neighbour.Q, demo_Q_R)
+        demo_plan = neighbour.robot_motion if neighbour.scene == scene else None  # kept by the neighbour
+        q_desired = robot_task_module.imitation_target(r, Q_plan, neighbour.body, neighbour.Q, demo_Q_R, demo_plan)
         plant = rocp.plant
         joints = np.arange(plant.nx)[plant.layout.robot_q]
         extra = imitation_cost(q_desired, joints, method.lambda_robot, plant.dt)

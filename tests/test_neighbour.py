@@ -164,6 +164,12 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     again = plan(Situation(76.0, 1.75, (10.0, 300.0, 30.0)), Method("combined", candidates=3), predictor, settings=quick)
     assert len(counts["neighbours"]) == 3 and len(counts["rollouts"]) == 3 and len(counts["bodies"]) == 5
     assert again.neighbour in [predictor.neighbour(d, p.human_task, Scene()) for d in counts["neighbours"]]
+    # the robot's planned motion along the neighbour's hand path, kept for the imitation target
+    from pinsts.tasks.robot import robot_motion_along
+
+    kept = again.neighbour.robot_motion
+    assert kept is again.neighbour.robot_motion  # made once
+    assert np.array_equal(kept, robot_motion_along(Scene().robot(), again.neighbour.body, again.neighbour.Q))
     # sent to another process (a Dask worker), the predictor leaves what it keeps behind
     import pickle
 

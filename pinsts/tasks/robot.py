@@ -221,7 +221,8 @@ def robot_motion_along(r: Agent, h: Agent, Q_H: np.ndarray) -> np.ndarray:
 
 
 def imitation_target(
-    r: Agent, Q_plan: np.ndarray, demo_h: Agent, demo_Q_H: np.ndarray, demo_Q_R: np.ndarray
+    r: Agent, Q_plan: np.ndarray, demo_h: Agent, demo_Q_H: np.ndarray, demo_Q_R: np.ndarray,
+    demo_plan: np.ndarray | None = None,
 ) -> np.ndarray:
     """The robot joint angles (T+1, 5) [rad] to imitate (eq. 9): the demonstration's robot motion
     ``demo_Q_R``, moved onto this human's hand path as its deviation from its own planned motion,
@@ -229,8 +230,11 @@ def imitation_target(
     (``robot_motion_along``) and ``demo_Q_H`` the demonstration's human motion. Ours: the paper
     imitates the angles themselves, but those followed another human's hand (Experiment 2: another
     body), and their pull raised the robot's emulation cost; the robot's motion is set by the hand it
-    holds, the demonstration by how it deviated from that."""
-    return Q_plan + (demo_Q_R - robot_motion_along(r, demo_h, demo_Q_H))
+    holds, the demonstration by how it deviated from that. ``demo_plan``: ``Q_plan(demo_Q_H)`` if
+    already computed (``neighbour.Neighbour.robot_motion`` keeps it)."""
+    if demo_plan is None:
+        demo_plan = robot_motion_along(r, demo_h, demo_Q_H)
+    return Q_plan + (demo_Q_R - demo_plan)
 
 
 def feedforward_torques(r: Agent, Q: np.ndarray, dt: float) -> np.ndarray:
