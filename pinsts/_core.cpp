@@ -121,9 +121,10 @@ Matrix3x point_velocity_derivative(const Matrix6x &J, const Vec &v) {
   return out;
 }
 
-// One kinematics pass over the knots of a trajectory, shared by the steps of the solver's linearisation:
-// each frame's world position P[slot][t] (3) and world-aligned Jacobian J[slot][t] (6, nv), one
-// computeJointJacobians per knot (the same values each step would compute on its own).
+// One kinematics pass over the knots of a trajectory, shared by the steps that read it (the derivatives,
+// the law's Jacobians, the cost terms): each frame's world position P[slot][t] (3) and world-aligned
+// Jacobian J[slot][t] (6, nv), one computeJointJacobians per knot (the same values each step would
+// compute on its own). Its storage is reused from one pass to the next.
 struct Pass {
   std::vector<int> frames;
   std::vector<std::vector<Eigen::Vector3d>> P;
@@ -138,8 +139,13 @@ struct Pass {
     if (frame >= 0 && slot(frame) < 0) frames.push_back(frame);
   }
   void reset(int K, int nv) {
-    P.assign(frames.size(), std::vector<Eigen::Vector3d>(K));
-    J.assign(frames.size(), std::vector<Matrix6x>(K, Matrix6x::Zero(6, nv)));
+    P.resize(frames.size());
+    J.resize(frames.size());
+    for (size_t f = 0; f < frames.size(); ++f) {
+      P[f].resize(K);
+      J[f].resize(K, Matrix6x::Zero(6, nv));
+      for (Matrix6x &Jt : J[f]) Jt.setZero();  // getFrameJacobian fills the support's columns only
+    }
   }
   // knot t's frames, after computeJointJacobians at its q
   void record(const Model &model, Data &data, int t) {
@@ -148,10 +154,14 @@ struct Pass {
       pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[f], WORLD, J[f][t]);
     }
   }
-  void run(const Model &model, Data &data, const RefMat &X, int K) {
+  // the pass over the knots 0..K-1 of X, or over ``knots`` only
+  void run(const Model &model, Data &data, const RefMat &X, int K, const std::vector<int> *knots = nullptr) {
     const int nv = model.nv;
     reset(K, nv);
-    for (int t = 0; t < K; ++t) {
+    if (frames.empty()) return;
+    const int n = knots ? (int)knots->size() : K;
+    for (int i = 0; i < n; ++i) {
+      const int t = knots ? (*knots)[i] : i;
       pinocchio::computeJointJacobians(model, data, X.row(t).head(nv).transpose());
       record(model, data, t);
     }
@@ -178,17 +188,18 @@ void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat
   const int nv = model.nv, T = (int)U0.rows(), nx = 2 * nv;
 
   // each frame the step reads, once: the force points', the compensated one's, the spring-damper's
-  std::vector<int> unique;
-  auto slot = [&unique](int frame) {
-    for (size_t i = 0; i < unique.size(); ++i)
-      if (unique[i] == frame) return (int)i;
-    unique.push_back(frame);
-    return (int)unique.size() - 1;
-  };
+  Pass step;  // (its frame list only)
+  for (int f : frames) step.add(f);
+  step.add(law.compensate_frame);
+  if (law.follower >= 0) {
+    step.add(law.follower);
+    step.add(law.target);
+  }
+  const std::vector<int> &unique = step.frames;
   std::vector<int> force_slot;
-  for (int f : frames) force_slot.push_back(slot(f));
-  const int comp = law.compensate_frame >= 0 ? slot(law.compensate_frame) : -1;
-  const int fol = law.follower >= 0 ? slot(law.follower) : -1, tar = law.follower >= 0 ? slot(law.target) : -1;
+  for (int f : frames) force_slot.push_back(step.slot(f));
+  const int comp = law.compensate_frame >= 0 ? step.slot(law.compensate_frame) : -1;
+  const int fol = law.follower >= 0 ? step.slot(law.follower) : -1, tar = law.follower >= 0 ? step.slot(law.target) : -1;
   std::vector<Eigen::Matrix<double, 2, Eigen::Dynamic>> Jp(unique.size(), Eigen::Matrix<double, 2, Eigen::Dynamic>(2, nv));
 
   X.resize(T + 1, nx);
@@ -283,7 +294,7 @@ bp::tuple kinematics(const Model &model, Data &data, const RefMat &Q, const bp::
 //   dv+/dx = dt [a_q, a_v] + [0, I]     dv+/du = dt [M^-1, M^-1 J^T]     dq+/d. = dt dv+/d. (+ [I, 0])
 void derivatives_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
                       const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, Mat &A, Mat &B,
-                      const Pass *pass = nullptr) {
+                      const Pass &pass) {
   const int nv = model.nv, T = (int)U.rows(), nx = 2 * nv, nu = nv + 2;
   const size_t np = frames.size();
   A.resize(T * nx, nx);
@@ -297,14 +308,9 @@ void derivatives_into(const Model &model, Data &data, const RefMat &X, const Ref
     q = X.row(t).head(nv).transpose();
     v = X.row(t).segment(nv, nv).transpose();
     const Eigen::Vector2d F = U.row(t).tail(2).transpose();
-    if (!pass) pinocchio::computeJointJacobians(model, data, q);
     JF.setZero();
     for (size_t i = 0; i < np; ++i) {
-      if (pass) Jp[i] = pass->jacobian(frames[i], t);
-      else {
-        Jp[i].setZero();
-        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[i], WORLD, Jp[i]);
-      }
+      Jp[i] = pass.jacobian(frames[i], t);
       JF.row(0) += signs[i] * Jp[i].row(0);
       JF.row(1) += signs[i] * Jp[i].row(2);
       Fp[i] = signs[i] * F;
@@ -330,8 +336,12 @@ void derivatives_into(const Model &model, Data &data, const RefMat &X, const Ref
 
 bp::tuple derivatives(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
                       const RefVec &damping, const bp::list &force_frames, const RefVec &signs) {
+  const std::vector<int> frames = int_list(force_frames);
+  Pass pass;
+  for (int f : frames) pass.add(f);
+  pass.run(model, data, X, (int)U.rows());
   Mat A, B;
-  derivatives_into(model, data, X, U, dt, damping, int_list(force_frames), signs, A, B);
+  derivatives_into(model, data, X, U, dt, damping, frames, signs, A, B, pass);
   return bp::make_tuple(A, B);
 }
 
@@ -339,7 +349,7 @@ bp::tuple derivatives(const Model &model, Data &data, const RefMat &X, const Ref
 // Kx (T nv, nx) = dtau/dx and KF (T nv, 2) = dtau/dF, from the gravity feed-forward, the force
 // compensation -s J_c^T F and the Cartesian spring-damper J_f^T (Kp gap + Kd gap_dot), masked.
 void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, const Law &law, Mat &Kx, Mat &KF,
-              const Pass *pass = nullptr) {
+              const Pass &pass) {
   const int nv = model.nv, T = (int)U.rows(), nx = 2 * nv;
   Kx.setZero(T * nv, nx);
   KF.setZero(T * nv, 2);
@@ -356,34 +366,17 @@ void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, 
       pinocchio::computeGeneralizedGravityDerivatives(model, data, q, dg);
       Kq = law.gravity_mask.asDiagonal() * dg;
     }
-    if (law.compensate_frame < 0 && law.follower < 0) continue;
-    if (!pass) pinocchio::computeJointJacobians(model, data, q);
     if (law.compensate_frame >= 0) {
-      if (pass) Jc = pass->jacobian(law.compensate_frame, t);
-      else {
-        Jc.setZero();
-        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)law.compensate_frame, WORLD, Jc);
-      }
+      Jc = pass.jacobian(law.compensate_frame, t);
       const Eigen::Vector2d F = law.compensate_sign * U.row(t).tail(2).transpose();
       Kq -= force_torque_derivative({Jc}, {F});
       KF.block(t * nv, 0, nv, 1) -= law.compensate_sign * Jc.row(0).transpose();
       KF.block(t * nv, 1, nv, 1) -= law.compensate_sign * Jc.row(2).transpose();
     }
     if (law.follower >= 0) {
-      Eigen::Vector3d pf, pt;
-      if (pass) {
-        Jf = pass->jacobian(law.follower, t);
-        Jt = pass->jacobian(law.target, t);
-        pf = pass->position(law.follower, t);
-        pt = pass->position(law.target, t);
-      } else {
-        Jf.setZero();
-        Jt.setZero();
-        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)law.follower, WORLD, Jf);
-        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)law.target, WORLD, Jt);
-        pf = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)law.follower).translation();
-        pt = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)law.target).translation();
-      }
+      Jf = pass.jacobian(law.follower, t);
+      Jt = pass.jacobian(law.target, t);
+      const Eigen::Vector3d &pf = pass.position(law.follower, t), &pt = pass.position(law.target, t);
       Eigen::Matrix<double, 2, Eigen::Dynamic> Jf2(2, nv), gapJ(2, nv), dgap(2, nv);
       Jf2.row(0) = Jf.row(0);
       Jf2.row(1) = Jf.row(2);
@@ -405,8 +398,16 @@ void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, 
 bp::tuple law_jacobians(const Model &model, Data &data, const RefMat &X, const RefMat &U,
                         const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
                         const bp::object &tracking) {
+  const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
+  Pass pass;  // the compensated frame's and the spring-damper's
+  pass.add(law.compensate_frame);
+  if (law.follower >= 0) {
+    pass.add(law.follower);
+    pass.add(law.target);
+  }
+  pass.run(model, data, X, (int)U.rows());
   Mat Kx, KF;
-  law_into(model, data, X, U, make_law(gravity_mask, compensate_frame, compensate_sign, tracking), Kx, KF);
+  law_into(model, data, X, U, law, Kx, KF, pass);
   return bp::make_tuple(Kx, KF);
 }
 
@@ -661,12 +662,11 @@ class CostProgram {
                              const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
                              const bp::object &tracking) {
     Mat X, U;
-    Pass pass;
-    for (int f : frames_) pass.add(f);
+    own_.frames = frames_;
     rollout_into(model, data, x0, U0, dt, damping, int_list(force_frames), signs,
-                 make_law(gravity_mask, compensate_frame, compensate_sign, tracking), X, U, &pass);
+                 make_law(gravity_mask, compensate_frame, compensate_sign, tracking), X, U, &own_);
     Vec r(rows_);
-    kinematics(model, data, X, &pass);
+    kinematics(model, data, X, &own_);
     run(model, X, U, r, nullptr, nullptr, nullptr);
     const Eigen::Vector2d sums = costs(r);
     return bp::make_tuple(X, U, r, sums[0], sums[1]);
@@ -676,10 +676,10 @@ class CostProgram {
   // Su ((T+1) nx, nw) and Uw (T nu, nw) (ilqr.Solver.gauss_newton's Jw = Jx Su + Ju Uw).
   // ``pass``: the frames' kinematics already computed (the fused linearisation's), else its own
   bp::tuple jacobian(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
-                     const RefMat &Uw, const Pass *pass = nullptr) {
+                     const RefMat &Uw) {
     Vec r(rows_);
     Mat Jw(rows_, Su.cols());
-    kinematics(model, data, X, pass);
+    kinematics(model, data, X);
     run(model, X, U, r, &Jw, &Su, &Uw);
     return bp::make_tuple(Jw, r);
   }
@@ -687,10 +687,10 @@ class CostProgram {
   // The same, only the rows whose Jacobian in w is not zero (an inactive hinge's, an unweighted
   // channel's): (Jw (k, nw), r (k,), their indices (k,) in the stack). The Gauss-Newton model is the same.
   bp::tuple jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
-                          const RefMat &Uw, const Pass *pass) {
+                          const RefMat &Uw, const Pass &pass) {
     Vec r(rows_);
     Mat Jw(rows_, Su.cols());
-    kinematics(model, data, X, pass);
+    kinematics(model, data, X, &pass);
     run(model, X, U, r, &Jw, &Su, &Uw);
     std::vector<int> keep;
     for (int i = 0; i < rows_; ++i)
@@ -707,13 +707,9 @@ class CostProgram {
     return bp::make_tuple(Jk, rk, index);
   }
 
-  bp::tuple jacobian_py(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
-                        const RefMat &Uw) {
-    return jacobian(model, data, X, U, Su, Uw);
-  }
-
   int rows() const { return rows_; }
   const std::vector<int> &frames() const { return frames_; }
+  Pass &scratch() { return scratch_; }  // a pass's storage for the fused linearisation, reused
 
  private:
   // (emulation cost, total cost): the sums of r^2 over the emulation terms' rows and over all
@@ -729,9 +725,6 @@ class CostProgram {
     return Eigen::Vector2d(cost, cost + total);
   }
 
- public:
-
- private:
   int slot(int frame) {
     for (size_t i = 0; i < frames_.size(); ++i)
       if (frames_[i] == frame) return (int)i;
@@ -739,32 +732,21 @@ class CostProgram {
     return (int)frames_.size() - 1;
   }
 
-  // the frames' world positions P[slot][t] (3) and world-aligned Jacobians J[slot][t] (6, nv) at the knots
-  // the frame terms read
+  // the frames' kinematics the frame terms read: the caller's pass (with these frames among its own), or
+  // this program's own, over the knots the frame terms read
   void kinematics(const Model &model, Data &data, const RefMat &X, const Pass *pass = nullptr) {
-    const int nv = model.nv, K = (int)X.rows();
-    P_.resize(frames_.size());
-    J_.resize(frames_.size());
-    for (size_t f = 0; f < frames_.size(); ++f) {
-      P_[f].resize(K);
-      J_[f].resize(K, Matrix6x::Zero(6, nv));
+    if (!pass) {
+      own_.frames = frames_;
+      own_.run(model, data, X, (int)X.rows(), &frame_knots_);
+      pass = &own_;
     }
-    for (int t : frame_knots_) {
-      if (pass) {
-        for (size_t f = 0; f < frames_.size(); ++f) {
-          P_[f][t] = pass->position(frames_[f], t);
-          J_[f][t] = pass->jacobian(frames_[f], t);
-        }
-        continue;
-      }
-      pinocchio::computeJointJacobians(model, data, X.row(t).head(nv).transpose());
-      for (size_t f = 0; f < frames_.size(); ++f) {
-        P_[f][t] = pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)frames_[f]).translation();
-        J_[f][t].setZero();
-        pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames_[f], WORLD, J_[f][t]);
-      }
-    }
+    view_ = pass;
+    view_slot_.clear();
+    for (int f : frames_) view_slot_.push_back(pass->slot(f));
   }
+
+  const Eigen::Vector3d &P(int slot, int t) const { return view_->P[view_slot_[slot]][t]; }
+  const Matrix6x &J(int slot, int t) const { return view_->J[view_slot_[slot]][t]; }
 
   // Every term's rows: r, and with Jw (not null) their Jacobian in w.
   void run(const Model &model, const RefMat &X, const RefMat &U, Vec &r, Mat *Jw, const RefMat *Su,
@@ -860,8 +842,8 @@ class CostProgram {
   // frame speed, in v (Jv).
   void frame_term(const CostTerm &c, int t, const RefMat &X, int nv, double *r,
                   Eigen::Matrix<double, 2, Eigen::Dynamic> *Jq, Eigen::Matrix<double, 2, Eigen::Dynamic> &Jv) const {
-    const Eigen::Vector3d &p = P_[c.frame][t];
-    const Matrix6x &J = J_[c.frame][t];
+    const Eigen::Vector3d &p = P(c.frame, t);
+    const Matrix6x &J = this->J(c.frame, t);
     switch (c.kind) {
       case FRAME_TRACK:  // p_frame - target_t, or p_frame - p_other
         if (c.other < 0) {
@@ -872,11 +854,11 @@ class CostProgram {
             Jq->row(1) = J.row(2);
           }
         } else {
-          const Eigen::Vector3d d = p - P_[c.other][t];
+          const Eigen::Vector3d d = p - P(c.other, t);
           r[0] = d[0];
           r[1] = d[2];
           if (Jq) {
-            const Matrix6x &J2 = J_[c.other][t];
+            const Matrix6x &J2 = this->J(c.other, t);
             Jq->row(0) = J.row(0) - J2.row(0);
             Jq->row(1) = J.row(2) - J2.row(2);
           }
@@ -921,8 +903,10 @@ class CostProgram {
   int n_emulation_ = 0, rows_ = 0;
   std::vector<CostTerm> terms_;
   std::vector<int> frames_, frame_knots_;
-  std::vector<std::vector<Eigen::Vector3d>> P_;
-  std::vector<std::vector<Matrix6x>> J_;
+  Pass own_, scratch_;                // this program's own pass (evaluate, jacobian, evaluate_rollout) and the
+                                      // fused linearisation's
+  const Pass *view_ = nullptr;         // the pass the frame terms read, and where its frames are in it
+  std::vector<int> view_slot_;
 };
 
 // The solver's whole linearisation in one call (ilqr.Solver.linearise with the costs' compiled twin):
@@ -936,16 +920,17 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
   const int nv = model.nv, T = (int)U.rows();
   const std::vector<int> frames = int_list(force_frames);
   const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
-  Pass pass;  // one kinematics pass for every step: the force points', the law's and the costs' frames
+  Pass &pass = program.scratch();  // one kinematics pass for every step: the force points', the law's, the costs'
+  pass.frames.clear();
   for (int f : frames) pass.add(f);
   for (int f : {law.compensate_frame, law.follower, law.target}) pass.add(f);
   for (int f : program.frames()) pass.add(f);
   pass.run(model, data, X, T + 1);
   Mat A, B, Kx, KF, Su, Uw;
-  derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, &pass);
-  if (biased) law_into(model, data, X, U, law, Kx, KF, &pass);
+  derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, pass);
+  if (biased) law_into(model, data, X, U, law, Kx, KF, pass);
   sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
-  return program.jacobian_rows(model, data, X, U, Su, Uw, &pass);
+  return program.jacobian_rows(model, data, X, U, Su, Uw, pass);
 }
 
 // The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
@@ -983,7 +968,7 @@ BOOST_PYTHON_MODULE(_core) {
       .def("evaluate_rollout", &CostProgram::evaluate_rollout,
            "evaluate_rollout(model, data, x0, U0, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
            "compensate_sign, tracking) -> (X, U, r, emulation cost, total cost)")
-      .def("jacobian", &CostProgram::jacobian_py, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
+      .def("jacobian", &CostProgram::jacobian, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
       .add_property("rows", &CostProgram::rows);
   bp::class_<Cholesky>("Cholesky", "Cholesky(H): H = L L^T, for solve(b)", bp::init<const RefMat &>())
       .add_property("ok", &Cholesky::ok)

@@ -120,6 +120,14 @@ def _reach(r: Agent):
     return np.array(r.reach.joints), r.reach.pull, r.reach.guess_deg
 
 
+def _core_reach(r: Agent) -> tuple[list[int], list[int]]:
+    """The IK's joints and pulled positions (``_reach``) as the compiled core's ``ik`` takes them: lists
+    of joint indices into q and of positions among those joints."""
+    joints, pull, _ = _reach(r)
+    index = list(range(r.model.nv)[joints]) if isinstance(joints, slice) else [int(j) for j in joints]
+    return index, [int(k) for k in pull]
+
+
 def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500, data: pin.Data | None = None) -> np.ndarray:
     """Damped least-squares IK from q (nr,) on the agent's reach joints (Table I's: hip, shoulder and
     elbow), the others (the legs) kept; returns q [rad].
@@ -136,8 +144,7 @@ def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500, d
     q = np.array(q, dtype=float)
     joints, pull, _ = _reach(r)
     if core.use_compiled():  # the same iterations in the compiled core
-        index = list(range(model.nv)[joints]) if isinstance(joints, slice) else [int(j) for j in joints]
-        return core.module().ik(model, data, int(r.tip), float(tx), float(tz), q, index, [int(k) for k in pull], iterations)
+        return core.module().ik(model, data, int(r.tip), float(tx), float(tz), q, *_core_reach(r), iterations)
     n = len(range(model.nv)[joints]) if isinstance(joints, slice) else len(joints)
     for _ in range(iterations):
         J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
@@ -198,10 +205,8 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
     Where the path leaves the robot's reach the IK stops at its nearest point."""
     Q, data = [np.array(q0, dtype=float)], r.model.createData()
     if core.use_compiled():  # the same, knot after knot, in the compiled core
-        joints, pull, _ = _reach(r)
-        index = list(range(r.model.nv)[joints]) if isinstance(joints, slice) else [int(j) for j in joints]
         targets = np.asarray(hand_path[1:], dtype=float).reshape(-1, 2)
-        return core.module().ik_path(r.model, data, int(r.tip), r.base, targets, Q[0], index, [int(k) for k in pull], 50)
+        return core.module().ik_path(r.model, data, int(r.tip), r.base, targets, Q[0], *_core_reach(r), 50)
     for target in hand_path[1:]:
         Q.append(_ik(r, target, Q[-1], iterations=50, data=data))
     return np.array(Q)
