@@ -662,9 +662,15 @@ class CostProgram {
                              const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
                              const bp::object &tracking) {
     Mat X, U;
+    const std::vector<int> frames = int_list(force_frames);
+    const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
+    // the rollout records every frame a linearisation at X reads (linearise: the same pass)
     own_.frames = frames_;
-    rollout_into(model, data, x0, U0, dt, damping, int_list(force_frames), signs,
-                 make_law(gravity_mask, compensate_frame, compensate_sign, tracking), X, U, &own_);
+    for (int f : frames) own_.add(f);
+    for (int f : {law.compensate_frame, law.follower, law.target}) own_.add(f);
+    rollout_into(model, data, x0, U0, dt, damping, frames, signs, law, X, U, &own_);
+    recorded_X_ = X;
+    recorded_ = true;
     Vec r(rows_);
     kinematics(model, data, X, &own_);
     run(model, X, U, r, nullptr, nullptr, nullptr);
@@ -688,28 +694,45 @@ class CostProgram {
   // channel's): (Jw (k, nw), r (k,), their indices (k,) in the stack). The Gauss-Newton model is the same.
   bp::tuple jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
                           const RefMat &Uw, const Pass &pass) {
-    Vec r(rows_);
-    Mat Jw(rows_, Su.cols());
+    Vec &r = work().r;
+    Mat &Jw = work().Jw;
+    r.resize(rows_);
+    Jw.resize(rows_, Su.cols());
     kinematics(model, data, X, &pass);
     run(model, X, U, r, &Jw, &Su, &Uw);
-    std::vector<int> keep;
-    for (int i = 0; i < rows_; ++i)
-      if ((Jw.row(i).array() != 0.0).any()) keep.push_back(i);
-    const int k = (int)keep.size();
-    Mat Jk(k, Jw.cols());
-    Vec rk(k);
-    Eigen::VectorXi index(k);
-    for (int i = 0; i < k; ++i) {
-      Jk.row(i) = Jw.row(keep[i]);
-      rk[i] = r[keep[i]];
-      index[i] = keep[i];
+    // the kept rows moved up in place (row k <= i), then handed over
+    int k = 0;
+    Eigen::VectorXi index(rows_);
+    for (int i = 0; i < rows_; ++i) {
+      if (!(Jw.row(i).array() != 0.0).any()) continue;
+      if (k != i) {
+        Jw.row(k) = Jw.row(i);
+        r[k] = r[i];
+      }
+      index[k++] = i;
     }
-    return bp::make_tuple(Jk, rk, index);
+    return bp::make_tuple(Mat(Jw.topRows(k)), Vec(r.head(k)), Eigen::VectorXi(index.head(k)));
   }
 
   int rows() const { return rows_; }
   const std::vector<int> &frames() const { return frames_; }
   Pass &scratch() { return scratch_; }  // a pass's storage for the fused linearisation, reused
+  // the fused linearisation's arrays, kept from one call to the next by each thread for every program it
+  // runs (a fresh allocation of these sizes, hundreds of kB, is pages freshly mapped by the system: the
+  // page faults cost a robot linearisation up to half its time, varying from one process to the next)
+  struct Work {
+    Mat A, B, Kx, KF, Su, Uw, Jw;
+    Vec r;
+  };
+  static Work &work() {
+    static thread_local Work w;
+    return w;
+  }
+  // the kinematics the last evaluate_rollout recorded, if its trajectory was X (nullptr otherwise)
+  const Pass *recorded(const RefMat &X) const {
+    return recorded_ && recorded_X_.rows() == X.rows() && recorded_X_.cols() == X.cols() && recorded_X_ == X ? &own_
+                                                                                                           : nullptr;
+  }
 
  private:
   // (emulation cost, total cost): the sums of r^2 over the emulation terms' rows and over all
@@ -736,6 +759,7 @@ class CostProgram {
   // this program's own, over the knots the frame terms read
   void kinematics(const Model &model, Data &data, const RefMat &X, const Pass *pass = nullptr) {
     if (!pass) {
+      recorded_ = false;
       own_.frames = frames_;
       own_.run(model, data, X, (int)X.rows(), &frame_knots_);
       pass = &own_;
@@ -905,6 +929,8 @@ class CostProgram {
   std::vector<int> frames_, frame_knots_;
   Pass own_, scratch_;                // this program's own pass (evaluate, jacobian, evaluate_rollout) and the
                                       // fused linearisation's
+  Mat recorded_X_;                     // the trajectory own_ holds the kinematics of (recorded_)
+  bool recorded_ = false;
   const Pass *view_ = nullptr;         // the pass the frame terms read, and where its frames are in it
   std::vector<int> view_slot_;
 };
@@ -920,13 +946,23 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
   const int nv = model.nv, T = (int)U.rows();
   const std::vector<int> frames = int_list(force_frames);
   const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
-  Pass &pass = program.scratch();  // one kinematics pass for every step: the force points', the law's, the costs'
-  pass.frames.clear();
-  for (int f : frames) pass.add(f);
-  for (int f : {law.compensate_frame, law.follower, law.target}) pass.add(f);
-  for (int f : program.frames()) pass.add(f);
-  pass.run(model, data, X, T + 1);
-  Mat A, B, Kx, KF, Su, Uw;
+  // one kinematics pass for every step: the force points', the law's, the costs'; the one the rollout of X
+  // recorded if X is the program's last evaluation (the solver's accepted trial), else a pass of its own
+  std::vector<int> needed = frames;
+  for (int f : {law.compensate_frame, law.follower, law.target})
+    if (f >= 0) needed.push_back(f);
+  for (int f : program.frames()) needed.push_back(f);
+  const Pass *recorded = program.recorded(X);
+  for (int f : needed)
+    if (recorded && recorded->slot(f) < 0) recorded = nullptr;
+  if (!recorded) {
+    Pass &own = program.scratch();
+    own.frames.clear();
+    for (int f : needed) own.add(f);
+    own.run(model, data, X, T + 1);
+  }
+  const Pass &pass = recorded ? *recorded : program.scratch();
+  auto &[A, B, Kx, KF, Su, Uw, Jw, r] = program.work();
   derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, pass);
   if (biased) law_into(model, data, X, U, law, Kx, KF, pass);
   sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);

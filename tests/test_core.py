@@ -112,6 +112,41 @@ def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems,
     _close([e_c.cost, e_c.total], [e_py.cost, e_py.total], f"{problem} emulation and total cost")
 
 
+def _fused(solver, X, U):
+    stacked = solver.linearise(X, U, sensitivities=False)[2]
+    return stacked.Jw.copy(), stacked.r.copy(), stacked.rows.copy()
+
+
+def test_a_linearisation_at_the_last_evaluation_reads_its_recorded_kinematics(problems):
+    """The solver linearises at its accepted trial, the last trajectory it evaluated: the compiled
+    linearisation then reads the kinematics that evaluation's rollout recorded instead of a pass of its
+    own. Both give the same numbers, bit for bit; another trajectory evaluated in between (or a plain
+    evaluation of the costs) makes it run its own pass again. The arrays the linearisation keeps from one
+    call to the next are shared by every solver on a thread: a robot solver's call in between changes
+    nothing of a human solver's."""
+    human_ocp, robot_ocp = problems["human"], problems["robot"]
+    w, w2 = _sample(human_ocp, 4), _sample(human_ocp, 5)
+    fresh = Solver(human_ocp, compiled=True)
+    X, U = fresh.rollout(w)
+    want = _fused(fresh, X, U)  # no evaluation before it: its own pass
+    s = Solver(human_ocp, compiled=True)
+    e = s.evaluate(w)
+    np.testing.assert_array_equal(e.X, X)
+    got = _fused(s, e.X, e.U)  # the recorded kinematics
+    other = s.evaluate(w2)
+    after_other = _fused(s, X, U)  # X is no longer the last evaluation's
+    s.program.evaluate(human_ocp.plant.model, s.data, other.X, other.U)
+    robot = Solver(robot_ocp, compiled=True)
+    re = robot.evaluate(_sample(robot_ocp, 6))
+    _fused(robot, re.X, re.U)  # the thread's shared arrays, at the robot problem's sizes
+    s.evaluate(w)
+    again = _fused(s, X, U)
+    for label, res in (("recorded", got), ("after another", after_other), ("after the robot", again)):
+        for a, b in zip(res, want):
+            np.testing.assert_array_equal(a, b, err_msg=label)
+    assert not np.array_equal(_fused(s, other.X, other.U)[1], want[1])
+
+
 def test_every_term_kind_has_its_twin_and_a_user_subclass_runs_in_python(problems):
     """The terms the task costs do not hold (the imitation of eq. 9, the torque limits of a real robot's
     problem, a hinged box penalty) against the Python path; and a user's subclass of a built-in term,
