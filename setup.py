@@ -4,10 +4,14 @@ declared in pyproject.toml.
 The core is compiled against the headers and libraries of the installed `pin` wheel (its cmeel prefix:
 Pinocchio, boost.python, eigenpy) and Eigen from `cmeel-eigen` (build requirements in pyproject.toml).
 It is optional: where it cannot be built (no C++ compiler), pinsts installs without it and runs on the
-Python path (pinsts.core says so once).
+Python path (pinsts.core says so once). On x86-64 a second, small module (pinsts/_kernels.cpp: Eigen only,
+compiled with -mavx2 -mfma) holds the sensitivity recursion for CPUs with AVX2 and FMA; the core is built
+for SSE2 like the pin wheel it links to, whose Eigen alignment it must share. PINSTS_CORE_SIMD=baseline
+at build time leaves the kernels out.
 """
 
 import os
+import platform
 import sys
 
 from setuptools import Extension, setup
@@ -32,7 +36,7 @@ def _extensions() -> list:
         print("pinsts: pin (Pinocchio) or numpy not found at build time: no compiled core", file=sys.stderr)
         return []
     lib = os.path.join(prefix, "lib")
-    return [
+    return _kernels(prefix) + [
         Extension(
             "pinsts._core",
             sources=["pinsts/_core.cpp"],
@@ -50,6 +54,25 @@ def _extensions() -> list:
             libraries=["pinocchio_default", f"boost_python{sys.version_info.major}{sys.version_info.minor}", "eigenpy"],
             language="c++",
             optional=True,  # no compiler: install without it (the Python path)
+        )
+    ]
+
+
+def _kernels(prefix: str) -> list:
+    """The AVX2/FMA kernels (pinsts/_kernels.cpp) on x86-64, unless PINSTS_CORE_SIMD=baseline: Eigen only,
+    compiled with -mavx2 -mfma whatever the build machine (pinsts.core loads them only on a CPU that has
+    both). Optional like the core: without them the core runs its own recursion."""
+    if platform.machine().lower() not in ("x86_64", "amd64") or os.environ.get("PINSTS_CORE_SIMD") == "baseline":
+        return []
+    return [
+        Extension(
+            "pinsts._kernels",
+            sources=["pinsts/_kernels.cpp"],
+            include_dirs=[os.path.join(prefix, "include", "eigen3")],
+            define_macros=[("NDEBUG", None)],
+            extra_compile_args=["-std=c++17", "-O3", "-g0", "-mavx2", "-mfma", "-fvisibility=hidden"],
+            language="c++",
+            optional=True,
         )
     ]
 

@@ -35,7 +35,7 @@ from collections import defaultdict
 import numpy as np
 import pinocchio as pin
 
-from pinsts import dynamics
+from pinsts import core, dynamics
 from pinsts.ilqr import Settings, Solver
 from pinsts.models import coupled_plant, human, robot
 from pinsts.tasks import human as human_task
@@ -74,8 +74,8 @@ class TimedSolver(Solver):
     def evaluate(self, w):
         return self._timed("evaluate", super().evaluate, w)
 
-    def linearise(self, X, U, sensitivities=True):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
-        return self._timed("linearisation", super().linearise, X, U, sensitivities)
+    def linearise(self, X, U, sensitivities=True, out=None):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
+        return self._timed("linearisation", super().linearise, X, U, sensitivities, out)
 
     def gauss_newton(self, *args):
         return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
@@ -159,7 +159,8 @@ def main() -> None:
     if os.environ.get("OMP_NUM_THREADS") != "1":
         print("note: run with OMP_NUM_THREADS=1 for comparable figures")
     print(
-        f"pin {pin.__version__}, numpy {np.__version__}, method std, cold start, median of {args.reps} solves"
+        f"pin {pin.__version__}, numpy {np.__version__}, method std, cold start, median of {args.reps} solves; "
+        f"the compiled core's sensitivity recursion: {core.kernels()}"
     )
     for name, situation in SUBJECTS.items():
         print(f"\n{name}: {situation.mass:g} kg, {situation.height:g} m, R = {situation.weights}")

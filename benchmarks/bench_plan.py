@@ -47,7 +47,7 @@ def main() -> None:
             times[name].append(t)
             iterations[name].append(it)
     print(f"{a.tests} test situations of Experiment 2 (seed 0), combined, shipped library; "
-          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}")
+          f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; the compiled core's recursion: {core.kernels()}")
     print(f"{'path':<10} {'median [ms]':>12} {'p90 [ms]':>10} {'max [ms]':>10} {'iterations (median)':>20}")
     for name in PATHS:
         t = 1e3 * np.array(times[name])

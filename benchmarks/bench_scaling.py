@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from pinsts import core
 from pinsts.ilqr import Settings, Solver
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
@@ -64,8 +65,8 @@ class TimedSolver(Solver):
         self.rollouts += 1
         return self._timed("evaluations", super().evaluate, w)
 
-    def linearise(self, X, U, sensitivities=True):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
-        return self._timed("linearisation", super().linearise, X, U, sensitivities)
+    def linearise(self, X, U, sensitivities=True, out=None):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
+        return self._timed("linearisation", super().linearise, X, U, sensitivities, out)
 
     def gauss_newton(self, *args):
         return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
@@ -201,7 +202,8 @@ def main(argv=None):
         by_basis = [measure(HumanTask(n_basis=n), a.reps, a.iterations, Scene(), compiled) for n in BASES]
         runs[compiled] = (by_T, by_basis)
     print(
-        f"pinsts {a.iterations} iterations from the cold start, median of {a.reps}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}"
+        f"pinsts {a.iterations} iterations from the cold start, median of {a.reps}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; "
+        f"the compiled core's recursion: {core.kernels()}"
     )
     for compiled, (by_T, by_basis) in runs.items():
         path = "compiled core" if compiled else "Python path"

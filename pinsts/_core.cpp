@@ -25,6 +25,8 @@
 #include <pinocchio/multibody.hpp>
 
 #include <Eigen/Cholesky>
+
+#include "_recursion.hpp"
 #include <boost/python.hpp>
 #include <boost/python/tuple.hpp>
 #include <eigenpy/eigenpy.hpp>
@@ -33,6 +35,7 @@
 #include <cmath>
 #include <memory>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace bp = boost::python;
@@ -44,6 +47,7 @@ using Matrix6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
 using Matrix3x = Eigen::Matrix<double, 3, Eigen::Dynamic>;
 using RefMat = Eigen::Ref<const Mat>;
 using RefVec = Eigen::Ref<const Vec>;
+using OutMat = Eigen::Ref<Mat>;  // an array written in place (a NumPy array from Python)
 constexpr auto WORLD = pinocchio::LOCAL_WORLD_ALIGNED;
 
 namespace {
@@ -89,10 +93,12 @@ Law make_law(const bp::object &gravity_mask, int compensate_frame, double compen
 // d(sum_p J_p^T F_p)/dq (nv, nv) for world-constant forces F_p (x, z) at points of world-aligned Jacobians
 // J_p (6, nv) (dynamics.force_torque_derivative): C[j, k] = sum_p (F_p x w_j) . J_k, mirrored from its
 // upper triangle, d tau_k / dq_j = C[min(j, k), max(j, k)].
-Mat force_torque_derivative(const std::vector<Matrix6x> &J, const std::vector<Eigen::Vector2d> &F) {
+// Into C (nv, nv), fxw (3, nv) its scratch (storage kept by the caller across knots).
+void force_torque_derivative(const std::vector<Matrix6x> &J, const std::vector<Eigen::Vector2d> &F, Mat &C,
+                             Matrix3x &fxw) {
   const int nv = (int)J[0].cols();
-  Mat C = Mat::Zero(nv, nv);
-  Matrix3x fxw(3, nv);
+  C.setZero(nv, nv);
+  fxw.resize(3, nv);
   for (size_t p = 0; p < J.size(); ++p) {
     const Eigen::Vector3d f(F[p][0], 0.0, F[p][1]);
     for (int j = 0; j < nv; ++j) fxw.col(j) = f.cross(Eigen::Vector3d(J[p].col(j).tail<3>()));
@@ -100,14 +106,15 @@ Mat force_torque_derivative(const std::vector<Matrix6x> &J, const std::vector<Ei
   }
   for (int j = 0; j < nv; ++j)
     for (int k = 0; k < j; ++k) C(j, k) = C(k, j);
-  return C;
 }
 
 // d(J v)/dq (3, nv) of a frame origin's world velocity J v at fixed v (dynamics.point_velocity_derivative):
 // column j is w_j x (sum_{k >= j} J_k v_k) + (sum_{k < j} w_k v_k) x J_j.
-Matrix3x point_velocity_derivative(const Matrix6x &J, const Vec &v) {
+// Into out (3, nv), after (3, nv) its scratch.
+void point_velocity_derivative(const Matrix6x &J, const Vec &v, Matrix3x &out, Matrix3x &after) {
   const int nv = (int)J.cols();
-  Matrix3x after(3, nv), out(3, nv);
+  after.resize(3, nv);
+  out.resize(3, nv);
   Eigen::Vector3d sum = Eigen::Vector3d::Zero(), before = Eigen::Vector3d::Zero();
   for (int j = nv - 1; j >= 0; --j) {
     sum += J.col(j).head<3>() * v[j];
@@ -118,7 +125,6 @@ Matrix3x point_velocity_derivative(const Matrix6x &J, const Vec &v) {
     out.col(j) = w.cross(Eigen::Vector3d(after.col(j))) + before.cross(lin);
     before += w * v[j];
   }
-  return out;
 }
 
 // One kinematics pass over the knots of a trajectory, shared by the steps that read it (the derivatives,
@@ -299,7 +305,8 @@ void derivatives_into(const Model &model, Data &data, const RefMat &X, const Ref
   const size_t np = frames.size();
   A.resize(T * nx, nx);
   B.resize(T * nx, nu);
-  Mat Minv(nv, nv), a_q(nv, nv), a_v(nv, nv);
+  Mat Minv(nv, nv), a_q(nv, nv), a_v(nv, nv), C(nv, nv);
+  Matrix3x fxw(3, nv);
   std::vector<Matrix6x> Jp(np, Matrix6x::Zero(6, nv));
   std::vector<Eigen::Vector2d> Fp(np);
   Eigen::Matrix<double, 2, Eigen::Dynamic> JF(2, nv);
@@ -320,7 +327,8 @@ void derivatives_into(const Model &model, Data &data, const RefMat &X, const Ref
     data.Minv.triangularView<Eigen::StrictlyLower>() = data.Minv.transpose().triangularView<Eigen::StrictlyLower>();
     Minv = data.Minv;
     a_q = data.ddq_dq;
-    a_q.noalias() += Minv * force_torque_derivative(Jp, Fp);  // the world-force term
+    force_torque_derivative(Jp, Fp, C, fxw);
+    a_q.noalias() += Minv * C;  // the world-force term
     a_v = data.ddq_dv - Minv * damping.asDiagonal();           // tau_eff = tau - b v
     auto At = A.block(t * nx, 0, nx, nx);
     auto Bt = B.block(t * nx, 0, nx, nu);
@@ -354,7 +362,13 @@ void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, 
   Kx.setZero(T * nv, nx);
   KF.setZero(T * nv, 2);
   Eigen::MatrixXd dg(nv, nv);
-  Matrix6x Jc = Matrix6x::Zero(6, nv), Jf = Matrix6x::Zero(6, nv), Jt = Matrix6x::Zero(6, nv);
+  Matrix6x Jf = Matrix6x::Zero(6, nv), Jt = Matrix6x::Zero(6, nv);
+  // storage kept across the knots: one force point's Jacobian and force, the products' results
+  std::vector<Matrix6x> one(1, Matrix6x::Zero(6, nv));
+  std::vector<Eigen::Vector2d> one_force(1);
+  Mat C(nv, nv), dtau_dq(nv, nv), dtau_dv(nv, nv);
+  Matrix3x fxw(3, nv), dvf(3, nv), dvt(3, nv), after(3, nv);
+  Eigen::Matrix<double, 2, Eigen::Dynamic> Jf2(2, nv), gapJ(2, nv), dgap(2, nv), G(2, nv);
   Vec q(nv), v(nv);
   for (int t = 0; t < T; ++t) {
     q = X.row(t).head(nv).transpose();
@@ -367,9 +381,10 @@ void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, 
       Kq = law.gravity_mask.asDiagonal() * dg;
     }
     if (law.compensate_frame >= 0) {
-      Jc = pass.jacobian(law.compensate_frame, t);
-      const Eigen::Vector2d F = law.compensate_sign * U.row(t).tail(2).transpose();
-      Kq -= force_torque_derivative({Jc}, {F});
+      const Matrix6x &Jc = one[0] = pass.jacobian(law.compensate_frame, t);
+      one_force[0] = law.compensate_sign * U.row(t).tail(2).transpose();
+      force_torque_derivative(one, one_force, C, fxw);
+      Kq -= C;
       KF.block(t * nv, 0, nv, 1) -= law.compensate_sign * Jc.row(0).transpose();
       KF.block(t * nv, 1, nv, 1) -= law.compensate_sign * Jc.row(2).transpose();
     }
@@ -377,18 +392,22 @@ void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, 
       Jf = pass.jacobian(law.follower, t);
       Jt = pass.jacobian(law.target, t);
       const Eigen::Vector3d &pf = pass.position(law.follower, t), &pt = pass.position(law.target, t);
-      Eigen::Matrix<double, 2, Eigen::Dynamic> Jf2(2, nv), gapJ(2, nv), dgap(2, nv);
       Jf2.row(0) = Jf.row(0);
       Jf2.row(1) = Jf.row(2);
       gapJ.row(0) = Jt.row(0) - Jf.row(0);
       gapJ.row(1) = Jt.row(2) - Jf.row(2);
       const Eigen::Vector2d gap(pt[0] - pf[0], pt[2] - pf[2]);
       const Eigen::Vector2d force = law.Kp * gap + law.Kd * (gapJ * v);
-      const Matrix3x dvf = point_velocity_derivative(Jf, v), dvt = point_velocity_derivative(Jt, v);
+      point_velocity_derivative(Jf, v, dvf, after);
+      point_velocity_derivative(Jt, v, dvt, after);
       dgap.row(0) = dvt.row(0) - dvf.row(0);
       dgap.row(1) = dvt.row(2) - dvf.row(2);
-      const Mat dtau_dq = force_torque_derivative({Jf}, {force}) + Jf2.transpose() * (law.Kp * gapJ + law.Kd * dgap);
-      const Mat dtau_dv = Jf2.transpose() * (law.Kd * gapJ);
+      one[0] = Jf;
+      one_force[0] = force;
+      force_torque_derivative(one, one_force, dtau_dq, fxw);
+      G = law.Kp * gapJ + law.Kd * dgap;
+      dtau_dq.noalias() += Jf2.transpose() * G;
+      dtau_dv.noalias() = Jf2.transpose() * (law.Kd * gapJ);
       Kq += law.tracking_mask.asDiagonal() * dtau_dq;
       Kv += law.tracking_mask.asDiagonal() * dtau_dv;
     }
@@ -411,30 +430,55 @@ bp::tuple law_jacobians(const Model &model, Data &data, const RefMat &X, const R
   return bp::make_tuple(Kx, KF);
 }
 
-// The forward sensitivities of eqs. (2)-(3) (ilqr.Solver.linearise): with A (T * nx, nx), B (T * nx, nu),
-// EPhi (T * nu, nw), and the law's Kx (T * nv, nx), KF (T * nv, 2) (None: no bias),
-//   Uw_t = EPhi_t (+ [Kx_t Su_t + KF_t Uw_t[nv:]] on the torque rows),  Su_{t+1} = A_t Su_t + B_t Uw_t,
-// the q rows by the integrator's own rule, q+ = q + dt v+ (A's and B's q rows are [I, 0] + dt times their
-// v rows): half the products of the dense recursion. Returns Su ((T+1) * nx, nw) and Uw (T * nu, nw).
+// The recursion below on the AVX2/FMA kernels of pinsts._kernels (pinsts/_kernels.cpp), where pinsts.core
+// handed them over (use_kernels: the CPU has both), else null. One choice per process.
+using SensitivityKernel = void (*)(const double *, const double *, const double *, const double *, const double *,
+                                   int, int, int, int, int, double, int, int, double *, double *);
+SensitivityKernel sensitivity_kernel = nullptr;
+
+// use_kernels(capsule or None): the kernels of pinsts._kernels from now on, or (None) the core's own
+void use_kernels(const bp::object &capsule) {
+  if (capsule.is_none()) {
+    sensitivity_kernel = nullptr;
+    return;
+  }
+  void *p = PyCapsule_GetPointer(capsule.ptr(), "pinsts._kernels.sensitivities");
+  if (!p) bp::throw_error_already_set();
+  sensitivity_kernel = reinterpret_cast<SensitivityKernel>(p);
+}
+
+bool kernels_in_use() { return sensitivity_kernel != nullptr; }
+
+// Whether this CPU runs the kernels of pinsts._kernels (AVX2 and FMA), asked before that module is loaded.
+bool cpu_has_avx2_fma() {
+#if defined(__x86_64__) || defined(__i386__)
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
+// The forward sensitivities of eqs. (2)-(3) (ilqr.Solver.linearise; _recursion.hpp): with A (T * nx, nx),
+// B (T * nx, nu), EPhi (T * nu, nw), and the law's Kx (T * nv, nx), KF (T * nv, 2) (null: no bias),
+// Su ((T+1) * nx, nw) and Uw (T * nu, nw). Where Kx's v columns are all zero (no spring-damper) or KF is
+// (no compensation), their products are skipped. On the kernels of pinsts._kernels where they are in
+// use, else this module's own build of the same recursion.
 void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, const Mat *KF, int nv,
                         double dt, Mat &Su, Mat &Uw) {
   const int nx = (int)A.cols(), nu = (int)B.cols(), nw = (int)EPhi.cols(), T = (int)(A.rows() / nx);
   const bool biased = Kx != nullptr;
+  const bool speeds = biased && (Kx->rightCols(nx - nv).array() != 0.0).any();
+  const bool forces = biased && (KF->array() != 0.0).any();
+  // the recursion reads packed row-major arrays
+  const Mat A_packed = A.outerStride() == nx ? Mat() : Mat(A), B_packed = B.outerStride() == nu ? Mat() : Mat(B),
+            EPhi_packed = EPhi.outerStride() == nw ? Mat() : Mat(EPhi);
+  const double *a = A_packed.size() ? A_packed.data() : A.data(), *b = B_packed.size() ? B_packed.data() : B.data(),
+               *e = EPhi_packed.size() ? EPhi_packed.data() : EPhi.data();
   Su.resize((T + 1) * nx, nw);
-  Uw = EPhi;
-  Su.topRows(nx).setZero();
-  for (int t = 0; t < T; ++t) {
-    const auto Su_t = Su.block(t * nx, 0, nx, nw);
-    auto Uw_t = Uw.block(t * nu, 0, nu, nw);
-    if (biased) {
-      Uw_t.topRows(nv).noalias() += Kx->block(t * nv, 0, nv, nx) * Su_t;
-      Uw_t.topRows(nv).noalias() += KF->block(t * nv, 0, nv, 2) * Uw_t.bottomRows(nu - nv);
-    }
-    auto Sv = Su.block((t + 1) * nx + nv, 0, nv, nw);
-    Sv.noalias() = A.block(t * nx + nv, 0, nv, nx) * Su_t;
-    Sv.noalias() += B.block(t * nx + nv, 0, nv, nu) * Uw_t;
-    Su.block((t + 1) * nx, 0, nv, nw) = Su_t.topRows(nv) + dt * Sv;
-  }
+  Uw.resize(T * nu, nw);
+  const auto recursion = sensitivity_kernel ? sensitivity_kernel : &sensitivity_recursion;
+  recursion(a, b, e, biased ? Kx->data() : nullptr, biased ? KF->data() : nullptr, T, nx, nu, nw, nv, dt, speeds,
+            forces, Su.data(), Uw.data());
 }
 
 bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj,
@@ -685,22 +729,25 @@ class CostProgram {
                      const RefMat &Uw) {
     Vec r(rows_);
     Mat Jw(rows_, Su.cols());
+    OutMat out(Jw);
     kinematics(model, data, X);
-    run(model, X, U, r, &Jw, &Su, &Uw);
+    run(model, X, U, r, &out, &Su, &Uw);
     return bp::make_tuple(Jw, r);
   }
 
   // The same, only the rows whose Jacobian in w is not zero (an inactive hinge's, an unweighted
   // channel's): (Jw (k, nw), r (k,), their indices (k,) in the stack). The Gauss-Newton model is the same.
+  // Into Jw (at least rows(), nw), its first k rows: the caller's array (a NumPy array the solver keeps).
   bp::tuple jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
-                          const RefMat &Uw, const Pass &pass) {
+                          const RefMat &Uw, const Pass &pass, OutMat Jw) {
+    if (Jw.rows() < rows_ || Jw.cols() != Su.cols())
+      throw std::invalid_argument("CostProgram: the Jacobian's array must have (rows, nw) = (" +
+                                  std::to_string(rows_) + ", " + std::to_string(Su.cols()) + ")");
     Vec &r = work().r;
-    Mat &Jw = work().Jw;
     r.resize(rows_);
-    Jw.resize(rows_, Su.cols());
     kinematics(model, data, X, &pass);
     run(model, X, U, r, &Jw, &Su, &Uw);
-    // the kept rows moved up in place (row k <= i), then handed over
+    // the kept rows moved up in place (row k <= i)
     int k = 0;
     Eigen::VectorXi index(rows_);
     for (int i = 0; i < rows_; ++i) {
@@ -711,7 +758,7 @@ class CostProgram {
       }
       index[k++] = i;
     }
-    return bp::make_tuple(Mat(Jw.topRows(k)), Vec(r.head(k)), Eigen::VectorXi(index.head(k)));
+    return bp::make_tuple(k, Vec(r.head(k)), Eigen::VectorXi(index.head(k)));
   }
 
   int rows() const { return rows_; }
@@ -721,7 +768,7 @@ class CostProgram {
   // runs (a fresh allocation of these sizes, hundreds of kB, is pages freshly mapped by the system: the
   // page faults cost a robot linearisation up to half its time, varying from one process to the next)
   struct Work {
-    Mat A, B, Kx, KF, Su, Uw, Jw;
+    Mat A, B, Kx, KF, Su, Uw;
     Vec r;
   };
   static Work &work() {
@@ -773,7 +820,7 @@ class CostProgram {
   const Matrix6x &J(int slot, int t) const { return view_->J[view_slot_[slot]][t]; }
 
   // Every term's rows: r, and with Jw (not null) their Jacobian in w.
-  void run(const Model &model, const RefMat &X, const RefMat &U, Vec &r, Mat *Jw, const RefMat *Su,
+  void run(const Model &model, const RefMat &X, const RefMat &U, Vec &r, OutMat *Jw, const RefMat *Su,
            const RefMat *Uw) const {
     const int nv = model.nv, nx = 2 * nv, nu = (int)U.cols();
     const int nw = Jw ? (int)Jw->cols() : 0;
@@ -829,7 +876,6 @@ class CostProgram {
             const int n = c.model->nv;
             const Vec q = x.segment(c.q_start, n).transpose();
             const Eigen::Vector3d com = pinocchio::centerOfMass(*c.model, *c.data, q);
-            const Matrix3x Jc = pinocchio::jacobianCenterOfMass(*c.model, *c.data, q);
             const double m_moving = c.data->mass[0], root = c.model->inertias[0].mass();
             const double total = m_moving + root;
             const double cx = (m_moving * com[0] + root * c.model->inertias[0].lever()[0]) / total;
@@ -837,8 +883,10 @@ class CostProgram {
             r[row] = c.s[0] * rk;
             if (Jw) {
               Jw->row(row).setZero();
-              if (rk != 0.0)
+              if (rk != 0.0) {  // the CoM's Jacobian only where the hinge is active (its row is zero elsewhere)
+                const Matrix3x Jc = pinocchio::jacobianCenterOfMass(*c.model, *c.data, q);
                 for (int j = 0; j < n; ++j) Jw->row(row) += (c.s[0] * ((m_moving / total) * Jc(0, j))) * Su_t(c.q_start + j);
+              }
             }
             break;
           }
@@ -915,7 +963,8 @@ class CostProgram {
         if (Jq) {
           Jv.row(0) = J.row(0);
           Jv.row(1) = J.row(2);
-          const Matrix3x dv = point_velocity_derivative(J, v);
+          Matrix3x dv, after;
+          point_velocity_derivative(J, v, dv, after);
           Jq->row(0) = dv.row(0);
           Jq->row(1) = dv.row(2);
         }
@@ -938,14 +987,15 @@ class CostProgram {
 // The solver's whole linearisation in one call (ilqr.Solver.linearise with the costs' compiled twin):
 // derivatives, the law's Jacobians, the sensitivities and the cost terms' Jacobian in w, the functions
 // above in turn on one kinematics pass (Pass), without handing A, B, Kx, Su or Uw back to Python.
-// Returns the rows of nonzero Jacobian (CostProgram::jacobian_rows): (Jw (k, nw), r (k,), rows (k,)).
+// The rows of nonzero Jacobian (CostProgram::jacobian_rows) into Jw's first k: returns (k, r (k,), rows (k,)).
 bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt, const RefVec &damping,
                     const bp::list &force_frames, const RefVec &signs, const bp::object &gravity_mask,
-                    int compensate_frame, double compensate_sign, const bp::object &tracking, bool biased,
-                    const RefMat &EPhi, CostProgram &program) {
+                    int compensate_frame, double compensate_sign, const bp::object &tracking, const RefMat &EPhi,
+                    CostProgram &program, OutMat Jw) {
   const int nv = model.nv, T = (int)U.rows();
   const std::vector<int> frames = int_list(force_frames);
   const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
+  const bool biased = law.gravity || law.compensate_frame >= 0 || law.follower >= 0;
   // one kinematics pass for every step: the force points', the law's, the costs'; the one the rollout of X
   // recorded if X is the program's last evaluation (the solver's accepted trial), else a pass of its own
   std::vector<int> needed = frames;
@@ -962,11 +1012,11 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
     own.run(model, data, X, T + 1);
   }
   const Pass &pass = recorded ? *recorded : program.scratch();
-  auto &[A, B, Kx, KF, Su, Uw, Jw, r] = program.work();
+  auto &[A, B, Kx, KF, Su, Uw, r] = program.work();
   derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, pass);
   if (biased) law_into(model, data, X, U, law, Kx, KF, pass);
   sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
-  return program.jacobian_rows(model, data, X, U, Su, Uw, pass);
+  return program.jacobian_rows(model, data, X, U, Su, Uw, pass, Jw);
 }
 
 // The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
@@ -1009,7 +1059,11 @@ BOOST_PYTHON_MODULE(_core) {
   bp::class_<Cholesky>("Cholesky", "Cholesky(H): H = L L^T, for solve(b)", bp::init<const RefMat &>())
       .add_property("ok", &Cholesky::ok)
       .def("solve", &Cholesky::solve, "solve(b) -> H^-1 b");
+  bp::def("use_kernels", &use_kernels,
+          "use_kernels(capsule or None): the sensitivity kernel of pinsts._kernels from now on, or the core's own");
+  bp::def("kernels_in_use", &kernels_in_use, "kernels_in_use() -> whether pinsts._kernels' kernel runs");
+  bp::def("cpu_has_avx2_fma", &cpu_has_avx2_fma, "cpu_has_avx2_fma() -> whether this CPU runs pinsts._kernels");
   bp::def("linearise", &linearise,
           "linearise(model, data, X, U, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
-          "compensate_sign, tracking, biased, EPhi, program) -> (Jw, r, rows)");
+          "compensate_sign, tracking, EPhi, program, Jw) -> (k, r, rows): Jw's first k rows written");
 }

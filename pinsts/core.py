@@ -12,6 +12,8 @@ compiled (``pinsts._core``)         Python
 ``derivatives``                     ``dynamics.trajectory_derivatives``
 ``law_jacobians``                   ``control.ControlLaw.jacobians``
 ``sensitivities``                   the recursion of ``ilqr.Solver.linearise``
+                                    (the core's runs on ``pinsts._kernels``
+                                    where the CPU has AVX2 and FMA)
 ``CostProgram``                     the cost terms (``tasks.costs``) of
                                     ``ilqr.Solver.evaluate`` (with the
                                     rollout: ``evaluate_rollout``) and their
@@ -29,6 +31,12 @@ Which path runs: ``compiled=True`` / ``False`` where a function takes it (``ilqr
 ``ilqr.solve``), else the environment variable ``PINSTS_CORE`` (``python`` or ``compiled``), else the
 compiled core when it was built. Where it was not (no compiler at install time), pinsts runs on the
 Python path and says so once.
+
+The core is built for SSE2, like the pin wheel it links to. On x86-64 CPUs with AVX2 and FMA its
+sensitivity recursion runs on the kernels of ``pinsts._kernels`` (``pinsts/_kernels.cpp``, compiled for
+them): ``kernels()`` says which (``"avx2-fma"`` or ``"baseline"``), ``PINSTS_CORE_SIMD=baseline`` keeps
+the core's own, and ``select_kernels`` chooses at run time. The two round differently (fused
+multiply-adds), so a solve may end an iteration apart; both match the Python path to 1e-12.
 """
 
 from __future__ import annotations
@@ -49,6 +57,7 @@ else:
     _WHY = ""
 
 ENV = "PINSTS_CORE"
+SIMD_ENV = "PINSTS_CORE_SIMD"
 
 
 def available() -> bool:
@@ -99,3 +108,42 @@ def cost_program(costs, T: int, nx: int, nu: int):
 def module():
     """The compiled module ``pinsts._core`` (``available()`` first)."""
     return _core
+
+
+def _kernel_capsule():
+    """The sensitivity kernel of ``pinsts._kernels`` where this CPU has AVX2 and FMA and it was built
+    (checked before the module, compiled for them, is loaded), else None."""
+    if _core is None or not _core.cpu_has_avx2_fma():
+        return None
+    try:
+        from . import _kernels
+    except ImportError:
+        return None
+    return _kernels.sensitivities
+
+
+def select_kernels(simd: bool = True) -> str:
+    """Run the compiled core's sensitivity recursion on the AVX2/FMA kernels (``simd``: where this CPU
+    has both and they were built) or on the core's own, for the rest of the process; returns
+    ``kernels()``."""
+    if _core is not None:
+        _core.use_kernels(_kernel_capsule() if simd else None)
+    return kernels()
+
+
+def kernels() -> str:
+    """The compiled core's sensitivity recursion in use: ``"avx2-fma"`` (``pinsts._kernels``) or
+    ``"baseline"`` (the core's own, SSE2)."""
+    return "avx2-fma" if _core is not None and _core.kernels_in_use() else "baseline"
+
+
+def _simd_choice() -> bool:
+    """``$PINSTS_CORE_SIMD``: ``baseline`` keeps the core's own recursion; unset (or ``avx2-fma``) the
+    kernels where the CPU has them; anything else is said once and ignored."""
+    choice = os.environ.get(SIMD_ENV, "").strip().lower()
+    if choice not in ("", "baseline", "avx2-fma"):
+        _say_once(f"pinsts: {SIMD_ENV} must be 'baseline' or 'avx2-fma', got {choice!r}; ignored")
+    return choice != "baseline"
+
+
+select_kernels(_simd_choice())  # the process's choice, once at import

@@ -231,6 +231,7 @@ class Solver:
         self.cost_frames = tuple(dict.fromkeys(f for c in costs for f in c.frames))
         # the costs' compiled twin (None: a term without one, or the Python path); it reads its own frames
         self.program = core.cost_program(costs, ocp.T, ocp.plant.nx, ocp.plant.nu) if self.compiled else None
+        self._stack = None if self.program is None else np.empty((self.program.rows, ocp.nw))
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
         self._force_frames = list(force_frames)
         cost_frames = () if self.program is not None else self.cost_frames
@@ -289,7 +290,7 @@ class Solver:
         return out if self.extra is None else {**out, **self.extra.by_name(kin, X, U)}
 
     # --- linearisation ---------------------------------------------------------------------------
-    def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True):
+    def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True, out: np.ndarray | None = None):
         """Su (T+1, nx, nw) = dx_t/dw, Uw (T, nu, nw) = du_t/dw (forward recursion, eqs. 2-3) and the
         weighted residuals with their Jacobians, all from one kinematics pass over X: a list of
         ``Residual`` (the Python path), or, from the costs' compiled twin, ``Stacked``: the residuals
@@ -298,17 +299,19 @@ class Solver:
         ``sensitivities=False`` (the solver's own use: the Gauss-Newton model needs only Jw and r): with
         the costs' compiled twin, the whole linearisation is one call of the compiled core, the same
         steps without handing A, B, Su, Uw back, only the rows of nonzero Jacobian (``Stacked.rows``),
-        and Su, Uw are None."""
+        and Su, Uw are None. ``out`` (``(program.rows, nw)``): the array that Jacobian is written into
+        (``Stacked.Jw`` is then a view of it, until the next call with it), else a new one."""
         ocp, plant = self.ocp, self.ocp.plant
         nv, T = plant.nv, ocp.T
         compiled = self.compiled
         if not sensitivities and self.program is not None:
-            law, nw = ocp.law, ocp.nw
-            Jw, r, rows = core.module().linearise(
+            nw = ocp.nw
+            Jw = np.empty((self.program.rows, nw)) if out is None else out
+            k, r, rows = core.module().linearise(
                 plant.model, self.data, X, U, plant.dt, plant.damping, self._force_frames,
-                plant.signs, *core_law(plant, law), law.biased, self.EPhi.reshape(-1, nw), self.program,
+                plant.signs, *core_law(plant, ocp.law), self.EPhi.reshape(-1, nw), self.program, Jw,
             )
-            return None, None, Stacked(Jw, r, rows)
+            return None, None, Stacked(Jw[:k], r, rows)
         kin = None if self.program is not None else self.workspace.kinematics(X, self.frames)
         A, B = plant.derivatives(self.data, X, U, kin, compiled)
         Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
@@ -383,7 +386,8 @@ class Solver:
     def direction(self, cur: _Eval) -> _Direction:
         """The Gauss-Newton model at ``cur`` (eq. 11) and the scaling D of its damping."""
         s = self.settings
-        Su, Uw, residuals = self.linearise(cur.X, cur.U, sensitivities=False)
+        # the stacked Jacobian in the solver's own array: this direction's until the next one
+        Su, Uw, residuals = self.linearise(cur.X, cur.U, sensitivities=False, out=self._stack)
         gw, Hw, Jw, _ = self.gauss_newton(Su, Uw, residuals)
         diag = np.diag(Hw)
         D = np.diag(np.maximum(diag, s.diag_floor * max(np.max(diag), _TINY)))

@@ -282,3 +282,54 @@ def test_without_the_core_pinsts_runs_on_the_python_path_and_says_so_once():
     run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stderr.count("the compiled core is not available") == 1, run.stderr
+
+
+def _cpu_runs_the_kernels() -> bool:
+    return core.available() and core.module().cpu_has_avx2_fma()
+
+
+def test_the_kernels_run_where_the_cpu_has_avx2_and_fma():
+    """On x86-64 `make test` builds pinsts._kernels too; where the CPU has AVX2 and FMA the core's
+    recursion runs on them by default, elsewhere on its own (``kernels()`` is "baseline")."""
+    if not _cpu_runs_the_kernels():
+        assert core.kernels() == "baseline"
+        pytest.skip("this CPU lacks AVX2 or FMA: the core's own recursion")
+    assert core.kernels() == "avx2-fma", "pinsts._kernels did not load; rebuild with `make`"
+
+
+@pytest.mark.parametrize("problem", ["human", "robot"])
+def test_the_kernels_sensitivities_equal_the_core_recursion(problems, problem):
+    """The AVX2/FMA kernel of the recursion and the core's own (SSE2): the same Su, Uw to 1e-12 and the
+    same linearisation (rows, Jw, r), both through ``_core.sensitivities`` and the solver's fused call."""
+    if not _cpu_runs_the_kernels():
+        pytest.skip("this CPU lacks AVX2 or FMA")
+    ocp = problems[problem]
+    s = Solver(ocp, compiled=True)
+    X, U = s.rollout(_sample(ocp, 7))
+    out = {}
+    try:
+        for simd in (True, False):
+            assert core.select_kernels(simd) == ("avx2-fma" if simd else "baseline")
+            Su, Uw, _ = s.linearise(X, U)
+            out[simd] = (Su, Uw, _fused(s, X, U))
+    finally:
+        core.select_kernels(True)
+    (Su_k, Uw_k, fused_k), (Su_b, Uw_b, fused_b) = out[True], out[False]
+    _close(Su_k, Su_b, f"{problem} Su, kernel against the core's")
+    _close(Uw_k, Uw_b, f"{problem} Uw, kernel against the core's")
+    assert not np.array_equal(Su_k, Su_b), "the kernel should round differently (fused multiply-adds)"
+    np.testing.assert_array_equal(fused_k[2], fused_b[2])
+    _close(fused_k[0], fused_b[0], f"{problem} Jw")
+    _close(fused_k[1], fused_b[1], f"{problem} r")
+
+
+def test_a_baseline_choice_keeps_the_core_recursion_and_a_bad_one_is_said_once():
+    code = "from pinsts import core; print(core.kernels())"
+    for value, want in (("baseline", "baseline"), ("avx", None)):
+        env = {**os.environ, core.SIMD_ENV: value}
+        run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, run.stderr
+        if want is not None:
+            assert run.stdout.strip() == want
+        else:
+            assert run.stderr.count(f"{core.SIMD_ENV} must be") == 1 and len(run.stderr.splitlines()) == 1

@@ -82,7 +82,10 @@ def test_the_architecture_module_map_is_the_package():
 
     if not core.available():  # built without a compiler: tests/test_core.py says so
         named.discard("pinsts._core")
+    package = {"pinsts"} | {m.name for m in pkgutil.walk_packages(pinsts.__path__, "pinsts.")}
+    if not (core.available() and core.module().cpu_has_avx2_fma()) or "pinsts._kernels" not in package:
+        named.discard("pinsts._kernels")  # not built (not x86-64), or not for this CPU: not to be loaded
+        package.discard("pinsts._kernels")
     for name in sorted(named):
         importlib.import_module(name)  # raises if the map names a module that is not there
-    package = {"pinsts"} | {m.name for m in pkgutil.walk_packages(pinsts.__path__, "pinsts.")}
     assert named == package, (sorted(package - named), sorted(named - package))

@@ -28,6 +28,8 @@ from pinsts.tasks.human import HumanTask, Situation
 from pinsts.tasks.robot import RobotTask
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
+# the compiled core's recursion the committed experiment records were made with (pinsts.core.kernels())
+RECORDS_KERNELS = "avx2-fma"
 
 # README, "Time per iteration" table (bench_ilqr.py, method std, cold start, 80 kg, 1.8 m)
 BENCH_ILQR = {(1.0, 1.0, 1.0): (17, 5), (1.0, 1000.0, 10.0): (28, 8)}
@@ -74,8 +76,9 @@ def _cheapest_record(folder: Path) -> dict:
 def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     """One test of the committed experiment, rerun with its own library and weights: the same
     situation, neighbour, statuses, iteration counts and cost curves (timings aside). The records were
-    made on the compiled core, which reproduces them to 1e-9; the Python path, whose rounding differs,
-    to the same iteration counts and final costs to 1e-6."""
+    made on the compiled core with the AVX2/FMA kernels (``RECORDS_KERNELS``), which reproduces them to
+    1e-9; the Python path, or the core's own recursion on a CPU without them, whose rounding differs, to
+    the same iteration counts and final costs to 1e-6."""
     monkeypatch.setenv(core.ENV, path)
     folder = RESULTS / f"exp{experiment}" / "seed0"
     config = json.loads((folder / "config.json").read_text())
@@ -96,7 +99,7 @@ def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     for method, problem, got, want in solves:
         label = (experiment, index, method, problem)
         assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
-        if path == "compiled":
+        if path == "compiled" and core.kernels() == RECORDS_KERNELS:
             np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
         else:
             np.testing.assert_allclose(got["costs"][-1], want["costs"][-1], rtol=1e-6, err_msg=str(label))
