@@ -82,8 +82,12 @@ class OCP:
 
     def weights_to_controls(self, w: np.ndarray) -> np.ndarray:
         """The open-loop part of U decided by w: (T, nu), zero outside the decision channels."""
-        U = np.zeros((self.T, self.plant.nu))
-        U[:, list(self.channels)] = self.Phi @ w.reshape(self.Phi.shape[1], len(self.channels))
+        W = w.reshape(self.Phi.shape[1], len(self.channels))
+        if self.channels == tuple(range(self.plant.nu)):  # every channel, in order (the human problem)
+            U = self.Phi @ W
+        else:
+            U = np.zeros((self.T, self.plant.nu))
+            U[:, list(self.channels)] = self.Phi @ W
         if self.u0 is not None:
             U += self.u0
         return U
@@ -234,6 +238,12 @@ class Solver:
         self._stack = None if self.program is None else np.empty((self.program.rows, ocp.nw))
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
         self._force_frames = list(force_frames)
+        # the compiled calls' arguments that describe the plant and its law, made once
+        plant = ocp.plant
+        self._step = (
+            (plant.dt, plant.damping, self._force_frames, plant.signs, *core_law(plant, ocp.law))
+            if self.compiled else None
+        )
         cost_frames = () if self.program is not None else self.cost_frames
         self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
         T, nu = ocp.T, ocp.plant.nu
@@ -261,8 +271,7 @@ class Solver:
         if self.program is not None:  # the rollout and the same residuals and sums, one compiled call
             ocp, plant = self.ocp, self.ocp.plant
             X, U, r, cost, total = self.program.evaluate_rollout(
-                plant.model, self.data, ocp.x0, ocp.weights_to_controls(w), plant.dt, plant.damping,
-                self._force_frames, plant.signs, *core_law(plant, ocp.law),
+                plant.model, self.data, ocp.x0, ocp.weights_to_controls(w), *self._step
             )
             if not (np.all(np.isfinite(X)) and np.isfinite(total)):
                 return _Eval(w, X, U, np.inf, np.inf)
@@ -308,8 +317,7 @@ class Solver:
             nw = ocp.nw
             Jw = np.empty((self.program.rows, nw)) if out is None else out
             k, r, rows = core.module().linearise(
-                plant.model, self.data, X, U, plant.dt, plant.damping, self._force_frames,
-                plant.signs, *core_law(plant, ocp.law), self.EPhi.reshape(-1, nw), self.program, Jw,
+                plant.model, self.data, X, U, *self._step, self.EPhi.reshape(-1, nw), self.program, Jw
             )
             return None, None, Stacked(Jw[:k], r, rows)
         kin = None if self.program is not None else self.workspace.kinematics(X, self.frames)
