@@ -291,9 +291,9 @@ def _cpu_runs_the_kernels() -> bool:
 def test_the_kernels_run_where_the_cpu_has_avx2_and_fma():
     """On x86-64 `make test` builds pinsts._kernels too; where the CPU has AVX2 and FMA the core's
     recursion runs on them by default, elsewhere on its own (``kernels()`` is "baseline")."""
-    if not _cpu_runs_the_kernels():
+    if not _cpu_runs_the_kernels() or os.environ.get(core.SIMD_ENV, "").strip().lower() == "baseline":
         assert core.kernels() == "baseline"
-        pytest.skip("this CPU lacks AVX2 or FMA: the core's own recursion")
+        pytest.skip(f"this CPU lacks AVX2 or FMA, or {core.SIMD_ENV}=baseline: the core's own recursion")
     assert core.kernels() == "avx2-fma", "pinsts._kernels did not load; rebuild with `make`"
 
 
@@ -307,13 +307,16 @@ def test_the_kernels_sensitivities_equal_the_core_recursion(problems, problem):
     s = Solver(ocp, compiled=True)
     X, U = s.rollout(_sample(ocp, 7))
     out = {}
+    was = core.kernels() == "avx2-fma"  # the process's choice, restored after
     try:
+        if core.select_kernels(True) == "baseline":
+            pytest.skip("pinsts._kernels was not built")
         for simd in (True, False):
             assert core.select_kernels(simd) == ("avx2-fma" if simd else "baseline")
             Su, Uw, _ = s.linearise(X, U)
             out[simd] = (Su, Uw, _fused(s, X, U))
     finally:
-        core.select_kernels(True)
+        core.select_kernels(was)
     (Su_k, Uw_k, fused_k), (Su_b, Uw_b, fused_b) = out[True], out[False]
     _close(Su_k, Su_b, f"{problem} Su, kernel against the core's")
     _close(Uw_k, Uw_b, f"{problem} Uw, kernel against the core's")
