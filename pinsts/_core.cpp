@@ -219,9 +219,14 @@ void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat
     v = X.row(t).tail(nv).transpose();
     u = U.row(t).transpose();
     // the law (ControlLaw.apply), in its order: gravity, compensation, tracking; then the step. One
-    // kinematics pass at q, after the gravity's own, serves them all (the Python path makes one per use)
-    if (law.gravity) u.head(nv) += law.gravity_mask.cwiseProduct(pinocchio::computeGeneralizedGravity(model, data, q));
+    // kinematics pass at q serves them all (the Python path makes one per use); the generalised gravity
+    // is the gradient of the potential energy, g(q) = -m J_com(q)^T g0, from that pass's placements
+    // (Pinocchio's jacobianCenterOfMass without q: one backward pass instead of RNEA's two)
     pinocchio::computeJointJacobians(model, data, q);
+    if (law.gravity) {
+      const Matrix3x &Jcom = pinocchio::jacobianCenterOfMass(model, data, false);
+      u.head(nv) -= law.gravity_mask.cwiseProduct(data.mass[0] * (Jcom.transpose() * model.gravity.linear()));
+    }
     for (size_t i = 0; i < unique.size(); ++i) planar_jacobian(model, data, unique[i], J6, Jp[i]);
     if (record) record->record(model, data, t);
     if (comp >= 0) u.head(nv) -= (law.compensate_sign * Jp[comp]).transpose() * u.tail(2);
