@@ -227,8 +227,16 @@ void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat
       const Matrix3x &Jcom = pinocchio::jacobianCenterOfMass(model, data, false);
       u.head(nv) -= law.gravity_mask.cwiseProduct(data.mass[0] * (Jcom.transpose() * model.gravity.linear()));
     }
-    for (size_t i = 0; i < unique.size(); ++i) planar_jacobian(model, data, unique[i], J6, Jp[i]);
     if (record) record->record(model, data, t);
+    for (size_t i = 0; i < unique.size(); ++i) {
+      const int slot = record ? record->slot(unique[i]) : -1;
+      if (slot >= 0) {  // the recorded Jacobian's (x, z) rows, the same numbers
+        Jp[i].row(0) = record->J[slot][t].row(0);
+        Jp[i].row(1) = record->J[slot][t].row(2);
+      } else {
+        planar_jacobian(model, data, unique[i], J6, Jp[i]);
+      }
+    }
     if (comp >= 0) u.head(nv) -= (law.compensate_sign * Jp[comp]).transpose() * u.tail(2);
     if (fol >= 0) {
       const auto &Jf = Jp[fol], &Jt = Jp[tar];
@@ -705,7 +713,8 @@ class CostProgram {
 
   // The rollout of the control law from x0 under the open-loop controls U0 (the function rollout) and
   // its residuals in one call, the cost terms' frames read from the rollout's own kinematics passes:
-  // (X, U, r, emulation cost, total cost), the same as rollout then evaluate.
+  // (X, U, r, emulation cost, total cost), the same as rollout then evaluate; the costs are inf where a state
+  // is not finite (a diverged trial).
   bp::tuple evaluate_rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
                              const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
                              const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
@@ -724,6 +733,7 @@ class CostProgram {
     kinematics(model, data, X, &own_);
     run(model, X, U, r, nullptr, nullptr, nullptr);
     const Eigen::Vector2d sums = costs(r);
+    if (!X.allFinite()) return bp::make_tuple(X, U, r, INFINITY, INFINITY);  // a diverged rollout
     return bp::make_tuple(X, U, r, sums[0], sums[1]);
   }
 
@@ -858,7 +868,8 @@ class CostProgram {
               r[row + k] = c.s[k] * rk;
               if (Jw) {
                 Jw->row(row + k).setZero();
-                for (const auto &[j, a] : c.S_rows[k]) Jw->row(row + k) += (c.s[k] * slope * a) * Su_t(j);
+                if (slope != 0.0)  // an inactive hinge's row is zero
+                  for (const auto &[j, a] : c.S_rows[k]) Jw->row(row + k) += (c.s[k] * slope * a) * Su_t(j);
               }
             }
             break;
@@ -874,7 +885,10 @@ class CostProgram {
               double rk, slope;
               hinge(U(t, ch) / c.limit[k], -1.0, 1.0, c.eps, rk, slope);
               r[row + k] = c.s[k] * rk;
-              if (Jw) Jw->row(row + k) = (c.s[k] * (slope / c.limit[k])) * Uw_t(ch);
+              if (Jw) {
+                if (slope != 0.0) Jw->row(row + k) = (c.s[k] * (slope / c.limit[k])) * Uw_t(ch);
+                else Jw->row(row + k).setZero();  // inside the limits
+              }
             }
             break;
           case COM: {  // dynamics.center_of_mass's x outside [lower, upper]
@@ -903,6 +917,10 @@ class CostProgram {
             if (Jw) {
               const auto Sq = Su->block(t * nx, 0, nv, nw), Sv = Su->block(t * nx + nv, 0, nv, nw);
               for (int k = 0; k < c.m; ++k) {
+                if (c.kind != FRAME_SPEED && Jq.row(k).isZero(0.0)) {  // an inactive bound's row is zero
+                  Jw->row(row + k).setZero();
+                  continue;
+                }
                 Jw->row(row + k).noalias() = (c.s[k] * Jq.row(k)) * Sq;
                 if (c.kind == FRAME_SPEED) Jw->row(row + k).noalias() += (c.s[k] * Jv.row(k)) * Sv;
               }

@@ -273,7 +273,7 @@ class Solver:
             X, U, r, cost, total = self.program.evaluate_rollout(
                 plant.model, self.data, ocp.x0, ocp.weights_to_controls(w), *self._step
             )
-            if not (np.all(np.isfinite(X)) and np.isfinite(total)):
+            if not np.isfinite(total):  # inf where a state is not finite (the core checks X)
                 return _Eval(w, X, U, np.inf, np.inf)
             return _Eval(w, X, U, cost, total, r)
         X, U = self.rollout(w)
