@@ -176,6 +176,15 @@ struct Pass {
   const Eigen::Vector3d &position(int frame, int t) const { return P[slot(frame)][t]; }
 };
 
+// The frames a step of the closed loop reads: the force points', then the law's (the compensated one, the
+// spring-damper's follower and target), those it has.
+std::vector<int> step_frames(const std::vector<int> &force_frames, const Law &law) {
+  std::vector<int> out = force_frames;
+  for (int f : {law.compensate_frame, law.follower, law.target})
+    if (f >= 0) out.push_back(f);
+  return out;
+}
+
 std::vector<int> int_list(const bp::list &list) {
   std::vector<int> out;
   for (int i = 0; i < bp::len(list); ++i) out.push_back(bp::extract<int>(list[i]));
@@ -195,18 +204,15 @@ void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat
 
   // each frame the step reads, once: the force points', the compensated one's, the spring-damper's
   Pass step;  // (its frame list only)
-  for (int f : frames) step.add(f);
-  step.add(law.compensate_frame);
-  if (law.follower >= 0) {
-    step.add(law.follower);
-    step.add(law.target);
-  }
+  for (int f : step_frames(frames, law)) step.add(f);
   const std::vector<int> &unique = step.frames;
   std::vector<int> force_slot;
   for (int f : frames) force_slot.push_back(step.slot(f));
   const int comp = law.compensate_frame >= 0 ? step.slot(law.compensate_frame) : -1;
   const int fol = law.follower >= 0 ? step.slot(law.follower) : -1, tar = law.follower >= 0 ? step.slot(law.target) : -1;
   std::vector<Eigen::Matrix<double, 2, Eigen::Dynamic>> Jp(unique.size(), Eigen::Matrix<double, 2, Eigen::Dynamic>(2, nv));
+  std::vector<int> recorded_slot;  // where the record holds each of them (-1: not recorded)
+  for (int f : unique) recorded_slot.push_back(record ? record->slot(f) : -1);
 
   X.resize(T + 1, nx);
   U = U0;
@@ -229,7 +235,7 @@ void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat
     }
     if (record) record->record(model, data, t);
     for (size_t i = 0; i < unique.size(); ++i) {
-      const int slot = record ? record->slot(unique[i]) : -1;
+      const int slot = recorded_slot[i];
       if (slot >= 0) {  // the recorded Jacobian's (x, z) rows, the same numbers
         Jp[i].row(0) = record->J[slot][t].row(0);
         Jp[i].row(1) = record->J[slot][t].row(2);
@@ -289,19 +295,18 @@ Mat motion_torques(const Model &model, Data &data, const RefMat &Q, const RefMat
 // frame f's placement in columns 3f..3f+2 of P's row t, its world-aligned Jacobian in rows 6t..6t+5,
 // columns f nv .. (f+1) nv of J.
 bp::tuple kinematics(const Model &model, Data &data, const RefMat &Q, const bp::list &frame_list) {
-  const int nv = model.nv, K = (int)Q.rows(), nf = (int)bp::len(frame_list);
-  std::vector<int> frames;
-  for (int i = 0; i < nf; ++i) frames.push_back(bp::extract<int>(frame_list[i]));
+  const int nv = model.nv, K = (int)Q.rows();
+  const std::vector<int> frames = int_list(frame_list);
+  const int nf = (int)frames.size();
+  Pass pass;
+  for (int f : frames) pass.add(f);
+  pass.run(model, data, Q, K);
   Mat P(K, 3 * nf), J(6 * K, nv * nf);
-  Matrix6x J6(6, nv);
-  for (int t = 0; t < K; ++t) {
-    pinocchio::computeJointJacobians(model, data, Q.row(t).head(nv).transpose());
-    for (int f = 0; f < nf; ++f) {
-      P.block(t, 3 * f, 1, 3) =
-          pinocchio::updateFramePlacement(model, data, (pinocchio::FrameIndex)frames[f]).translation().transpose();
-      J6.setZero();
-      pinocchio::getFrameJacobian(model, data, (pinocchio::FrameIndex)frames[f], WORLD, J6);
-      J.block(6 * t, f * nv, 6, nv) = J6;
+  for (int f = 0; f < nf; ++f) {
+    const int slot = pass.slot(frames[f]);
+    for (int t = 0; t < K; ++t) {
+      P.block(t, 3 * f, 1, 3) = pass.P[slot][t].transpose();
+      J.block(6 * t, f * nv, 6, nv) = pass.J[slot][t];
     }
   }
   return bp::make_tuple(P, J);
@@ -471,6 +476,13 @@ bool cpu_has_avx2_fma() {
 #endif
 }
 
+// M's entries packed row-major: M's own storage, or a packed copy of it into ``copy``.
+const double *packed(const RefMat &M, Mat &copy) {
+  if (M.outerStride() == M.cols()) return M.data();
+  copy = M;
+  return copy.data();
+}
+
 // The forward sensitivities of eqs. (2)-(3) (ilqr.Solver.linearise; _recursion.hpp): with A (T * nx, nx),
 // B (T * nx, nu), EPhi (T * nu, nw), and the law's Kx (T * nv, nx), KF (T * nv, 2) (null: no bias),
 // Su ((T+1) * nx, nw) and Uw (T * nu, nw). Where Kx's v columns are all zero (no spring-damper) or KF is
@@ -482,11 +494,8 @@ void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, co
   const bool biased = Kx != nullptr;
   const bool speeds = biased && (Kx->rightCols(nx - nv).array() != 0.0).any();
   const bool forces = biased && (KF->array() != 0.0).any();
-  // the recursion reads packed row-major arrays
-  const Mat A_packed = A.outerStride() == nx ? Mat() : Mat(A), B_packed = B.outerStride() == nu ? Mat() : Mat(B),
-            EPhi_packed = EPhi.outerStride() == nw ? Mat() : Mat(EPhi);
-  const double *a = A_packed.size() ? A_packed.data() : A.data(), *b = B_packed.size() ? B_packed.data() : B.data(),
-               *e = EPhi_packed.size() ? EPhi_packed.data() : EPhi.data();
+  Mat A_copy, B_copy, EPhi_copy;  // the recursion reads packed row-major arrays
+  const double *a = packed(A, A_copy), *b = packed(B, B_copy), *e = packed(EPhi, EPhi_copy);
   Su.resize((T + 1) * nx, nw);
   Uw.resize(T * nu, nw);
   const auto recursion = sensitivity_kernel ? sensitivity_kernel : &sensitivity_recursion;
@@ -724,8 +733,7 @@ class CostProgram {
     const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
     // the rollout records every frame a linearisation at X reads (linearise: the same pass)
     own_.frames = frames_;
-    for (int f : frames) own_.add(f);
-    for (int f : {law.compensate_frame, law.follower, law.target}) own_.add(f);
+    for (int f : step_frames(frames, law)) own_.add(f);
     rollout_into(model, data, x0, U0, dt, damping, frames, signs, law, X, U, &own_);
     recorded_X_ = X;
     recorded_ = true;
@@ -1021,9 +1029,7 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
   const bool biased = law.gravity || law.compensate_frame >= 0 || law.follower >= 0;
   // one kinematics pass for every step: the force points', the law's, the costs'; the one the rollout of X
   // recorded if X is the program's last evaluation (the solver's accepted trial), else a pass of its own
-  std::vector<int> needed = frames;
-  for (int f : {law.compensate_frame, law.follower, law.target})
-    if (f >= 0) needed.push_back(f);
+  std::vector<int> needed = step_frames(frames, law);
   for (int f : program.frames()) needed.push_back(f);
   const Pass *recorded = program.recorded(X);
   for (int f : needed)

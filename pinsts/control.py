@@ -166,10 +166,13 @@ def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np
 
 def _compiled_rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray):
     """``rollout`` in the compiled core: the same law, the same steps."""
-    return core.module().rollout(
-        plant.model, data, x0, U, plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs,
-        *core_law(plant, law),
-    )
+    return core.module().rollout(plant.model, data, x0, U, *core_step(plant, law))
+
+
+def core_step(plant: Plant, law: ControlLaw) -> tuple:
+    """The plant's step and the law as the compiled core's rollout, evaluation and linearisation take them:
+    (dt, damping, force frames, their signs, *core_law)."""
+    return (plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs, *core_law(plant, law))
 
 
 def core_law(plant: Plant, law: ControlLaw) -> tuple:

@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import core
-from .control import ControlLaw, core_law, rollout
+from .control import ControlLaw, core_step, rollout
 from .cost import Cost, Residual, Term  # noqa: F401 (Residual and Term: the cost API, importable here)
 from .dynamics import Plant
 from .kinematics import Workspace
@@ -237,13 +237,8 @@ class Solver:
         self.program = core.cost_program(costs, ocp.T, ocp.plant.nx, ocp.plant.nu) if self.compiled else None
         self._stack = None if self.program is None else np.empty((self.program.rows, ocp.nw))
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
-        self._force_frames = list(force_frames)
         # the compiled calls' arguments that describe the plant and its law, made once
-        plant = ocp.plant
-        self._step = (
-            (plant.dt, plant.damping, self._force_frames, plant.signs, *core_law(plant, ocp.law))
-            if self.compiled else None
-        )
+        self._step = core_step(ocp.plant, ocp.law) if self.compiled else None
         cost_frames = () if self.program is not None else self.cost_frames
         self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
         T, nu = ocp.T, ocp.plant.nu
