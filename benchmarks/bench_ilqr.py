@@ -10,9 +10,10 @@ For a standard subject (80 kg, 1.8 m, R = (1, 1, 1)) and a disabled one (R = (1,
   agent and step).
 
 The floors are measured in the same run, at the states of the solution, as the median of ``--reps``
-blocks. A per-iteration breakdown follows, from timers around the solver's parts: the evaluations
-(every rollout with its cost terms, one compiled call: line-search trials and the geodesic probe
-included; on the Python path the rollouts alone are shown beside them), the linearisation (``Solver.linearise``: the dynamics derivatives A, B, the control law's Jacobians,
+blocks. A per-iteration breakdown follows, from timers around the solver's parts: the damped steps
+(``Solver.damped_step``: the line-search trials and the geodesic probe, each a rollout with its cost
+terms, and the step's Cholesky solves; on the compiled core one call; on the Python path the rollouts
+alone are shown beside them), the linearisation (``Solver.linearise``: the dynamics derivatives A, B, the control law's Jacobians,
 the forward sensitivities Su, Uw and the residuals' Jacobian in w, Jw = Jx Su + Ju Uw; on the compiled
 core one call, on the Python path the derivatives alone are shown beside it), the Gauss-Newton
 assembly (Jw^T r, Jw^T Jw; on the Python path Jw too) and the rest (Cholesky solves, bookkeeping).
@@ -49,7 +50,7 @@ SUBJECTS = {
     "disabled": Situation(80.0, 1.8, (1.0, 1000.0, 10.0)),
 }
 PATHS = {False: "Python path", True: "compiled core"}  # pinsts.core: both, side by side in one run
-PARTS = ("evaluations", "linearisation", "Gauss-Newton assembly", "rest")
+PARTS = ("damped steps", "linearisation", "Gauss-Newton assembly", "rest")
 
 
 class TimedSolver(Solver):
@@ -71,8 +72,9 @@ class TimedSolver(Solver):
     def rollout(self, w):
         return self._timed("rollouts", super().rollout, w)
 
-    def evaluate(self, w):
-        return self._timed("evaluate", super().evaluate, w)
+    # (the damped step, not evaluate: a subclass's own evaluate would take the line search off the compiled core)
+    def damped_step(self, d, cur, mu):  # the line search's trials and the geodesic probe
+        return self._timed("damped steps", super().damped_step, d, cur, mu)
 
     def linearise(self, X, U, sensitivities=True, out=None):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
         return self._timed("linearisation", super().linearise, X, U, sensitivities, out)
@@ -99,14 +101,14 @@ def timed_solve(ocp, w0, reps: int, compiled: bool):
             dynamics.trajectory_derivatives = original
         t = solver.timers
         parts = {
-            "evaluations": t["evaluate"],
+            "damped steps": t["damped steps"],
             "linearisation": t["linearisation"],
             "Gauss-Newton assembly": t["Gauss-Newton assembly"],
         }
         parts["rest"] = result.time_s - sum(parts.values())
-        parts["rollouts"] = t["rollouts"]  # within the evaluations (the Python path's only)
+        parts["rollouts"] = t["rollouts"]  # within the damped steps (the Python path's only)
         parts["derivatives"] = t["derivatives"]  # within the linearisation (the Python path's only)
-        runs.append((result, parts, solver.counts["evaluate"], solver.counts["linearisation"]))
+        runs.append((result, parts, solver.evaluations, solver.counts["linearisation"]))
     runs.sort(key=lambda run: run[0].time_s)
     return runs[len(runs) // 2]
 

@@ -12,8 +12,8 @@ jobs the best is the steadier estimate of the intrinsic cost, and the figure and
 geodesic probe), peak traced memory (``tracemalloc``, a separate solve: tracing slows numpy), and the
 ratio to the Pinocchio derivative floor ``T * t(pin.computeABADerivatives)`` (the bare analytical
 derivatives of one step, on the same model, timed here). Where the time goes in an iteration: the
-solver's stages timed by wrappers (the evaluations: each rollout and its cost terms, one call on the
-compiled core; the linearisation: A and B, the law's Jacobians, the sensitivity recursion and the cost
+solver's stages timed by wrappers (the damped steps: the line-search trials and the geodesic probe, each
+a rollout with its cost terms, one call on the compiled core; the linearisation: A and B, the law's Jacobians, the sensitivity recursion and the cost
 terms' Jacobian in w, one call on the compiled core; the Gauss-Newton assembly, the rest). The exponent of time per iteration in T
 is fitted by least squares on the log-log points.
 
@@ -44,7 +44,7 @@ from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 SITUATION = Situation(80.0, 1.8, (10.0, 10.0, 10.0))
 HORIZONS = (50, 100, 200, 400)
 BASES = (5, 10, 20, 40)
-STAGES = ("evaluations", "linearisation", "Gauss-Newton assembly", "other")
+STAGES = ("damped steps", "linearisation", "Gauss-Newton assembly", "other")
 
 
 class TimedSolver(Solver):
@@ -53,7 +53,6 @@ class TimedSolver(Solver):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.clock = dict.fromkeys(STAGES, 0.0)
-        self.rollouts = 0
 
     def _timed(self, stage, fn, *args):
         start = time.perf_counter()
@@ -61,9 +60,9 @@ class TimedSolver(Solver):
         self.clock[stage] += time.perf_counter() - start
         return out
 
-    def evaluate(self, w):  # a rollout and its cost terms
-        self.rollouts += 1
-        return self._timed("evaluations", super().evaluate, w)
+    # (the damped step, not evaluate: a subclass's own evaluate would take the line search off the compiled core)
+    def damped_step(self, d, cur, mu):  # the line search's trials and the geodesic probe: rollouts and costs
+        return self._timed("damped steps", super().damped_step, d, cur, mu)
 
     def linearise(self, X, U, sensitivities=True, out=None):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
         return self._timed("linearisation", super().linearise, X, U, sensitivities, out)
@@ -100,7 +99,7 @@ def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene(),
         )
         per_iter.append(r.time_s / r.iterations)
         clocks.append(solver.clock)
-        rollouts.append(solver.rollouts / r.iterations)
+        rollouts.append(solver.evaluations / r.iterations)
     tracemalloc.start()
     Solver(ocp, None, settings, compiled).solve(w0)
     _, peak = tracemalloc.get_traced_memory()

@@ -25,6 +25,7 @@
 #include <pinocchio/multibody.hpp>
 
 #include <Eigen/Cholesky>
+#include <Eigen/QR>
 
 #include "_recursion.hpp"
 #include <boost/python.hpp>
@@ -641,6 +642,23 @@ std::vector<int> as_ints(const bp::dict &d, const char *key) {
 
 }  // namespace
 
+// Where CostProgram::run writes the Jacobian's rows: each at its own row of Jw, a zero row set to zero
+// (``index`` null); or only the nonzero rows, one after the other, their rows in the stack in ``index``
+// (the kept rows of CostProgram::jacobian_rows: a row is kept where it is not exactly zero).
+struct Rows {
+  OutMat *Jw;
+  Eigen::VectorXi *index = nullptr;
+  int k = 0;  // the rows kept so far
+  // the row the stack's row i is computed into
+  Eigen::Block<OutMat, 1, Eigen::Dynamic, true> row(int i) { return Jw->row(index ? k : i); }
+  void zero(int i) {  // row i is zero by construction
+    if (!index) Jw->row(i).setZero();
+  }
+  void done(int i) {  // row i was computed into row(i): kept if it is not zero
+    if (index && (Jw->row(k).array() != 0.0).any()) (*index)[k++] = i;
+  }
+};
+
 class CostProgram {
  public:
   // specs: the terms' dicts in summing order; n_emulation: how many of them make the emulation cost
@@ -729,20 +747,29 @@ class CostProgram {
                              const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
                              const bp::object &tracking) {
     Mat X, U;
-    const std::vector<int> frames = int_list(force_frames);
-    const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
+    Vec r;
+    const Eigen::Vector2d sums = rollout_costs(model, data, x0, U0, dt, damping, int_list(force_frames), signs,
+                                               make_law(gravity_mask, compensate_frame, compensate_sign, tracking),
+                                               X, U, r);
+    return bp::make_tuple(X, U, r, sums[0], sums[1]);
+  }
+
+  // evaluate_rollout's work on parsed arguments: X, U, r and (emulation cost, total cost), inf where a
+  // state is not finite
+  Eigen::Vector2d rollout_costs(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
+                                const RefVec &damping, const std::vector<int> &frames, const RefVec &signs,
+                                const Law &law, Mat &X, Mat &U, Vec &r) {
     // the rollout records every frame a linearisation at X reads (linearise: the same pass)
     own_.frames = frames_;
     for (int f : step_frames(frames, law)) own_.add(f);
     rollout_into(model, data, x0, U0, dt, damping, frames, signs, law, X, U, &own_);
     recorded_X_ = X;
     recorded_ = true;
-    Vec r(rows_);
+    r.resize(rows_);
     kinematics(model, data, X, &own_);
     run(model, X, U, r, nullptr, nullptr, nullptr);
-    const Eigen::Vector2d sums = costs(r);
-    if (!X.allFinite()) return bp::make_tuple(X, U, r, INFINITY, INFINITY);  // a diverged rollout
-    return bp::make_tuple(X, U, r, sums[0], sums[1]);
+    if (!X.allFinite()) return Eigen::Vector2d(INFINITY, INFINITY);  // a diverged rollout
+    return costs(r);
   }
 
   // The weighted residuals r (m,) and their Jacobian in the weights Jw (m, nw), from the sensitivities
@@ -754,7 +781,8 @@ class CostProgram {
     Mat Jw(rows_, Su.cols());
     OutMat out(Jw);
     kinematics(model, data, X);
-    run(model, X, U, r, &out, &Su, &Uw);
+    Rows sink{&out};
+    run(model, X, U, r, &sink, &Su, &Uw);
     return bp::make_tuple(Jw, r);
   }
 
@@ -769,19 +797,14 @@ class CostProgram {
     Vec &r = work().r;
     r.resize(rows_);
     kinematics(model, data, X, &pass);
-    run(model, X, U, r, &Jw, &Su, &Uw);
-    // the kept rows moved up in place (row k <= i)
-    int k = 0;
+    // the kept rows written one after the other (row k <= i), the zero ones skipped
     Eigen::VectorXi index(rows_);
-    for (int i = 0; i < rows_; ++i) {
-      if (!(Jw.row(i).array() != 0.0).any()) continue;
-      if (k != i) {
-        Jw.row(k) = Jw.row(i);
-        r[k] = r[i];
-      }
-      index[k++] = i;
-    }
-    return bp::make_tuple(k, Vec(r.head(k)), Eigen::VectorXi(index.head(k)));
+    Rows sink{&Jw, &index};
+    run(model, X, U, r, &sink, &Su, &Uw);
+    const int k = sink.k;
+    Vec kept(k);
+    for (int i = 0; i < k; ++i) kept[i] = r[index[i]];
+    return bp::make_tuple(k, kept, Eigen::VectorXi(index.head(k)));
   }
 
   int rows() const { return rows_; }
@@ -843,10 +866,10 @@ class CostProgram {
   const Matrix6x &J(int slot, int t) const { return view_->J[view_slot_[slot]][t]; }
 
   // Every term's rows: r, and with Jw (not null) their Jacobian in w.
-  void run(const Model &model, const RefMat &X, const RefMat &U, Vec &r, OutMat *Jw, const RefMat *Su,
+  void run(const Model &model, const RefMat &X, const RefMat &U, Vec &r, Rows *Jw, const RefMat *Su,
            const RefMat *Uw) const {
     const int nv = model.nv, nx = 2 * nv, nu = (int)U.cols();
-    const int nw = Jw ? (int)Jw->cols() : 0;
+    const int nw = Jw ? (int)Jw->Jw->cols() : 0;
     int row = 0;
     Eigen::Matrix<double, 2, Eigen::Dynamic> Jq(2, nv), Jv(2, nv);
     for (const CostTerm &c : terms_) {
@@ -863,8 +886,10 @@ class CostProgram {
               for (const auto &[j, a] : c.S_rows[k]) y += a * x[j];
               r[row + k] = c.s[k] * (y - c.target(i, k));
               if (Jw) {
-                Jw->row(row + k).setZero();
-                for (const auto &[j, a] : c.S_rows[k]) Jw->row(row + k) += (c.s[k] * a) * Su_t(j);
+                auto Jk = Jw->row(row + k);
+                Jk.setZero();
+                for (const auto &[j, a] : c.S_rows[k]) Jk += (c.s[k] * a) * Su_t(j);
+                Jw->done(row + k);
               }
             }
             break;
@@ -875,16 +900,24 @@ class CostProgram {
               hinge(y, c.lower[k], c.upper[k], c.eps, rk, slope);
               r[row + k] = c.s[k] * rk;
               if (Jw) {
-                Jw->row(row + k).setZero();
-                if (slope != 0.0)  // an inactive hinge's row is zero
-                  for (const auto &[j, a] : c.S_rows[k]) Jw->row(row + k) += (c.s[k] * slope * a) * Su_t(j);
+                if (slope != 0.0) {
+                  auto Jk = Jw->row(row + k);
+                  Jk.setZero();
+                  for (const auto &[j, a] : c.S_rows[k]) Jk += (c.s[k] * slope * a) * Su_t(j);
+                  Jw->done(row + k);
+                } else {
+                  Jw->zero(row + k);  // an inactive hinge's row is zero
+                }
               }
             }
             break;
           case CONTROL:  // u_t - reference_t
             for (int k = 0; k < c.m; ++k) {
               r[row + k] = c.s[k] * (U(t, k) - c.target(t, k));
-              if (Jw) Jw->row(row + k) = c.s[k] * Uw_t(k);
+              if (Jw) {
+                Jw->row(row + k) = c.s[k] * Uw_t(k);
+                Jw->done(row + k);
+              }
             }
             break;
           case EFFORT:  // softplus hinge of u_t / limit outside [-1, 1]
@@ -894,8 +927,12 @@ class CostProgram {
               hinge(U(t, ch) / c.limit[k], -1.0, 1.0, c.eps, rk, slope);
               r[row + k] = c.s[k] * rk;
               if (Jw) {
-                if (slope != 0.0) Jw->row(row + k) = (c.s[k] * (slope / c.limit[k])) * Uw_t(ch);
-                else Jw->row(row + k).setZero();  // inside the limits
+                if (slope != 0.0) {
+                  Jw->row(row + k) = (c.s[k] * (slope / c.limit[k])) * Uw_t(ch);
+                  Jw->done(row + k);
+                } else {
+                  Jw->zero(row + k);  // inside the limits
+                }
               }
             }
             break;
@@ -909,10 +946,14 @@ class CostProgram {
             const double rk = cx - clip(cx, c.lower[0], c.upper[0]);
             r[row] = c.s[0] * rk;
             if (Jw) {
-              Jw->row(row).setZero();
               if (rk != 0.0) {  // the CoM's Jacobian only where the hinge is active (its row is zero elsewhere)
                 const Matrix3x Jc = pinocchio::jacobianCenterOfMass(*c.model, *c.data, q);
-                for (int j = 0; j < n; ++j) Jw->row(row) += (c.s[0] * ((m_moving / total) * Jc(0, j))) * Su_t(c.q_start + j);
+                auto J0 = Jw->row(row);
+                J0.setZero();
+                for (int j = 0; j < n; ++j) J0 += (c.s[0] * ((m_moving / total) * Jc(0, j))) * Su_t(c.q_start + j);
+                Jw->done(row);
+              } else {
+                Jw->zero(row);
               }
             }
             break;
@@ -926,11 +967,13 @@ class CostProgram {
               const auto Sq = Su->block(t * nx, 0, nv, nw), Sv = Su->block(t * nx + nv, 0, nv, nw);
               for (int k = 0; k < c.m; ++k) {
                 if (c.kind != FRAME_SPEED && Jq.row(k).isZero(0.0)) {  // an inactive bound's row is zero
-                  Jw->row(row + k).setZero();
+                  Jw->zero(row + k);
                   continue;
                 }
-                Jw->row(row + k).noalias() = (c.s[k] * Jq.row(k)) * Sq;
-                if (c.kind == FRAME_SPEED) Jw->row(row + k).noalias() += (c.s[k] * Jv.row(k)) * Sv;
+                auto Jk = Jw->row(row + k);
+                Jk.noalias() = (c.s[k] * Jq.row(k)) * Sq;
+                if (c.kind == FRAME_SPEED) Jk.noalias() += (c.s[k] * Jv.row(k)) * Sv;
+                Jw->done(row + k);
               }
             }
             for (int k = 0; k < c.m; ++k) r[row + k] *= c.s[k];
@@ -1019,13 +1062,10 @@ class CostProgram {
 // derivatives, the law's Jacobians, the sensitivities and the cost terms' Jacobian in w, the functions
 // above in turn on one kinematics pass (Pass), without handing A, B, Kx, Su or Uw back to Python.
 // The rows of nonzero Jacobian (CostProgram::jacobian_rows) into Jw's first k: returns (k, r (k,), rows (k,)).
-bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt, const RefVec &damping,
-                    const bp::list &force_frames, const RefVec &signs, const bp::object &gravity_mask,
-                    int compensate_frame, double compensate_sign, const bp::object &tracking, const RefMat &EPhi,
-                    CostProgram &program, OutMat Jw) {
+bp::tuple linearise_parsed(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
+                           const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, const Law &law,
+                           const RefMat &EPhi, CostProgram &program, OutMat Jw) {
   const int nv = model.nv, T = (int)U.rows();
-  const std::vector<int> frames = int_list(force_frames);
-  const Law law = make_law(gravity_mask, compensate_frame, compensate_sign, tracking);
   const bool biased = law.gravity || law.compensate_frame >= 0 || law.follower >= 0;
   // one kinematics pass for every step: the force points', the law's, the costs'; the one the rollout of X
   // recorded if X is the program's last evaluation (the solver's accepted trial), else a pass of its own
@@ -1048,6 +1088,14 @@ bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMa
   return program.jacobian_rows(model, data, X, U, Su, Uw, pass, Jw);
 }
 
+bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt, const RefVec &damping,
+                    const bp::list &force_frames, const RefVec &signs, const bp::object &gravity_mask,
+                    int compensate_frame, double compensate_sign, const bp::object &tracking, const RefMat &EPhi,
+                    CostProgram &program, OutMat Jw) {
+  return linearise_parsed(model, data, X, U, dt, damping, int_list(force_frames), signs,
+                          make_law(gravity_mask, compensate_frame, compensate_sign, tracking), EPhi, program, Jw);
+}
+
 // The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
 // Levenberg-Marquardt step and its geodesic correction, ilqr._Factor): Eigen's LLT; ``ok`` is False
 // where H is not numerically positive definite (the caller then solves by least squares).
@@ -1059,6 +1107,185 @@ class Cholesky {
 
  private:
   Eigen::LLT<Eigen::MatrixXd> llt_;
+};
+
+// The solver's settings the damped step reads (ilqr.Settings), in one place.
+struct StepSettings {
+  double alpha_min = 1.0 / 64, backtrack = 0.5, armijo = 1e-4, mu_raise = 10.0, mu_after_raise = 1e-6;
+  int max_damping_raises = 8;
+  bool geodesic = true;
+  double geodesic_h = 0.1, geodesic_ratio = 0.75;
+};
+
+// One evaluation: the weights w, the closed loop's X, U, the weighted residuals r and the two sums.
+struct Trial {
+  Vec w, r;
+  Mat U0, X, U;
+  double cost = INFINITY, total = INFINITY;
+};
+
+// A problem of the solver bound once (ilqr.Solver with the costs' compiled twin): the plant's step, the
+// control law, x0, the bases Phi of the decision channels (OCP.weights_to_controls) and the costs' program.
+// Its evaluations (Solver.evaluate), its linearisation (Solver.linearise) and the damped step
+// (Solver.damped_step: the line search of Solver.line_search, the geodesic correction of
+// Solver._geodesic_acceleration, the damping raises), the same steps as the Python loop's, without handing
+// arguments, trials and probes across at each call.
+class Problem {
+ public:
+  // step: the plant's step and the law as control.core_step gives them (dt, damping, force frames, their
+  // signs, gravity mask, compensated frame, its sign, tracking)
+  Problem(const bp::object &model, const bp::object &data, const RefVec &x0, const RefMat &Phi,
+          const bp::list &channels, const bp::object &u0, const bp::tuple &step, const RefMat &EPhi,
+          const bp::object &program)
+      : model_object_(model), data_object_(data), program_object_(program),
+        model_(bp::extract<const Model &>(model)()), data_(bp::extract<Data &>(data)()),
+        program_(bp::extract<CostProgram &>(program)()), x0_(x0), Phi_(Phi), channels_(int_list(channels)),
+        dt_(bp::extract<double>(step[0])), damping_(bp::extract<Vec>(step[1])()),
+        frames_(int_list(bp::extract<bp::list>(step[2]))), signs_(bp::extract<Vec>(step[3])()),
+        law_(make_law(step[4], bp::extract<int>(step[5]), bp::extract<double>(step[6]), step[7])), EPhi_(EPhi) {
+    const int nu = (int)(EPhi.rows() / Phi.rows());
+    has_u0_ = !u0.is_none();
+    u0_ = has_u0_ ? Mat(bp::extract<Mat>(u0)) : Mat::Zero(Phi.rows(), nu);
+  }
+
+  // set_settings(alpha_min, backtrack, armijo, mu_raise, mu_after_raise, max_damping_raises, geodesic,
+  // geodesic_h, geodesic_ratio)
+  void set_settings(double alpha_min, double backtrack, double armijo, double mu_raise, double mu_after_raise,
+                    int max_damping_raises, bool geodesic, double geodesic_h, double geodesic_ratio) {
+    s_ = StepSettings{alpha_min, backtrack, armijo, mu_raise, mu_after_raise, max_damping_raises, geodesic,
+                      geodesic_h, geodesic_ratio};
+  }
+
+  // (X, U, r, emulation cost, total cost) of the weights w (nw,): Solver.evaluate
+  bp::tuple evaluate(const RefVec &w) {
+    evaluate_into(w, probe_);
+    return bp::make_tuple(probe_.X, probe_.U, probe_.r, probe_.cost, probe_.total);
+  }
+
+  // U0 (T, nu), the open-loop controls of the weights w (nw,) (OCP.weights_to_controls, in this core's own
+  // arithmetic: its sums may round apart from NumPy's product)
+  Mat open_loop(const RefVec &w) const {
+    Mat U0;
+    controls(w, U0);
+    return U0;
+  }
+
+  // (k, r (k,), rows (k,)) with Jw's first k rows written: Solver.linearise(X, U, sensitivities=False)
+  bp::tuple linearise(const RefMat &X, const RefMat &U, OutMat Jw) {
+    return linearise_parsed(model_, data_, X, U, dt_, damping_, frames_, signs_, law_, EPhi_, program_, Jw);
+  }
+
+  // The damped step from the current weights w (their residuals r (m,) and total cost) along the
+  // Gauss-Newton model gw (nw,), Hw (nw, nw), the damping's scaling D (nw, nw), the Jacobian Jw (k, nw) of
+  // the residuals' rows ``rows`` (k,), at damping mu: (accepted, alpha, mu, evaluations, w, X, U, r, cost,
+  // total), the last six None where no step was accepted.
+  bp::tuple damped_step(const RefVec &w, const RefVec &r, double total, const RefVec &gw, const RefMat &Hw,
+                        const RefMat &D, const RefMat &Jw, const Eigen::Ref<const Eigen::VectorXi> &rows, double mu) {
+    int evaluations = 0;
+    double alpha = 1.0;
+    for (int raise = 0; raise <= s_.max_damping_raises; ++raise) {
+      if (line_search(w, r, total, gw, Hw, D, Jw, rows, mu, alpha, evaluations)) {
+        const Trial &t = trial_;
+        return bp::make_tuple(true, alpha, mu, evaluations, t.w, t.X, t.U, t.r, t.cost, t.total);
+      }
+      mu = std::max(mu * s_.mu_raise, s_.mu_after_raise);
+    }
+    const bp::object none;
+    return bp::make_tuple(false, alpha, mu, evaluations, none, none, none, none, none, none);
+  }
+
+ private:
+  // U0 (T, nu): Phi W in the decision channels (w[k * nc + c]: basis k of channel c), zero elsewhere, plus u0
+  void controls(const RefVec &w, Mat &U0) const {
+    const int T = (int)Phi_.rows(), nb = (int)Phi_.cols(), nc = (int)channels_.size();
+    U0.setZero(T, u0_.cols());
+    for (int t = 0; t < T; ++t)
+      for (int c = 0; c < nc; ++c) {
+        double u = 0.0;
+        for (int k = 0; k < nb; ++k) u += Phi_(t, k) * w[k * nc + c];
+        U0(t, channels_[c]) = u;
+      }
+    if (has_u0_) U0 += u0_;
+  }
+
+  void evaluate_into(const RefVec &w, Trial &out) {
+    out.w = w;
+    controls(out.w, out.U0);
+    const Eigen::Vector2d sums =
+        program_.rollout_costs(model_, data_, x0_, out.U0, dt_, damping_, frames_, signs_, law_, out.X, out.U, out.r);
+    const bool finite = std::isfinite(sums[1]);
+    out.cost = finite ? sums[0] : INFINITY;
+    out.total = finite ? sums[1] : INFINITY;
+  }
+
+  // H's factor: Eigen's Cholesky (as Cholesky), least squares (minimum norm) where H is not positive definite
+  struct Factor {
+    explicit Factor(const Eigen::MatrixXd &H) : llt(H) {
+      if (llt.info() != Eigen::Success) cod.compute(H);
+      ok = llt.info() == Eigen::Success;
+    }
+    Vec solve(const Vec &b) const { return ok ? Vec(llt.solve(b)) : Vec(cod.solve(b)); }
+    Eigen::LLT<Eigen::MatrixXd> llt;
+    Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod;
+    bool ok = false;
+  };
+
+  // Solver.line_search: the step v of damping mu with its geodesic correction a, backtracked until the
+  // Armijo condition holds (the accepted trial in trial_)
+  bool line_search(const RefVec &w, const RefVec &r, double total, const RefVec &gw, const RefMat &Hw,
+                   const RefMat &D, const RefMat &Jw, const Eigen::Ref<const Eigen::VectorXi> &rows, double mu,
+                   double &alpha, int &evaluations) {
+    const Factor M(Eigen::MatrixXd(Hw + mu * D));  // factored once for the step and its geodesic correction
+    const Vec v = M.solve(-gw);
+    Vec a;
+    const bool corrected = s_.geodesic && geodesic(w, r, Jw, rows, v, M, a, evaluations);
+    const double slope = 2.0 * gw.dot(v);  // d c / d alpha at alpha = 0 (c = sum r^2)
+    Vec step(v.size());
+    alpha = 1.0;
+    while (alpha >= s_.alpha_min) {
+      step = alpha * v;
+      if (corrected) step += (0.5 * (alpha * alpha)) * a;
+      evaluate_into(w + step, trial_);
+      ++evaluations;
+      if (trial_.total <= total + s_.armijo * alpha * slope) return true;
+      alpha *= s_.backtrack;
+    }
+    return false;
+  }
+
+  // Solver._geodesic_acceleration: r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) on the rows Jw holds,
+  // a = -M^-1 Jw^T r_vv, used only where 2 |a| <= ratio |v|
+  bool geodesic(const RefVec &w, const RefVec &r, const RefMat &Jw, const Eigen::Ref<const Eigen::VectorXi> &rows,
+                const Vec &v, const Factor &M, Vec &a, int &evaluations) {
+    const double h = s_.geodesic_h;
+    evaluate_into(w + h * v, probe_);
+    ++evaluations;
+    if (!std::isfinite(probe_.total)) return false;
+    const int k = (int)rows.size();
+    Vec dr(k);
+    for (int i = 0; i < k; ++i) dr[i] = probe_.r[rows[i]] - r[rows[i]];
+    const Vec r_vv = (2.0 / h) * (dr / h - Jw * v);
+    a = M.solve(-(Jw.transpose() * r_vv));
+    return 2.0 * a.norm() <= s_.geodesic_ratio * v.norm();
+  }
+
+  bp::object model_object_, data_object_, program_object_;  // kept alive
+  const Model &model_;
+  Data &data_;
+  CostProgram &program_;
+  const Vec x0_;
+  const Mat Phi_;
+  const std::vector<int> channels_;
+  Mat u0_;
+  bool has_u0_ = false;
+  const double dt_;
+  const Vec damping_;
+  const std::vector<int> frames_;
+  const Vec signs_;
+  const Law law_;
+  const Mat EPhi_;
+  StepSettings s_;
+  Trial probe_, trial_;
 };
 
 BOOST_PYTHON_MODULE(_core) {
@@ -1095,4 +1322,19 @@ BOOST_PYTHON_MODULE(_core) {
   bp::def("linearise", &linearise,
           "linearise(model, data, X, U, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
           "compensate_sign, tracking, EPhi, program, Jw) -> (k, r, rows): Jw's first k rows written");
+  bp::class_<Problem, boost::noncopyable>(
+      "Problem",
+      "Problem(model, data, x0, Phi, channels, u0, step, EPhi, program): a solver's problem bound once "
+      "(step: control.core_step's tuple)",
+      bp::init<const bp::object &, const bp::object &, const RefVec &, const RefMat &, const bp::list &,
+               const bp::object &, const bp::tuple &, const RefMat &, const bp::object &>())
+      .def("set_settings", &Problem::set_settings,
+           "set_settings(alpha_min, backtrack, armijo, mu_raise, mu_after_raise, max_damping_raises, geodesic, "
+           "geodesic_h, geodesic_ratio)")
+      .def("controls", &Problem::open_loop, "controls(w) -> U0 (T, nu), the open-loop controls of w")
+      .def("evaluate", &Problem::evaluate, "evaluate(w) -> (X, U, r, emulation cost, total cost)")
+      .def("linearise", &Problem::linearise, "linearise(X, U, Jw) -> (k, r, rows): Jw's first k rows written")
+      .def("damped_step", &Problem::damped_step,
+           "damped_step(w, r, total, gw, Hw, D, Jw, rows, mu) -> (accepted, alpha, mu, evaluations, w, X, U, r, "
+           "cost, total)");
 }

@@ -25,6 +25,11 @@ compiled (``pinsts._core``)         Python
                                     ``tasks.robot.planned_robot_motion``
 ``Cholesky``                        NumPy's, in ``ilqr._Factor`` (the damped
                                     step and its geodesic correction)
+``Problem``                         a solver's problem bound once: its
+                                    ``evaluate`` (``Solver.evaluate``), its
+                                    ``linearise`` and its ``damped_step``
+                                    (``Solver.damped_step``, ``line_search``
+                                    and ``_geodesic_acceleration``)
 =================================  ==========================================
 
 Which path runs: ``compiled=True`` / ``False`` where a function takes it (``ilqr.Solver``,

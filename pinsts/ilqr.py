@@ -247,12 +247,29 @@ class Solver:
         self.EPhi = np.zeros((T, nu, nb * nc))
         for c, channel in enumerate(ocp.channels):
             self.EPhi[:, channel, c::nc] = ocp.Phi
+        self.evaluations = 0  # the rollouts this solver has made (each evaluation is one)
+        # the problem bound once in the compiled core (the costs' twin, the step, the law, x0, the bases): its
+        # evaluations, linearisation and damped step without per-call arguments; the damped step runs there
+        # unless a subclass overrides a method of it (its own evaluate, line search or geodesic correction)
+        self.problem = None
+        if self.program is not None:
+            self.problem = core.module().Problem(
+                ocp.plant.model, self.data, ocp.x0, ocp.Phi, list(ocp.channels), ocp.u0, self._step,
+                self.EPhi.reshape(-1, ocp.nw), self.program,
+            )
+        self._compiled_step = self.problem is not None and all(
+            getattr(type(self), name) is getattr(Solver, name)
+            for name in ("evaluate", "line_search", "_geodesic_acceleration")
+        )
+        self._bound_settings = None
 
     # --- rollout and cost ----------------------------------------------------------------------
     def rollout(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States X (T+1, nx) and applied controls U (T, nu) of the control law with weights w."""
+        """States X (T+1, nx) and applied controls U (T, nu) of the control law with weights w (the open-loop
+        controls from the bound problem where there is one: the same numbers as ``evaluate``'s)."""
         ocp = self.ocp
-        return rollout(ocp.plant, ocp.law, self.data, ocp.x0, ocp.weights_to_controls(w), self.compiled)
+        U0 = ocp.weights_to_controls(w) if self.problem is None else self.problem.controls(np.asarray(w, dtype=float))
+        return rollout(ocp.plant, ocp.law, self.data, ocp.x0, U0, self.compiled)
 
     def residuals(self, kin, X: np.ndarray, U: np.ndarray, derivatives: bool) -> list[Residual]:
         """Every weighted residual at (X, U), the emulation cost's terms first; ``kin`` the kinematics
@@ -263,11 +280,10 @@ class Solver:
         return out
 
     def evaluate(self, w: np.ndarray) -> _Eval:
-        if self.program is not None:  # the rollout and the same residuals and sums, one compiled call
-            ocp, plant = self.ocp, self.ocp.plant
-            X, U, r, cost, total = self.program.evaluate_rollout(
-                plant.model, self.data, ocp.x0, ocp.weights_to_controls(w), *self._step
-            )
+        """The rollout of the weights w (nw,) and its costs (one rollout: ``evaluations`` counts them)."""
+        self.evaluations += 1
+        if self.problem is not None:  # the controls, the rollout, the same residuals and sums: one compiled call
+            X, U, r, cost, total = self.problem.evaluate(np.asarray(w, dtype=float))
             if not np.isfinite(total):  # inf where a state is not finite (the core checks X)
                 return _Eval(w, X, U, np.inf, np.inf)
             return _Eval(w, X, U, cost, total, r)
@@ -311,9 +327,7 @@ class Solver:
         if not sensitivities and self.program is not None:
             nw = ocp.nw
             Jw = np.empty((self.program.rows, nw)) if out is None else out
-            k, r, rows = core.module().linearise(
-                plant.model, self.data, X, U, *self._step, self.EPhi.reshape(-1, nw), self.program, Jw
-            )
+            k, r, rows = self.problem.linearise(X, U, Jw)
             return None, None, Stacked(Jw[:k], r, rows)
         kin = None if self.program is not None else self.workspace.kinematics(X, self.frames)
         A, B = plant.derivatives(self.data, X, U, kin, compiled)
@@ -421,14 +435,33 @@ class Solver:
 
     def damped_step(self, d: _Direction, cur: _Eval, mu: float):
         """A line search at damping mu, the damping raised until one is accepted (at most
-        ``max_damping_raises`` times). Returns (accepted _Eval or None, alpha, the damping used)."""
+        ``max_damping_raises`` times). Returns (accepted _Eval or None, alpha, the damping used).
+        With the problem bound in the compiled core, the same steps run there (``_core.Problem.damped_step``)."""
         s = self.settings
+        if self._compiled_step:
+            return self._compiled_damped_step(d, cur, mu)
         for _ in range(s.max_damping_raises + 1):
             accepted, alpha = self.line_search(d, cur, mu)
             if accepted is not None:
                 return accepted, alpha, mu
             mu = max(mu * s.mu_raise, s.mu_after_raise)
         return None, alpha, mu
+
+    def _compiled_damped_step(self, d: _Direction, cur: _Eval, mu: float):
+        """``damped_step`` in the compiled core: its line search, geodesic probe and damping raises, the
+        trials' rollouts counted in ``evaluations``."""
+        s = self.settings
+        if s is not self._bound_settings:  # the settings the core reads, bound again when they change
+            self.problem.set_settings(
+                s.alpha_min, s.backtrack, s.armijo, s.mu_raise, s.mu_after_raise, s.max_damping_raises,
+                s.geodesic, s.geodesic_h, s.geodesic_ratio,
+            )
+            self._bound_settings = s
+        accepted, alpha, mu, n, w, X, U, r, cost, total = self.problem.damped_step(
+            cur.w, cur.r, cur.total, d.gw, d.Hw, d.D, d.Jw, d.rows, mu
+        )
+        self.evaluations += n
+        return (_Eval(w, X, U, cost, total, r) if accepted else None), alpha, mu
 
     def next_damping(self, mu: float, alpha: float) -> float:
         """Less damping after a full step, more after a shortened one, within [mu_min, mu_max]."""

@@ -112,6 +112,86 @@ def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems,
     _close([e_c.cost, e_c.total], [e_py.cost, e_py.total], f"{problem} emulation and total cost")
 
 
+class _PythonLineSearch(Solver):
+    """A subclass with its own line search (here the inherited one): the damped step then runs the Python
+    loop, on the compiled evaluations."""
+
+    def line_search(self, d, cur, mu):
+        return super().line_search(d, cur, mu)
+
+
+@pytest.mark.parametrize("problem", ["human", "robot"])
+def test_the_compiled_damped_step_takes_the_python_loops_steps(problems, problem):
+    """The damped step in the core (``_core.Problem.damped_step``: the line search, the geodesic probe,
+    the damping raises) against the Python loop's own, on the same compiled evaluations and the same
+    Gauss-Newton model: the same step length, damping and number of rollouts, the same weights and costs
+    to 1e-12. From the cold start (its first steps backtrack), then with settings changed on the solver
+    (only the full step tried, alpha_min = 0.75, and a stricter decrease, armijo = 0.5: the damping is
+    raised until one is accepted)."""
+    from dataclasses import replace
+
+    ocp = problems[problem]
+    c, py = Solver(ocp, compiled=True), _PythonLineSearch(ocp, compiled=True)
+    assert c._compiled_step and not py._compiled_step
+    cur = c.evaluate(cold_start(ocp))
+    raised = 0
+    for settings in (c.settings, replace(c.settings, alpha_min=0.75, armijo=0.5)):
+        c.settings = py.settings = settings
+        mu = settings.mu0
+        for _ in range(3):
+            d = c.direction(cur)
+            n_c, n_py = c.evaluations, py.evaluations
+            got, alpha_c, mu_c = c.damped_step(d, cur, mu)
+            want, alpha_py, mu_py = py.damped_step(d, cur, mu)
+            assert got is not None and want is not None
+            assert (alpha_c, mu_c) == (alpha_py, mu_py)
+            assert c.evaluations - n_c == py.evaluations - n_py >= 2  # the probe and at least one trial
+            _close(got.w, want.w, f"{problem} accepted weights")
+            _close(got.X, want.X, f"{problem} accepted states")
+            _close([got.cost, got.total], [want.cost, want.total], f"{problem} accepted costs")
+            _close(got.r, want.r, f"{problem} accepted residuals")
+            raised += mu_c > mu
+            cur, mu = got, c.next_damping(mu_c, alpha_c)
+    assert raised > 0, "no damping raise was exercised"
+    # a model whose damped matrix is not positive definite (Hw negated): both factor it by least squares,
+    # and take the same steps (the damping raised until -Hw + mu D is positive definite, or a stall)
+    d = c.direction(cur)
+    d = replace(d, Hw=-d.Hw)
+    assert not np.all(np.linalg.eigvalsh(d.Hw + settings.mu0 * d.D) > 0)
+    n_c, n_py = c.evaluations, py.evaluations
+    got, alpha_c, mu_c = c.damped_step(d, cur, settings.mu0)
+    want, alpha_py, mu_py = py.damped_step(d, cur, settings.mu0)
+    assert (alpha_c, mu_c, c.evaluations - n_c) == (alpha_py, mu_py, py.evaluations - n_py)
+    assert (got is None) == (want is None)
+    if got is not None:
+        _close(got.w, want.w, f"{problem} accepted weights (indefinite model)")
+
+
+def test_the_bound_problem_and_the_override_rule(problems):
+    """The bound problem's open-loop controls are ``OCP.weights_to_controls``' (to 1e-12: its own sums)
+    on both problems (the robot's decides a subset of its channels); a subclass's own ``evaluate`` sees
+    every rollout of a solve (its damped step runs the Python loop), and both count the same rollouts
+    in ``evaluations`` as the compiled damped step."""
+    for problem in ("human", "robot"):
+        ocp = problems[problem]
+        w = _sample(ocp, 7)
+        _close(Solver(ocp, compiled=True).problem.controls(w), ocp.weights_to_controls(w), f"{problem} controls")
+    ocp = problems["human"]
+    seen = []
+
+    class Counting(Solver):
+        def evaluate(self, w):
+            seen.append(w.copy())
+            return super().evaluate(w)
+
+    counting, plain = Counting(ocp, compiled=True), Solver(ocp, compiled=True)
+    assert not counting._compiled_step and plain._compiled_step
+    a, b = counting.solve(cold_start(ocp)), plain.solve(cold_start(ocp))
+    assert a.iterations == b.iterations and a.converged and b.converged
+    assert len(seen) == counting.evaluations == plain.evaluations > 2 * a.iterations
+    assert abs(a.cost - b.cost) <= 1e-8 * b.cost
+
+
 def _fused(solver, X, U):
     stacked = solver.linearise(X, U, sensitivities=False)[2]
     return stacked.Jw.copy(), stacked.r.copy(), stacked.rows.copy()
