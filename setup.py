@@ -1,7 +1,8 @@
-"""The compiled core's build (pinsts/_core.cpp), with setuptools' Extension; the project itself is
+"""The compiled core's build (pinsts/_core.cpp, pinsts/_rollout.cpp, pinsts/_problem.cpp), with setuptools' Extension; the project itself is
 declared in pyproject.toml.
 
-The core is compiled against the headers and libraries of the installed `pin` wheel (its cmeel prefix:
+The core (three translation units, pinsts/_rollout.cpp, _core.cpp and _problem.cpp, compiled side by side) is
+compiled against the headers and libraries of the installed `pin` wheel (its cmeel prefix:
 Pinocchio, boost.python, eigenpy) and Eigen from `cmeel-eigen` (build requirements in pyproject.toml).
 It is optional: where it cannot be built (no C++ compiler), pinsts installs without it and runs on the
 Python path (pinsts.core says so once). On x86-64 a second, small module (pinsts/_kernels.cpp: Eigen only,
@@ -13,8 +14,47 @@ at build time leaves the kernels out.
 import os
 import platform
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+class ParallelBuildExt(build_ext):
+    """``build_ext`` that compiles the extensions side by side and each one's sources in parallel, one
+    compiler process per source, as many at once as there are CPUs (the core's three translation units
+    take about 85, 55 and 35 s here, the kernels 10 s; setuptools alone would compile them one after the
+    other). The objects and the links are setuptools' own."""
+
+    def finalize_options(self):
+        super().finalize_options()
+        if not self.parallel:
+            self.parallel = os.cpu_count() or 1
+
+    def build_extension(self, ext):
+        compiler = self.compiler
+        serial = compiler.compile
+
+        def compile(sources, output_dir=None, macros=None, include_dirs=None, debug=0, extra_preargs=None,
+                    extra_postargs=None, depends=None):
+            macros, objects, extra_postargs, pp_opts, build = compiler._setup_compile(
+                output_dir, macros, include_dirs, sources, depends, extra_postargs
+            )
+            cc_args = compiler._get_cc_args(pp_opts, debug, extra_preargs)
+
+            def one(obj):
+                src, src_ext = build[obj]
+                compiler._compile(obj, src, src_ext, cc_args, extra_postargs, pp_opts)
+
+            with ThreadPoolExecutor(max(1, min(len(objects), os.cpu_count() or 1))) as pool:
+                list(pool.map(one, objects))
+            return objects
+
+        compiler.compile = compile
+        try:
+            super().build_extension(ext)
+        finally:
+            compiler.compile = serial
 
 
 def _cmeel_prefix() -> str:
@@ -39,7 +79,7 @@ def _extensions() -> list:
     return _kernels(prefix) + [
         Extension(
             "pinsts._core",
-            sources=["pinsts/_core.cpp"],
+            sources=["pinsts/_rollout.cpp", "pinsts/_core.cpp", "pinsts/_problem.cpp"],  # the largest first, side by side
             include_dirs=[os.path.join(prefix, "include"), os.path.join(prefix, "include", "eigen3"), numpy.get_include()],
             define_macros=[
                 ("NDEBUG", None),
@@ -77,4 +117,4 @@ def _kernels(prefix: str) -> list:
     ]
 
 
-setup(ext_modules=_extensions())
+setup(ext_modules=_extensions(), cmdclass={"build_ext": ParallelBuildExt})
