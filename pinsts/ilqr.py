@@ -438,7 +438,7 @@ class Solver:
         ``max_damping_raises`` times). Returns (accepted _Eval or None, alpha, the damping used).
         With the problem bound in the compiled core, the same steps run there (``_core.Problem.damped_step``)."""
         s = self.settings
-        if self._compiled_step:
+        if self._compiled_step and d.rows is not None:  # (rows: the compiled linearisation's stacked Jacobian)
             return self._compiled_damped_step(d, cur, mu)
         for _ in range(s.max_damping_raises + 1):
             accepted, alpha = self.line_search(d, cur, mu)
