@@ -47,7 +47,7 @@ from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
 from pinsts.memory import SHIPPED, Demonstration, Library, load_library, settings_signature
 from pinsts.models import human
-from pinsts.plan import choose_neighbour, joint_angle_weights, plan
+from pinsts.plan import joint_angle_weights, plan
 from pinsts.primitives import basis
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, human_problem, solve_human
@@ -173,9 +173,8 @@ def main(argv=None) -> dict:
         R = tuple(float(r) for r in 10.0 ** rng.uniform(0.0, 4.0, 3))
         s = Situation(80.0, 1.8, R)
         ocp = human_problem(s, task)
-        # the neighbour pinsts learns from (the cheapest warm start of the library's), also FDDP's warm start
-        body = scene.human(s.mass, s.height)
-        demo = choose_neighbour(ocp, body, predictor.candidates(s), task)
+        # the neighbour pinsts' warm method starts from (pinsts.plan's rule), also FDDP's warm start
+        demo = plan(s, "warm", predictor, human_task=task, with_robot=False).demo
         problem = croco_problem(ocp)
         starts = {"cold": np.zeros((ocp.T, ocp.plant.nu)), "warm": ocp.weights_to_controls(demo.human_w)}
         runs: dict[tuple[str, str], list[Run]] = {}

@@ -410,11 +410,24 @@ class Solver:
         D = np.diag(np.maximum(diag, s.diag_floor * max(np.max(diag), _TINY)))
         return _Direction(gw, Hw, Jw, D, residuals.rows if isinstance(residuals, Stacked) else None)
 
+    def predicted_decrease(self, d: _Direction) -> float:
+        """The decrease of the total cost the full, undamped Gauss-Newton step promises (eq. 11): the cost
+        less the minimum of its model, -gw^T dw with Hw dw = -gw (damped by diag_floor D)."""
+        dw_gn = _Factor(d.Hw + self.settings.diag_floor * d.D, self.compiled).solve(-d.gw)
+        return -d.gw @ dw_gn
+
+    def model_minimum(self, w: np.ndarray) -> float:
+        """The total cost the Gauss-Newton model at the weights w predicts at its minimum (one rollout and
+        one linearisation, no iteration); inf where the rollout diverges."""
+        cur = self.evaluate(w)
+        if not np.isfinite(cur.total):
+            return np.inf
+        return cur.total - self.predicted_decrease(self.direction(cur))
+
     def converged(self, d: _Direction, cur: _Eval) -> bool:
         """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
         at most ``tol``."""
-        dw_gn = _Factor(d.Hw + self.settings.diag_floor * d.D, self.compiled).solve(-d.gw)
-        return -d.gw @ dw_gn <= self.settings.tol * cur.total
+        return self.predicted_decrease(d) <= self.settings.tol * cur.total
 
     def line_search(self, d: _Direction, cur: _Eval, mu: float):
         """The step of damping mu (eq. 11, Levenberg-Marquardt), with its geodesic correction,

@@ -46,6 +46,7 @@ KAPPA_HUMAN = 0.1
 CANDIDATES = None  # the neighbour is chosen among all of the library's demonstrations (Method)
 PATIENCE = 40  # iterations a neighbour is given before the next is tried (Method)
 ATTEMPTS = 3  # neighbours tried at most for the human problem (Method)
+SCREEN = 6  # the cheapest warm starts ranked by their Gauss-Newton model's minimum (Method)
 LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
 
 
@@ -68,6 +69,16 @@ class Method:
     ``attempts`` neighbours for the human problem, the last with every iteration left; the robot
     controller falls back to its cold start. Every iteration spent counts (``solve_with_patience``);
     ``patience=None`` keeps the first neighbour to the end.
+
+    The order in which they are tried (ours): of the ``screen`` cheapest warm starts, the one whose
+    Gauss-Newton model (at its start, with its imitation term) predicts the lowest total cost at its
+    minimum first (``Solver.model_minimum``: one linearisation each, no iteration). The warm start's
+    own cost is a weak guide to how fast its solve converges: on the 8 slowest and 12 random tests of the
+    two worst seeds, the cheapest start's combined solves took 28.4 iterations on average, the one of
+    the lowest model minimum among 6 9.3, the best of the 6 8.0. Only for the methods that start from
+    the neighbour (``warm``, ``combined``): ``imitation`` starts cold, where the models do not tell the
+    neighbours apart (its mean rose 20.3 -> 26.7 iterations). ``screen=None`` keeps the cheapest start's
+    order.
     """
 
     name: str = "std"
@@ -77,6 +88,7 @@ class Method:
     candidates: int | None = CANDIDATES
     patience: int | None = PATIENCE
     attempts: int = ATTEMPTS
+    screen: int | None = SCREEN
 
     def __post_init__(self):
         if self.name not in METHODS:
@@ -90,6 +102,8 @@ class Method:
             raise PinstsError(f"patience must be a whole number of at least 1 or None, got {self.patience!r}")
         if not isinstance(self.attempts, int) or self.attempts < 1:
             raise PinstsError(f"attempts must be a whole number of at least 1, got {self.attempts!r}")
+        if self.screen is not None and (not isinstance(self.screen, int) or self.screen < 1):
+            raise PinstsError(f"screen must be a whole number of at least 1 or None, got {self.screen!r}")
 
     def human_lambda(self, demo_cost: float) -> float:
         """lambda_H [1/(rad^2 s)] for a neighbour of emulation cost ``demo_cost``."""
@@ -372,9 +386,17 @@ def plan(
         hres = solve(hocp, cold, None, settings, cb)
     else:  # the cheapest warm starts first, each given `patience` iterations (Method)
         candidates = neighbour_candidates(predictor, situation, method.candidates)
-        starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor)[: method.attempts]
+        starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor)
         cold_cost = Solver(hocp).emulation_cost(cold)
-        prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
+        if method.screen is not None and method.warm:  # the screened starts, the lowest model minimum first
+            starts = starts[: method.screen]
+            prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
+            minima = [Solver(hocp, extra, settings).model_minimum(w0) for w0, extra, _ in prepared]
+            order = np.argsort(minima, kind="stable")
+            starts, prepared = [starts[i] for i in order], [prepared[i] for i in order]
+        else:
+            prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
+        starts, prepared = starts[: method.attempts], prepared[: method.attempts]
         k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
         neighbour, lambda_human = starts[k][0], prepared[k][2]
 

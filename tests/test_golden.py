@@ -35,7 +35,7 @@ RECORDS_KERNELS = "avx2-fma"
 BENCH_ILQR = {(1.0, 1.0, 1.0): (17, 5), (1.0, 1000.0, 10.0): (28, 8)}
 # README / results/bench_vs_crocoddyl.txt, situation 2 (the second draw of seed 7, R = (7.96, 15.9,
 # 3120)), pinsts rows: method -> (iterations, final cost to 4 significant digits)
-VS_CROCODDYL = {"std": (23, 67.22), "warm": (6, 66.67), "imitation": (11, 66.7), "combined": (6, 66.7)}
+VS_CROCODDYL = {"std": (23, 67.22), "warm": (5, 66.67), "imitation": (11, 66.7), "combined": (5, 66.7)}
 
 
 @pytest.mark.parametrize("weights", list(BENCH_ILQR), ids=["standard", "disabled"])

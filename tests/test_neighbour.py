@@ -176,3 +176,51 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     copy = pickle.loads(pickle.dumps(predictor))
     assert "_neighbours" not in copy.__dict__ and len(pickle.dumps(predictor)) < 100_000
     assert copy.predict(situation).situation == predictor.predict(situation).situation
+
+
+def test_the_model_minimum_is_the_gauss_newton_models_least_cost(problem, demos):
+    """``Solver.model_minimum``: the least of ||r + Jw dw||^2 over dw at the start, by least squares on
+    the Python path's stacked residuals and Jacobian, below the start's own cost."""
+    _, _, ocp = problem
+    w = demos[2].human_w
+    solver = Solver(ocp, compiled=False)
+    cur = solver.evaluate(w)
+    Su, Uw, residuals = solver.linearise(cur.X, cur.U)
+    _, _, J, r = solver.gauss_newton(Su, Uw, residuals)
+    dw = np.linalg.lstsq(J, -r, rcond=None)[0]
+    want = float(np.sum((r + J @ dw) ** 2))
+    for compiled in (False, True):
+        got = Solver(ocp, compiled=compiled).model_minimum(w)
+        assert got == pytest.approx(want, rel=1e-6) and got < 0.5 * cur.total
+    assert Solver(ocp).model_minimum(demos[0].human_w) == np.inf  # a diverging start
+
+
+def test_warm_starts_are_tried_in_the_order_their_models_promise(problem, demos, monkeypatch):
+    """Of the ``screen`` cheapest warm starts, a ``warm`` or ``combined`` plan tries first the one of the
+    lowest model minimum; ``screen=None`` keeps the cheapest start first, and ``imitation`` (which starts
+    cold) is not screened. The minima are set here, in the order of the starts' costs (demos[1], [2],
+    [0]): the cheapest start's the highest."""
+    nn = NearestNeighbour("log").fit([d.situation for d in demos], demos)
+    promised = []
+
+    def model_minimum(self, w):
+        return promised.pop(0)
+
+    monkeypatch.setattr(Solver, "model_minimum", model_minimum)
+    quick = Settings(max_iter=1)
+
+    def chosen(method, minima=()):
+        promised[:] = list(minima)
+        demo = plan(SITUATION, method, nn, settings=quick, with_robot=False).demo
+        assert not promised, "every screened start's model was asked once"
+        return demo
+
+    for name in ("warm", "combined"):
+        assert chosen(Method(name), (9.0, 1.0, 5.0)) is demos[2]
+        assert chosen(Method(name), (1.0, 5.0, 9.0)) is demos[1]
+        assert chosen(Method(name, screen=2), (9.0, 5.0)) is demos[2]
+        assert chosen(Method(name, screen=1), (9.0,)) is demos[1]  # one screened: the cheapest start
+        assert chosen(Method(name, screen=None)) is demos[1]
+    assert chosen(Method("imitation")) is demos[1]  # no model asked
+    with pytest.raises(PinstsError, match="screen"):
+        Method("warm", screen=0)
