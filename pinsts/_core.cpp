@@ -316,18 +316,6 @@ Mat ik_path(const Model &model, Data &data, int tip, const pinocchio::SE3 &base,
   return Q;
 }
 
-// The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
-// Levenberg-Marquardt step and its geodesic correction, ilqr._Factor): Eigen's LLT; ``ok`` is False
-// where H is not numerically positive definite (the caller then solves by least squares).
-class Cholesky {
- public:
-  explicit Cholesky(const RefMat &H) : llt_(Eigen::MatrixXd(H)) {}
-  bool ok() const { return llt_.info() == Eigen::Success; }
-  Vec solve(const RefVec &b) const { return llt_.solve(b); }
-
- private:
-  Eigen::LLT<Eigen::MatrixXd> llt_;
-};
 
 BOOST_PYTHON_MODULE(_core) {
   eigenpy::enableEigenPy();

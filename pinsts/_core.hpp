@@ -180,6 +180,20 @@ inline std::vector<int> int_list(const bp::list &list) {
 }
 
 
+// The Cholesky factor of a symmetric positive definite H (n, n) for several right-hand sides (the
+// Levenberg-Marquardt step and its geodesic correction, ilqr._Factor): Eigen's LLT; ``ok`` is False
+// where H is not numerically positive definite (the caller then solves by least squares).
+class Cholesky {
+ public:
+  explicit Cholesky(const RefMat &H) : llt_(Eigen::MatrixXd(H)) {}
+  explicit Cholesky(const Eigen::MatrixXd &H) : llt_(H) {}
+  bool ok() const { return llt_.info() == Eigen::Success; }
+  Vec solve(const RefVec &b) const { return llt_.solve(b); }
+
+ private:
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+};
+
 // Defined in _rollout.cpp.
 void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt, const RefVec &damping,
                   const std::vector<int> &frames, const RefVec &signs, const Law &law, Mat &X, Mat &U,

@@ -1,6 +1,6 @@
 // pinsts' compiled core, one of its translation units (pinsts/_core.hpp): the cost terms (CostProgram), the
-// solver's whole linearisation in one call (linearise) and a solver's problem bound once with its damped
-// step (Problem). Every function here has its Python twin, the reference (pinsts/core.py says which).
+// solver's whole linearisation in one call (linearise_parsed) and a solver's problem bound once with its
+// evaluations, that linearisation and its damped step (Problem). Every function here has its Python twin, the reference (pinsts/core.py says which).
 
 #include "_core.hpp"
 
@@ -179,24 +179,10 @@ class CostProgram {
     return bp::make_tuple(r, sums[0], sums[1]);
   }
 
-  // The rollout of the control law from x0 under the open-loop controls U0 (the function rollout) and
-  // its residuals in one call, the cost terms' frames read from the rollout's own kinematics passes:
-  // (X, U, r, emulation cost, total cost), the same as rollout then evaluate; the costs are inf where a state
-  // is not finite (a diverged trial).
-  bp::tuple evaluate_rollout(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
-                             const RefVec &damping, const bp::list &force_frames, const RefVec &signs,
-                             const bp::object &gravity_mask, int compensate_frame, double compensate_sign,
-                             const bp::object &tracking) {
-    Mat X, U;
-    Vec r;
-    const Eigen::Vector2d sums = rollout_costs(model, data, x0, U0, dt, damping, int_list(force_frames), signs,
-                                               make_law(gravity_mask, compensate_frame, compensate_sign, tracking),
-                                               X, U, r);
-    return bp::make_tuple(X, U, r, sums[0], sums[1]);
-  }
-
-  // evaluate_rollout's work on parsed arguments: X, U, r and (emulation cost, total cost), inf where a
-  // state is not finite
+  // The rollout of the control law from x0 under the open-loop controls U0 (rollout_into) and its residuals
+  // in one call, the cost terms' frames read from the rollout's own kinematics passes (Problem's
+  // evaluations): X, U, r and (emulation cost, total cost), the same as a rollout then evaluate; inf where a
+  // state is not finite (a diverged trial)
   Eigen::Vector2d rollout_costs(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt,
                                 const RefVec &damping, const std::vector<int> &frames, const RefVec &signs,
                                 const Law &law, Mat &X, Mat &U, Vec &r) {
@@ -262,7 +248,7 @@ class CostProgram {
     static thread_local Work w;
     return w;
   }
-  // the kinematics the last evaluate_rollout recorded, if its trajectory was X (nullptr otherwise)
+  // the kinematics the last rollout_costs recorded, if its trajectory was X (nullptr otherwise)
   const Pass *recorded(const RefMat &X) const {
     return recorded_ && recorded_X_.rows() == X.rows() && recorded_X_.cols() == X.cols() && recorded_X_ == X ? &own_
                                                                                                            : nullptr;
@@ -491,7 +477,7 @@ class CostProgram {
   int n_emulation_ = 0, rows_ = 0;
   std::vector<CostTerm> terms_;
   std::vector<int> frames_, frame_knots_;
-  Pass own_, scratch_;                // this program's own pass (evaluate, jacobian, evaluate_rollout) and the
+  Pass own_, scratch_;                // this program's own pass (evaluate, jacobian, rollout_costs) and the
                                       // fused linearisation's
   Mat recorded_X_;                     // the trajectory own_ holds the kinematics of (recorded_)
   bool recorded_ = false;
@@ -527,14 +513,6 @@ bp::tuple linearise_parsed(const Model &model, Data &data, const RefMat &X, cons
   if (biased) law_into(model, data, X, U, law, Kx, KF, pass);
   sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
   return program.jacobian_rows(model, data, X, U, Su, Uw, pass, Jw);
-}
-
-bp::tuple linearise(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt, const RefVec &damping,
-                    const bp::list &force_frames, const RefVec &signs, const bp::object &gravity_mask,
-                    int compensate_frame, double compensate_sign, const bp::object &tracking, const RefMat &EPhi,
-                    CostProgram &program, OutMat Jw) {
-  return linearise_parsed(model, data, X, U, dt, damping, int_list(force_frames), signs,
-                          make_law(gravity_mask, compensate_frame, compensate_sign, tracking), EPhi, program, Jw);
 }
 
 // The solver's settings the damped step reads (ilqr.Settings), in one place.
@@ -646,16 +624,14 @@ class Problem {
     out.total = finite ? sums[1] : INFINITY;
   }
 
-  // H's factor: Eigen's Cholesky (as Cholesky), least squares (minimum norm) where H is not positive definite
+  // H's factor: the Cholesky factor (Cholesky), least squares (minimum norm) where H is not positive definite
   struct Factor {
     explicit Factor(const Eigen::MatrixXd &H) : llt(H) {
-      if (llt.info() != Eigen::Success) cod.compute(H);
-      ok = llt.info() == Eigen::Success;
+      if (!llt.ok()) cod.compute(H);
     }
-    Vec solve(const Vec &b) const { return ok ? Vec(llt.solve(b)) : Vec(cod.solve(b)); }
-    Eigen::LLT<Eigen::MatrixXd> llt;
+    Vec solve(const Vec &b) const { return llt.ok() ? llt.solve(b) : Vec(cod.solve(b)); }
+    Cholesky llt;
     Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod;
-    bool ok = false;
   };
 
   // Solver.line_search: the step v of damping mu with its geodesic correction a, backtracked until the
@@ -724,14 +700,8 @@ void export_problem() {
       "CostProgram", "CostProgram(specs, n_emulation): a problem's cost terms (Term.compiled_spec dicts)",
       bp::init<bp::list, int>())
       .def("evaluate", &CostProgram::evaluate, "evaluate(model, data, X, U) -> (r, emulation cost, total cost)")
-      .def("evaluate_rollout", &CostProgram::evaluate_rollout,
-           "evaluate_rollout(model, data, x0, U0, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
-           "compensate_sign, tracking) -> (X, U, r, emulation cost, total cost)")
       .def("jacobian", &CostProgram::jacobian, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
       .add_property("rows", &CostProgram::rows);
-  bp::def("linearise", &linearise,
-          "linearise(model, data, X, U, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
-          "compensate_sign, tracking, EPhi, program, Jw) -> (k, r, rows): Jw's first k rows written");
   bp::class_<Problem, boost::noncopyable>(
       "Problem",
       "Problem(model, data, x0, Phi, channels, u0, step, EPhi, program): a solver's problem bound once "

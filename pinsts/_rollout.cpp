@@ -8,7 +8,7 @@
 // X (T+1, nx), U (T, nu) of the closed loop: the law's torques added to the open-loop controls U0 step by
 // step, each step x+ = f(x, u) (control.rollout and dynamics.step).
 // ``record``: also each knot's kinematics of its frames, from the step's own pass (the cost terms' frames:
-// CostProgram::evaluate_rollout), and the last knot's.
+// CostProgram::rollout_costs), and the last knot's.
 void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt, const RefVec &damping,
                   const std::vector<int> &frames, const RefVec &signs, const Law &law, Mat &X, Mat &U,
                   Pass *record) {

@@ -15,21 +15,23 @@ compiled (``pinsts._core``)         Python
                                     (the core's runs on ``pinsts._kernels``
                                     where the CPU has AVX2 and FMA)
 ``CostProgram``                     the cost terms (``tasks.costs``) of
-                                    ``ilqr.Solver.evaluate`` (with the
-                                    rollout: ``evaluate_rollout``) and their
+                                    ``ilqr.Solver.evaluate`` and their
                                     Jacobian in w (``Solver.gauss_newton``)
-``linearise``                       ``ilqr.Solver.linearise``: the four
-                                    above in one call, one kinematics pass
 ``motion_torques``                  ``dynamics.motion_torques``
 ``ik``, ``ik_path``                 ``tasks.robot._ik``,
                                     ``tasks.robot.planned_robot_motion``
 ``Cholesky``                        NumPy's, in ``ilqr._Factor`` (the damped
                                     step and its geodesic correction)
 ``Problem``                         a solver's problem bound once: its
-                                    ``evaluate`` (``Solver.evaluate``), its
-                                    ``linearise`` and its ``damped_step``
-                                    (``Solver.damped_step``, ``line_search``
-                                    and ``_geodesic_acceleration``)
+                                    ``evaluate`` (``Solver.evaluate``: the
+                                    rollout and the cost terms), its
+                                    ``linearise`` (``Solver.linearise``:
+                                    derivatives, law, sensitivities and
+                                    cost Jacobian in one call, one
+                                    kinematics pass) and its
+                                    ``damped_step`` (``Solver.damped_step``,
+                                    ``line_search`` and
+                                    ``_geodesic_acceleration``)
 =================================  ==========================================
 
 Which path runs: ``compiled=True`` / ``False`` where a function takes it (``ilqr.Solver``,

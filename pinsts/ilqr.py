@@ -237,8 +237,6 @@ class Solver:
         self.program = core.cost_program(costs, ocp.T, ocp.plant.nx, ocp.plant.nu) if self.compiled else None
         self._stack = None if self.program is None else np.empty((self.program.rows, ocp.nw))
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
-        # the compiled calls' arguments that describe the plant and its law, made once
-        self._step = core_step(ocp.plant, ocp.law) if self.compiled else None
         cost_frames = () if self.program is not None else self.cost_frames
         self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
         T, nu = ocp.T, ocp.plant.nu
@@ -254,8 +252,8 @@ class Solver:
         self.problem = None
         if self.program is not None:
             self.problem = core.module().Problem(
-                ocp.plant.model, self.data, ocp.x0, ocp.Phi, list(ocp.channels), ocp.u0, self._step,
-                self.EPhi.reshape(-1, ocp.nw), self.program,
+                ocp.plant.model, self.data, ocp.x0, ocp.Phi, list(ocp.channels), ocp.u0,
+                core_step(ocp.plant, ocp.law), self.EPhi.reshape(-1, ocp.nw), self.program,
             )
         self._compiled_step = self.problem is not None and all(
             getattr(type(self), name) is getattr(Solver, name)

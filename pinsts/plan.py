@@ -388,14 +388,14 @@ def plan(
         candidates = neighbour_candidates(predictor, situation, method.candidates)
         starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor)
         cold_cost = Solver(hocp).emulation_cost(cold)
-        if method.screen is not None and method.warm:  # the screened starts, the lowest model minimum first
+        screened = method.screen is not None and method.warm
+        if screened:
             starts = starts[: method.screen]
-            prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
+        prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
+        if screened:  # the screened starts, the lowest model minimum first
             minima = [Solver(hocp, extra, settings).model_minimum(w0) for w0, extra, _ in prepared]
             order = np.argsort(minima, kind="stable")
             starts, prepared = [starts[i] for i in order], [prepared[i] for i in order]
-        else:
-            prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
         starts, prepared = starts[: method.attempts], prepared[: method.attempts]
         k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
         neighbour, lambda_human = starts[k][0], prepared[k][2]
