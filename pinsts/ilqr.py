@@ -260,6 +260,9 @@ class Solver:
             for name in ("evaluate", "line_search", "_geodesic_acceleration")
         )
         self._bound_settings = None
+        # (w, _Eval, _Direction or None): the last evaluation, with the model model_minimum took there, for
+        # a solve from its weights (``solve``)
+        self._start = None
 
     # --- rollout and cost ----------------------------------------------------------------------
     def rollout(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,7 +281,13 @@ class Solver:
         return out
 
     def evaluate(self, w: np.ndarray) -> _Eval:
-        """The rollout of the weights w (nw,) and its costs (one rollout: ``evaluations`` counts them)."""
+        """The rollout of the weights w (nw,) and its costs (one rollout: ``evaluations`` counts them).
+        A solve from w next goes on from it (``solve``)."""
+        e = self._evaluate(w)
+        self._start = (np.array(w, dtype=float), e, None)  # its own copy of w: the caller's may change
+        return e
+
+    def _evaluate(self, w: np.ndarray) -> _Eval:
         self.evaluations += 1
         if self.problem is not None:  # the controls, the rollout, the same residuals and sums: one compiled call
             X, U, r, cost, total = self.problem.evaluate(np.asarray(w, dtype=float))
@@ -401,6 +410,7 @@ class Solver:
     def direction(self, cur: _Eval) -> _Direction:
         """The Gauss-Newton model at ``cur`` (eq. 11) and the scaling D of its damping."""
         s = self.settings
+        self._start = None  # a model kept from model_minimum is in the array written below
         # the stacked Jacobian in the solver's own array: this direction's until the next one
         Su, Uw, residuals = self.linearise(cur.X, cur.U, sensitivities=False, out=self._stack)
         gw, Hw, Jw, _ = self.gauss_newton(Su, Uw, residuals)
@@ -420,7 +430,9 @@ class Solver:
         cur = self.evaluate(w)
         if not np.isfinite(cur.total):
             return np.inf
-        return cur.total - self.predicted_decrease(self.direction(cur))
+        d = self.direction(cur)
+        self._start = (np.array(w, dtype=float), cur, d)  # a solve from w starts from this model (``solve``)
+        return cur.total - self.predicted_decrease(d)
 
     def converged(self, d: _Direction, cur: _Eval) -> bool:
         """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
@@ -468,6 +480,7 @@ class Solver:
                 s.geodesic, s.geodesic_h, s.geodesic_ratio,
             )
             self._bound_settings = s
+        self._start = None  # the core's trials are not evaluate's
         accepted, alpha, mu, n, w, X, U, r, cost, total = self.problem.damped_step(
             cur.w, cur.r, cur.total, d.gw, d.Hw, d.D, d.Jw, d.rows, mu
         )
@@ -481,17 +494,23 @@ class Solver:
         return min(max(mu, s.mu_min), s.mu_max)
 
     def solve(self, w0: np.ndarray | None = None, callback: Callable | None = None) -> ILQRResult:
-        """Iterate from ``w0`` (zeros by default) until the convergence rule, a stall or max_iter."""
+        """Iterate from ``w0`` (zeros by default) until the convergence rule, a stall or max_iter. Where
+        the solver's last evaluation was at ``w0`` (e.g. ``emulation_cost``), that rollout is its first,
+        and the model of a ``model_minimum`` there its first model: neither is made again."""
         start = time.perf_counter()
         w = np.zeros(self.ocp.nw) if w0 is None else np.array(w0, dtype=float)
         if w.shape != (self.ocp.nw,):
             raise ValueError(f"initial weights must have shape ({self.ocp.nw},), got {w.shape}")
-        cur = self.evaluate(w)
+        first, self._start = self._start, None
+        if first is not None and np.array_equal(first[0], w):
+            cur, model = first[1:]
+        else:
+            cur, model = self.evaluate(w), None
         costs = [cur.cost]
         mu = self.settings.mu0
         status, iterations = ("max_iterations" if np.isfinite(cur.total) else "stalled"), 0
         while iterations < self.settings.max_iter and status == "max_iterations":
-            d = self.direction(cur)
+            d, model = (self.direction(cur) if model is None else model), None
             if self.converged(d, cur):
                 status = "converged"
                 break

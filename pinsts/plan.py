@@ -267,23 +267,27 @@ def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask(),
     return Neighbour(demo, human_task, scene).cost
 
 
-def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray) -> np.ndarray:
+def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray, solver: Solver | None = None) -> np.ndarray:
     """The warm start, unless its emulation cost is higher than the cold start's (ours: a warm start
     is a guess, and one rollout tells whether it is a better one; the neighbour's weights put some
     Experiment 2 humans 3 to 6 times above the cold start's cost, and those solves ended in far worse
-    optima)."""
-    solver = Solver(ocp)
-    return w_warm if solver.emulation_cost(w_warm) <= solver.emulation_cost(w_cold) else w_cold
+    optima). ``solver``: a ``Solver`` of ``ocp`` to roll them out with (its extra cost aside), whose
+    solve from the warm start then goes on from its rollout (``Solver.solve``)."""
+    solver = Solver(ocp) if solver is None else solver
+    cold_cost = solver.emulation_cost(w_cold)
+    return w_warm if solver.emulation_cost(w_warm) <= cold_cost else w_cold
 
 
 def _warm_starts(
-    ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None,
+    solver: Solver | None = None,
 ) -> list[tuple]:
     """(``Neighbour``, its warm start on ``ocp``, that start's emulation cost) for each candidate
     demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer
     one first. The neighbours are the plan's, each replayed at most once, or the ``predictor``'s where
-    it keeps them (``memory.NearestNeighbour.neighbour``: replayed once for every plan)."""
-    solver = Solver(ocp)
+    it keeps them (``memory.NearestNeighbour.neighbour``: replayed once for every plan). ``solver``: a
+    ``Solver`` of ``ocp`` to roll them out with."""
+    solver = Solver(ocp) if solver is None else solver
     make = getattr(predictor, "neighbour", None) or Neighbour
     neighbours = [make(d, human_task, scene) for d in candidates]
     starts = [(n, n.warm_start(ocp, agent)) for n in neighbours]
@@ -315,14 +319,18 @@ def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | 
     converges: each attempt but the last is given ``patience`` iterations, the last
     every iteration left of ``settings.max_iter``. Returns (index of the attempt kept, ILQRResult) where
     the result is the last attempt's with every attempt's iterations, time and cost curve counted
-    (``costs`` joins the curves: the first attempt's, then each next one's after its start)."""
+    (``costs`` joins the curves: the first attempt's, then each next one's after its start).
+    An attempt ``(w0, extra, solver)`` is solved by that ``Solver`` of ``ocp`` and ``extra`` (the one that
+    took its ``model_minimum``, whose model at w0 is its first)."""
     attempts = list(attempts)
     spent, elapsed, curves = 0, 0.0, []
-    for k, (w0, extra) in enumerate(attempts):
+    for k, (w0, extra, *given) in enumerate(attempts):
         last = k == len(attempts) - 1 or patience is None
         budget = settings.max_iter - spent if last else min(patience, settings.max_iter - spent)
         cb = None if callback is None else (lambda i, state, base=spent: callback(base + i, state))
-        result = solve(ocp, w0, extra, replace(settings, max_iter=budget), cb)
+        solver = given[0] if given else Solver(ocp, extra)
+        solver.settings = replace(settings, max_iter=budget)
+        result = solver.solve(w0, cb)
         spent, elapsed = spent + result.iterations, elapsed + result.time_s
         curves.append(result.costs if not curves else result.costs[1:])
         if result.converged or last or spent >= settings.max_iter:
@@ -386,18 +394,22 @@ def plan(
         hres = solve(hocp, cold, None, settings, cb)
     else:  # the cheapest warm starts first, each given `patience` iterations (Method)
         candidates = neighbour_candidates(predictor, situation, method.candidates)
-        starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor)
-        cold_cost = Solver(hocp).emulation_cost(cold)
+        emulation = Solver(hocp)
+        starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor, emulation)
+        cold_cost = emulation.emulation_cost(cold)
         screened = method.screen is not None and method.warm
         if screened:
             starts = starts[: method.screen]
         prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
-        if screened:  # the screened starts, the lowest model minimum first
-            minima = [Solver(hocp, extra, settings).model_minimum(w0) for w0, extra, _ in prepared]
+        attempts = [a[:2] for a in prepared]
+        if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
+            solvers = [Solver(hocp, extra, settings) for _, extra in attempts]
+            minima = [solver.model_minimum(w0) for solver, (w0, _) in zip(solvers, attempts)]
             order = np.argsort(minima, kind="stable")
             starts, prepared = [starts[i] for i in order], [prepared[i] for i in order]
+            attempts = [(*attempts[i], solvers[i]) for i in order]
         starts, prepared = starts[: method.attempts], prepared[: method.attempts]
-        k, hres = solve_with_patience(hocp, [a[:2] for a in prepared], settings, method.patience, cb)
+        k, hres = solve_with_patience(hocp, attempts[: method.attempts], settings, method.patience, cb)
         neighbour, lambda_human = starts[k][0], prepared[k][2]
 
     rocp = rres = None
@@ -426,9 +438,6 @@ def plan_robot(
     Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, hocp.plant.layout.human_q])
     rocp = robot_problem(h, hocp, hres, robot_task, scene, r=r, robot_motion=Q_plan)
     cold = robot_task_module.cold_start(rocp)
-    w0 = cold
-    if neighbour is not None and method.warm:
-        w0 = better_start(rocp, robot_task_module.warm_start(rocp, neighbour.demo.robot_w), cold)
     extra = None
     if neighbour is not None and method.imitation:
         demo_Q_R = controls(basis(robot_task.basis, rocp.T + 1, robot_task.n_basis), neighbour.demo.robot_qw)
@@ -437,7 +446,11 @@ def plan_robot(
         plant = rocp.plant
         joints = np.arange(plant.nx)[plant.layout.robot_q]
         extra = imitation_cost(q_desired, joints, method.lambda_robot, plant.dt)
-    attempts = [(w0, extra)]
+    solver = Solver(rocp, extra)  # the first attempt's: a solve from the warm start goes on from its rollout
+    w0 = cold
+    if neighbour is not None and method.warm:
+        w0 = better_start(rocp, robot_task_module.warm_start(rocp, neighbour.demo.robot_w), cold, solver)
+    attempts = [(w0, extra, solver)]
     if neighbour is not None:  # a neighbour that has not helped within `patience`: the cold start
         attempts.append((cold, None))
     return rocp, solve_with_patience(rocp, attempts, settings, method.patience, callback)[1]

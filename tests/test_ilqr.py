@@ -306,6 +306,37 @@ def test_warm_start_at_a_converged_solution_converges_at_once(human_ocp):
     assert np.allclose(again.costs[0], first.cost, rtol=1e-12)
 
 
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_solve_goes_on_from_the_solvers_last_evaluation_and_model(human_ocp, compiled):
+    """A solve from the weights the solver last evaluated (or took ``model_minimum`` at) starts from that
+    rollout (and model): the same iterations and weights as a fresh solver's, one rollout (and one
+    linearisation) fewer; weights changed in place after their evaluation are rolled out anew."""
+    w0 = cold_start(human_ocp) + 0.3
+    settings = Settings(max_iter=6)
+
+    def counted(first=None):  # (result, rollouts and linearisations of the solve)
+        solver = Solver(human_ocp, settings=settings, compiled=compiled)
+        if first is not None:
+            getattr(solver, first)(w0)
+        linearisations = []
+        solver.direction = lambda cur, own=solver.direction: linearisations.append(1) or own(cur)
+        before = solver.evaluations
+        return solver.solve(w0), solver.evaluations - before, len(linearisations)
+
+    want, rollouts, linearisations = counted()
+    for first in ("evaluate", "model_minimum"):
+        got, n, k = counted(first)
+        assert got.iterations == want.iterations and np.array_equal(got.w, want.w), first
+        assert np.array_equal(got.costs, want.costs)
+        assert n == rollouts - 1 and k == linearisations - (first == "model_minimum"), first
+    solver = Solver(human_ocp, settings=settings, compiled=compiled)
+    w = w0.copy()
+    solver.evaluate(w)
+    w[:] = cold_start(human_ocp)  # the evaluated array changed: its rollout is not the one of these weights
+    moved = solver.solve(w)
+    assert np.array_equal(moved.w, Solver(human_ocp, settings=settings, compiled=compiled).solve(cold_start(human_ocp)).w)
+
+
 @pytest.mark.parametrize("smoothing", [0.0, 0.05])
 def test_box_penalty_residual_and_jacobian(smoothing, rng):
     """The joint-limit penalty: hinge values by hand, softplus tends to the hinge far outside the box and
