@@ -194,6 +194,20 @@ class Cholesky {
   Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
+// Python's lock let go for the scope's C++ work (no Python object touched in it), so that another thread's
+// Python runs meanwhile: a plan's screening solves its starts' models side by side (plan.plan). Taken back
+// on leaving the scope, an exception's way too.
+class WithoutGIL {
+ public:
+  WithoutGIL() : state_(PyEval_SaveThread()) {}
+  ~WithoutGIL() { PyEval_RestoreThread(state_); }
+  WithoutGIL(const WithoutGIL &) = delete;
+  WithoutGIL &operator=(const WithoutGIL &) = delete;
+
+ private:
+  PyThreadState *state_;
+};
+
 // Defined in _rollout.cpp.
 void rollout_into(const Model &model, Data &data, const RefVec &x0, const RefMat &U0, double dt, const RefVec &damping,
                   const std::vector<int> &frames, const RefVec &signs, const Law &law, Mat &X, Mat &U,

@@ -216,8 +216,9 @@ class CostProgram {
   // The same, only the rows whose Jacobian in w is not zero (an inactive hinge's, an unweighted
   // channel's): (Jw (k, nw), r (k,), their indices (k,) in the stack). The Gauss-Newton model is the same.
   // Into Jw (at least rows(), nw), its first k rows: the caller's array (a NumPy array the solver keeps).
-  bp::tuple jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
-                          const RefMat &Uw, const Pass &pass, OutMat Jw) {
+  // Into Jw's first k rows, kept (k,) their residuals and index (k,) their rows in the stack: returns k.
+  int jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
+                    const RefMat &Uw, const Pass &pass, OutMat Jw, Vec &kept, Eigen::VectorXi &index) {
     if (Jw.rows() < rows_ || Jw.cols() != Su.cols())
       throw std::invalid_argument("CostProgram: the Jacobian's array must have (rows, nw) = (" +
                                   std::to_string(rows_) + ", " + std::to_string(Su.cols()) + ")");
@@ -225,13 +226,14 @@ class CostProgram {
     r.resize(rows_);
     kinematics(model, data, X, &pass);
     // the kept rows written one after the other (row k <= i), the zero ones skipped
-    Eigen::VectorXi index(rows_);
+    index.resize(rows_);
     Rows sink{&Jw, &index};
     run(model, X, U, r, &sink, &Su, &Uw);
     const int k = sink.k;
-    Vec kept(k);
+    kept.resize(k);
     for (int i = 0; i < k; ++i) kept[i] = r[index[i]];
-    return bp::make_tuple(k, kept, Eigen::VectorXi(index.head(k)));
+    index.conservativeResize(k);
+    return k;
   }
 
   int rows() const { return rows_; }
@@ -485,6 +487,10 @@ class CostProgram {
   std::vector<int> view_slot_;
 };
 
+int linearise_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
+                   const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, const Law &law,
+                   const RefMat &EPhi, CostProgram &program, OutMat Jw, Vec &kept, Eigen::VectorXi &index);
+
 // The solver's whole linearisation in one call (ilqr.Solver.linearise with the costs' compiled twin):
 // derivatives, the law's Jacobians, the sensitivities and the cost terms' Jacobian in w, the functions
 // above in turn on one kinematics pass (Pass), without handing A, B, Kx, Su or Uw back to Python.
@@ -492,6 +498,19 @@ class CostProgram {
 bp::tuple linearise_parsed(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
                            const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, const Law &law,
                            const RefMat &EPhi, CostProgram &program, OutMat Jw) {
+  Vec kept;
+  Eigen::VectorXi index;
+  int k;
+  {
+    WithoutGIL unlocked;  // C++ only from here to the tuple
+    k = linearise_into(model, data, X, U, dt, damping, frames, signs, law, EPhi, program, Jw, kept, index);
+  }
+  return bp::make_tuple(k, kept, index);
+}
+
+int linearise_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, double dt,
+                   const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, const Law &law,
+                   const RefMat &EPhi, CostProgram &program, OutMat Jw, Vec &kept, Eigen::VectorXi &index) {
   const int nv = model.nv, T = (int)U.rows();
   const bool biased = law.gravity || law.compensate_frame >= 0 || law.follower >= 0;
   // one kinematics pass for every step: the force points', the law's, the costs'; the one the rollout of X
@@ -512,7 +531,7 @@ bp::tuple linearise_parsed(const Model &model, Data &data, const RefMat &X, cons
   derivatives_into(model, data, X.topRows(T), U, dt, damping, frames, signs, A, B, pass);
   if (biased) law_into(model, data, X, U, law, Kx, KF, pass);
   sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased ? &KF : nullptr, nv, dt, Su, Uw);
-  return program.jacobian_rows(model, data, X, U, Su, Uw, pass, Jw);
+  return program.jacobian_rows(model, data, X, U, Su, Uw, pass, Jw, kept, index);
 }
 
 // The solver's settings the damped step reads (ilqr.Settings), in one place.
@@ -564,7 +583,10 @@ class Problem {
 
   // (X, U, r, emulation cost, total cost) of the weights w (nw,): Solver.evaluate
   bp::tuple evaluate(const RefVec &w) {
-    evaluate_into(w, probe_);
+    {
+      WithoutGIL unlocked;
+      evaluate_into(w, probe_);
+    }
     return bp::make_tuple(probe_.X, probe_.U, probe_.r, probe_.cost, probe_.total);
   }
 
@@ -589,12 +611,17 @@ class Problem {
                         const RefMat &D, const RefMat &Jw, const Eigen::Ref<const Eigen::VectorXi> &rows, double mu) {
     int evaluations = 0;
     double alpha = 1.0;
-    for (int raise = 0; raise <= s_.max_damping_raises; ++raise) {
-      if (line_search(w, r, total, gw, Hw, D, Jw, rows, mu, alpha, evaluations)) {
-        const Trial &t = trial_;
-        return bp::make_tuple(true, alpha, mu, evaluations, t.w, t.X, t.U, t.r, t.cost, t.total);
+    bool accepted = false;
+    {
+      WithoutGIL unlocked;
+      for (int raise = 0; raise <= s_.max_damping_raises && !accepted; ++raise) {
+        accepted = line_search(w, r, total, gw, Hw, D, Jw, rows, mu, alpha, evaluations);
+        if (!accepted) mu = std::max(mu * s_.mu_raise, s_.mu_after_raise);
       }
-      mu = std::max(mu * s_.mu_raise, s_.mu_after_raise);
+    }
+    if (accepted) {
+      const Trial &t = trial_;
+      return bp::make_tuple(true, alpha, mu, evaluations, t.w, t.X, t.U, t.r, t.cost, t.total);
     }
     const bp::object none;
     return bp::make_tuple(false, alpha, mu, evaluations, none, none, none, none, none, none);

@@ -286,6 +286,25 @@ def test_a_solve_ends_at_the_same_cost_on_both_paths(problems, problem):
     assert abs(c.iterations - py.iterations) <= 1, (c.iterations, py.iterations)
 
 
+def test_solves_on_threads_equal_the_same_solves_one_after_the_other(problems):
+    """The core lets Python's lock go while it rolls out, linearises and steps: solvers of both problems
+    on four threads at once (each its own workspace) end exactly where each ends alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    starts = [(problems[name], _sample(problems[name], seed) * 0.05) for name in ("human", "robot") for seed in (1, 2)]
+
+    def run(job):
+        ocp, w0 = job
+        r = Solver(ocp, compiled=True).solve(w0)
+        return r.iterations, r.w, r.costs
+
+    alone = [run(job) for job in starts]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        together = list(pool.map(run, starts))
+    for (n, w, costs), (n2, w2, costs2) in zip(alone, together):
+        assert n == n2 and np.array_equal(w, w2) and np.array_equal(costs, costs2)
+
+
 def test_a_bad_core_choice_is_one_line():
     code = "from pinsts.ilqr import Solver; from pinsts.tasks.human import human_problem, Situation; " \
         "Solver(human_problem(Situation(80.0, 1.8, (1.0, 1.0, 1.0))))"
