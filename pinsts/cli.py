@@ -413,7 +413,7 @@ def _add_imitation_arguments(p: argparse.ArgumentParser) -> None:
         type=_workers,
         metavar="K",
         help="the neighbour is the one of the K nearest demonstrations whose warm start costs least on this "
-        "problem, one rollout each (default: all of the library's; 1 is the paper's 1-NN)",
+        "problem, one rollout each (default 12, plan.CANDIDATES; 1 is the paper's 1-NN)",
     )
 
 

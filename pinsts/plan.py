@@ -43,7 +43,7 @@ METHODS = ("std", "warm", "imitation", "combined")
 # (Experiment 1 seed 2, Experiment 2 seeds 1 and 2), 0.1 ends within 0.1-0.8% of std's cost (median)
 # where 0.2 ends 0.2-1.3% above it, in about as many iterations
 KAPPA_HUMAN = 0.1
-CANDIDATES = None  # the neighbour is chosen among all of the library's demonstrations (Method)
+CANDIDATES = 12  # the neighbour is chosen among the predictor's 12 nearest demonstrations (Method)
 PATIENCE = 40  # iterations a neighbour is given before the next is tried (Method)
 ATTEMPTS = 3  # neighbours tried at most for the human problem (Method)
 SCREEN = 6  # the cheapest warm starts ranked by their Gauss-Newton model's minimum (Method)
@@ -61,8 +61,11 @@ class Method:
     fixes it, the paper's constant. The robot's ``lambda_robot`` is a constant.
 
     The neighbour (ours; the paper takes the 1-NN): of the predictor's ``candidates`` nearest
-    demonstrations (all of them for None), the one whose warm start costs least on this problem, one
-    rollout each (``choose_neighbour``). ``candidates=1`` is the paper's 1-NN.
+    demonstrations (12; all of them for None), the one whose warm start costs least on this problem,
+    one rollout each (``choose_neighbour``). ``candidates=1`` is the paper's 1-NN. Twelve of the shipped
+    15 (measured over the four seeds of both experiments, human ``combined``, the worst seed's mean and
+    99th percentile): all 15 9.3 and 39, 12 9.5 and 39, 10 9.5 and 39, 8 10.4 and 52, 6 12.0 and 62;
+    each candidate less spares its retargeting and rollout, about 0.4 ms of a plan.
 
     A neighbour that has not brought the solve to convergence within ``patience`` iterations is given
     up for the next cheapest (ours: a stagnation test that switches instead of crawling), at most
