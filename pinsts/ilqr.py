@@ -295,6 +295,22 @@ class Solver:
                 return _Eval(w, X, U, np.inf, np.inf)
             return _Eval(w, X, U, cost, total, r)
         X, U = self.rollout(w)
+        return self._costs(w, X, U)
+
+    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> _Eval:
+        """The evaluation of the weights w whose rollout X (T+1, nx), U (T, nu) is known (another solver's
+        of the same OCP: a rollout does not depend on the costs): this solver's residuals and costs on
+        it, no rollout. A solve or ``model_minimum`` from w next goes on from it."""
+        if self.program is not None and np.all(np.isfinite(X)):
+            r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
+            e = _Eval(w, X, U, cost, total, r) if np.isfinite(total) else _Eval(w, X, U, np.inf, np.inf)
+        else:
+            e = self._costs(w, X, U)
+        self._start = (np.array(w, dtype=float), e, None)
+        return e
+
+    def _costs(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> _Eval:
+        """The costs of the rollout X, U of w on the Python path."""
         if not np.all(np.isfinite(X)):
             return _Eval(w, X, U, np.inf, np.inf)
         n = len(self.ocp.cost.items)
@@ -426,8 +442,10 @@ class Solver:
 
     def model_minimum(self, w: np.ndarray) -> float:
         """The total cost the Gauss-Newton model at the weights w predicts at its minimum (one rollout and
-        one linearisation, no iteration); inf where the rollout diverges."""
-        cur = self.evaluate(w)
+        one linearisation, no iteration; the solver's last evaluation where it was at w); inf where the
+        rollout diverges."""
+        last = self._start
+        cur = last[1] if last is not None and np.array_equal(last[0], w) else self.evaluate(w)
         if not np.isfinite(cur.total):
             return np.inf
         d = self.direction(cur)

@@ -285,17 +285,18 @@ def _warm_starts(
     ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None,
     solver: Solver | None = None,
 ) -> list[tuple]:
-    """(``Neighbour``, its warm start on ``ocp``, that start's emulation cost) for each candidate
-    demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep the nearer
-    one first. The neighbours are the plan's, each replayed at most once, or the ``predictor``'s where
+    """(``Neighbour``, its warm start on ``ocp``, that start's emulation cost, its evaluation) for each
+    candidate demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep
+    the nearer one first. The neighbours are the plan's, each replayed at most once, or the ``predictor``'s where
     it keeps them (``memory.NearestNeighbour.neighbour``: replayed once for every plan). ``solver``: a
     ``Solver`` of ``ocp`` to roll them out with."""
     solver = Solver(ocp) if solver is None else solver
     make = getattr(predictor, "neighbour", None) or Neighbour
     neighbours = [make(d, human_task, scene) for d in candidates]
     starts = [(n, n.warm_start(ocp, agent)) for n in neighbours]
-    costs = [solver.emulation_cost(w) for _, w in starts]
-    return [(*starts[i], costs[i]) for i in np.argsort(costs, kind="stable")]
+    evaluations = [solver.evaluate(w) for _, w in starts]
+    costs = [e.cost for e in evaluations]
+    return [(*starts[i], costs[i], evaluations[i]) for i in np.argsort(costs, kind="stable")]
 
 
 def rank_neighbours(
@@ -304,7 +305,7 @@ def rank_neighbours(
     """The candidate demonstrations (nearest first) ordered by the emulation cost of their warm starts
     (``warm_start``) on ``ocp``, cheapest first: one rollout each, no iteration (ours); ties keep the
     nearer one first."""
-    return [n.demo for n, _, _ in _warm_starts(ocp, agent, candidates, human_task, scene)]
+    return [n.demo for n, *_ in _warm_starts(ocp, agent, candidates, human_task, scene)]
 
 
 def choose_neighbour(
@@ -357,7 +358,7 @@ def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, 
     """(w0, extra cost or None, lambda_H) of the human problem learning from the neighbour of ``start``
     (``_warm_starts``: Neighbour, warm start, its cost) with ``method``; the warm start only when
     it costs no more than the cold start (``better_start``)."""
-    neighbour, w_warm, warm_cost = start
+    neighbour, w_warm, warm_cost, _ = start
     w0 = w_warm if method.warm and warm_cost <= cold_cost else cold
     if not method.imitation:
         return w0, None, None
@@ -399,7 +400,8 @@ def plan(
         candidates = neighbour_candidates(predictor, situation, method.candidates)
         emulation = Solver(hocp)
         starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor, emulation)
-        cold_cost = emulation.emulation_cost(cold)
+        cold_rolled = emulation.evaluate(cold)
+        cold_cost = cold_rolled.cost
         screened = method.screen is not None and method.warm
         if screened:
             starts = starts[: method.screen]
@@ -407,6 +409,9 @@ def plan(
         attempts = [a[:2] for a in prepared]
         if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
             solvers = [Solver(hocp, extra, settings) for _, extra in attempts]
+            for solver, (w0, _), start in zip(solvers, attempts, starts):  # their rollouts are made: costs only
+                rolled = start[3] if w0 is start[1] else cold_rolled
+                solver.evaluate_rollout(w0, rolled.X, rolled.U)
             minima = [solver.model_minimum(w0) for solver, (w0, _) in zip(solvers, attempts)]
             order = np.argsort(minima, kind="stable")
             starts, prepared = [starts[i] for i in order], [prepared[i] for i in order]

@@ -307,6 +307,31 @@ def test_warm_start_at_a_converged_solution_converges_at_once(human_ocp):
 
 
 @pytest.mark.parametrize("compiled", [False, True])
+def test_a_known_rollout_is_evaluated_with_the_solvers_own_costs(human_ocp, compiled, rng):
+    """``evaluate_rollout``: another solver's rollout of the same weights (without the extra cost) given
+    this solver's costs, the same residuals and sums as its own evaluation, without a rollout; its
+    model minimum and solve from there are a fresh solver's."""
+    w0 = cold_start(human_ocp) + 0.3
+    q = np.arange(human_ocp.plant.nx)[human_ocp.plant.layout.human_q]
+    extra = Cost((("imitation", Imitation(rng.normal(size=(human_ocp.T + 1, len(q))), q), 2.0),), human_ocp.plant.dt)
+    settings = Settings(max_iter=4)
+    known = Solver(human_ocp, compiled=compiled).evaluate(w0)
+    own = Solver(human_ocp, extra, settings, compiled=compiled)
+    want, want_minimum = own.evaluate(w0), own.model_minimum(w0)
+    want_solve = Solver(human_ocp, extra, settings, compiled=compiled).solve(w0)
+    solver = Solver(human_ocp, extra, settings, compiled=compiled)
+    got = solver.evaluate_rollout(w0, known.X, known.U)
+    assert solver.evaluations == 0
+    assert got.cost == pytest.approx(want.cost, rel=1e-12) and got.total == pytest.approx(want.total, rel=1e-12)
+    np.testing.assert_allclose(got.r, want.r, rtol=1e-12, atol=1e-12)
+    assert got.total > got.cost  # the extra's rows were added
+    assert solver.model_minimum(w0) == pytest.approx(want_minimum, rel=1e-9) and solver.evaluations == 0
+    solved = solver.solve(w0)
+    assert solved.iterations == want_solve.iterations
+    np.testing.assert_allclose(solved.w, want_solve.w, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
 def test_a_solve_goes_on_from_the_solvers_last_evaluation_and_model(human_ocp, compiled):
     """A solve from the weights the solver last evaluated (or took ``model_minimum`` at) starts from that
     rollout (and model): the same iterations and weights as a fresh solver's, one rollout (and one
