@@ -20,6 +20,7 @@ from pinsts.experiments import RECORD_TYPES, _config
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
 from pinsts.memory import SHIPPED, settings_signature
+from pinsts.plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT
 from pinsts.solution import Solution, save
 from pinsts.tasks.human import HumanTask
 from pinsts.tasks.robot import RobotTask
@@ -251,7 +252,7 @@ def _experiment_folder(folder) -> None:
     folder.mkdir()
     signature = settings_signature(HumanTask(), RobotTask(), Settings())
     meta = _meta(SHIPPED[1])
-    config = _config(1, 2, 0, meta, meta["count"], signature, (0.1, 1.0, None))
+    config = _config(1, 2, 0, meta, meta["count"], signature, (KAPPA_HUMAN, LAMBDA_ROBOT, CANDIDATES))
     (folder / "config.json").write_text(json.dumps(config))
     shutil.copy(SHIPPED[1], folder / "demos.npz")
     s = draw_tests(1, 1, 0)[0]
