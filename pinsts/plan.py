@@ -356,7 +356,7 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
 
 def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask):
     """(w0, extra cost or None, lambda_H) of the human problem learning from the neighbour of ``start``
-    (``_warm_starts``: Neighbour, warm start, its cost) with ``method``; the warm start only when
+    (``_warm_starts``: Neighbour, warm start, its cost, its evaluation) with ``method``; the warm start only when
     it costs no more than the cold start (``better_start``)."""
     neighbour, w_warm, warm_cost, _ = start
     w0 = w_warm if method.warm and warm_cost <= cold_cost else cold
