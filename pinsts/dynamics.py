@@ -326,13 +326,14 @@ def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray)
 
 
 def motion_torques(
-    model: pin.Model, Q: np.ndarray, dt: float, compiled: bool | None = None
+    model: pin.Model, Q: np.ndarray, dt: float, compiled: bool | None = None, data: pin.Data | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """``M(q) a + C(q, v) v`` (T, nv) along joint angles Q (T+1, nv), gravity excluded, with v_t (T+1, nv)
     and a_t the finite differences of Q that the semi-implicit Euler step integrates exactly
     (v_0 = 0: at rest). Returns the torques and V. ``compiled``: the RNEA loop in the compiled core
-    (``pinsts.core.use_compiled``)."""
-    data = model.createData()
+    (``pinsts.core.use_compiled``); ``data``: the model's Pinocchio data to work in (a new one by
+    default)."""
+    data = model.createData() if data is None else data
     V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])
     A = np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
     if core.use_compiled(compiled):

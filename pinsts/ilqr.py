@@ -38,6 +38,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -79,6 +80,21 @@ class OCP:
     @property
     def nw(self) -> int:
         return self.Phi.shape[1] * len(self.channels)
+
+    @cached_property
+    def EPhi(self) -> np.ndarray:
+        """E Phi_t (T, nu, nw), du_t/dw of the open-loop controls: basis k of channel c at w[k * nc + c]
+        (read-only; made once, shared by the problem's solvers)."""
+        nb, nc = self.Phi.shape[1], len(self.channels)
+        EPhi = np.zeros((self.T, self.plant.nu, nb * nc))
+        for c, channel in enumerate(self.channels):
+            EPhi[:, channel, c::nc] = self.Phi
+        EPhi.flags.writeable = False
+        return EPhi
+
+    def __getstate__(self) -> dict:
+        """Pickled without the ``EPhi`` it keeps (remade on use)."""
+        return {k: v for k, v in self.__dict__.items() if k != "EPhi"}
 
     def weights_to_controls(self, w: np.ndarray) -> np.ndarray:
         """The open-loop part of U decided by w: (T, nu), zero outside the decision channels."""
@@ -239,12 +255,7 @@ class Solver:
         force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
         cost_frames = () if self.program is not None else self.cost_frames
         self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
-        T, nu = ocp.T, ocp.plant.nu
-        nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-        # E Phi_t (T, nu, nw): basis k of channel c at w[k * nc + c]
-        self.EPhi = np.zeros((T, nu, nb * nc))
-        for c, channel in enumerate(ocp.channels):
-            self.EPhi[:, channel, c::nc] = ocp.Phi
+        self.EPhi = ocp.EPhi
         self.evaluations = 0  # the rollouts this solver has made (each evaluation is one)
         # the problem bound once in the compiled core (the costs' twin, the step, the law, x0, the bases): its
         # evaluations, linearisation and damped step without per-call arguments; the damped step runs there

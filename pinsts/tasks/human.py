@@ -221,9 +221,10 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
     """Torques (T, 5) beyond gravity and damping that move ``agent`` along the joint angles Q (T+1, 5)
     under the hand force F (T, 2): ``M(q) a + C(q, v) v - J(q)^T F``, with v and a the finite
     differences of Q that the semi-implicit Euler step integrates exactly."""
-    tau, _ = motion_torques(agent.model, Q, dt)
+    data = agent.model.createData()  # one workspace for the torques and the hand's Jacobian
+    tau, _ = motion_torques(agent.model, Q, dt, data=data)
     T = len(tau)
-    J = Workspace(agent.model, compiled=core.use_compiled()).kinematics(Q[:T], [agent.tip]).J[agent.tip]
+    J = Workspace(agent.model, data, core.use_compiled()).kinematics(Q[:T], [agent.tip]).J[agent.tip]
     return tau - np.einsum("tcj,tc->tj", J[:, PLANAR], F)
 
 
