@@ -200,8 +200,8 @@ class CostProgram {
   }
 
   // The weighted residuals r (m,) and their Jacobian in the weights Jw (m, nw), from the sensitivities
-  // Su ((T+1) nx, nw) and Uw (T nu, nw) (ilqr.Solver.gauss_newton's Jw = Jx Su + Ju Uw).
-  // ``pass``: the frames' kinematics already computed (the fused linearisation's), else its own
+  // Su ((T+1) nx, nw) and Uw (T nu, nw) (ilqr.Solver.gauss_newton's Jw = Jx Su + Ju Uw), on a kinematics
+  // pass of its own.
   bp::tuple jacobian(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
                      const RefMat &Uw) {
     Vec r(rows_);
@@ -213,10 +213,10 @@ class CostProgram {
     return bp::make_tuple(Jw, r);
   }
 
-  // The same, only the rows whose Jacobian in w is not zero (an inactive hinge's, an unweighted
-  // channel's): (Jw (k, nw), r (k,), their indices (k,) in the stack). The Gauss-Newton model is the same.
-  // Into Jw (at least rows(), nw), its first k rows: the caller's array (a NumPy array the solver keeps).
-  // Into Jw's first k rows, kept (k,) their residuals and index (k,) their rows in the stack: returns k.
+  // The same on the kinematics ``pass`` (the fused linearisation's), only the rows whose Jacobian in w is
+  // not zero (an inactive hinge's, an unweighted channel's; the Gauss-Newton model is the same): into Jw's
+  // first k rows (Jw at least (rows(), nw): the caller's array, a NumPy array the solver keeps), kept (k,)
+  // their residuals and index (k,) their rows in the stack. Returns k.
   int jacobian_rows(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
                     const RefMat &Uw, const Pass &pass, OutMat Jw, Vec &kept, Eigen::VectorXi &index) {
     if (Jw.rows() < rows_ || Jw.cols() != Su.cols())

@@ -229,6 +229,12 @@ class _Direction:
     rows: np.ndarray | None = None
 
 
+def _scored(w, X, U, cost: float, total: float, r: np.ndarray) -> _Eval:
+    """The evaluation of w with its rollout X, U, costs and residuals r; inf costs (and no residuals)
+    where the total is not finite (a diverged trial, simply rejected)."""
+    return _Eval(w, X, U, cost, total, r) if np.isfinite(total) else _Eval(w, X, U, np.inf, np.inf)
+
+
 _TINY = 1e-300  # keeps D's floor positive when Hw is zero
 
 
@@ -302,9 +308,7 @@ class Solver:
         self.evaluations += 1
         if self.problem is not None:  # the controls, the rollout, the same residuals and sums: one compiled call
             X, U, r, cost, total = self.problem.evaluate(np.asarray(w, dtype=float))
-            if not np.isfinite(total):  # inf where a state is not finite (the core checks X)
-                return _Eval(w, X, U, np.inf, np.inf)
-            return _Eval(w, X, U, cost, total, r)
+            return _scored(w, X, U, cost, total, r)  # (inf where a state is not finite: the core checks X)
         X, U = self.rollout(w)
         return self._costs(w, X, U)
 
@@ -314,7 +318,7 @@ class Solver:
         it, no rollout. A solve or ``model_minimum`` from w next goes on from it."""
         if self.program is not None and np.all(np.isfinite(X)):
             r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
-            e = _Eval(w, X, U, cost, total, r) if np.isfinite(total) else _Eval(w, X, U, np.inf, np.inf)
+            e = _scored(w, X, U, cost, total, r)
         else:
             e = self._costs(w, X, U)
         self._start = (np.array(w, dtype=float), e, None)
@@ -330,9 +334,7 @@ class Solver:
         with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial is simply rejected
             cost = float(sum(np.sum(ri**2) for ri in r[:n]))
             total = cost + float(sum(np.sum(ri**2) for ri in r[n:]))
-        if not np.isfinite(total):
-            return _Eval(w, X, U, np.inf, np.inf)
-        return _Eval(w, X, U, cost, total, np.concatenate(r))
+        return _scored(w, X, U, cost, total, np.concatenate(r))
 
     def emulation_cost(self, w: np.ndarray) -> float:
         return self.evaluate(w).cost
@@ -455,13 +457,19 @@ class Solver:
         """The total cost the Gauss-Newton model at the weights w predicts at its minimum (one rollout and
         one linearisation, no iteration; the solver's last evaluation where it was at w); inf where the
         rollout diverges."""
-        last = self._start
-        cur = last[1] if last is not None and np.array_equal(last[0], w) else self.evaluate(w)
+        kept = self._kept(w)
+        cur = self.evaluate(w) if kept is None else kept[0]
         if not np.isfinite(cur.total):
             return np.inf
         d = self.direction(cur)
         self._start = (np.array(w, dtype=float), cur, d)  # a solve from w starts from this model (``solve``)
         return cur.total - self.predicted_decrease(d)
+
+    def _kept(self, w: np.ndarray):
+        """(the last evaluation, the model model_minimum took there or None) if they are at the weights w,
+        else None; taken: a later call does not find them again."""
+        kept, self._start = self._start, None
+        return None if kept is None or not np.array_equal(kept[0], w) else kept[1:]
 
     def converged(self, d: _Direction, cur: _Eval) -> bool:
         """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
@@ -530,11 +538,7 @@ class Solver:
         w = np.zeros(self.ocp.nw) if w0 is None else np.array(w0, dtype=float)
         if w.shape != (self.ocp.nw,):
             raise ValueError(f"initial weights must have shape ({self.ocp.nw},), got {w.shape}")
-        first, self._start = self._start, None
-        if first is not None and np.array_equal(first[0], w):
-            cur, model = first[1:]
-        else:
-            cur, model = self.evaluate(w), None
+        cur, model = self._kept(w) or (self.evaluate(w), None)
         costs = [cur.cost]
         mu = self.settings.mu0
         status, iterations = ("max_iterations" if np.isfinite(cur.total) else "stalled"), 0

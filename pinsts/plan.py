@@ -406,19 +406,17 @@ def plan(
         if screened:
             starts = starts[: method.screen]
         prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
-        attempts = [a[:2] for a in prepared]
+        attempts = [(w0, extra) for w0, extra, _ in prepared]
+        order = range(len(starts))
         if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
-            solvers = [Solver(hocp, extra, settings) for _, extra in attempts]
-            for solver, (w0, _), start in zip(solvers, attempts, starts):  # their rollouts are made: costs only
+            attempts = [(w0, extra, Solver(hocp, extra, settings)) for w0, extra in attempts]
+            for (w0, _, solver), start in zip(attempts, starts):  # their rollouts are made: costs only
                 rolled = start[3] if w0 is start[1] else cold_rolled
                 solver.evaluate_rollout(w0, rolled.X, rolled.U)
-            minima = [solver.model_minimum(w0) for solver, (w0, _) in zip(solvers, attempts)]
-            order = np.argsort(minima, kind="stable")
-            starts, prepared = [starts[i] for i in order], [prepared[i] for i in order]
-            attempts = [(*attempts[i], solvers[i]) for i in order]
-        starts, prepared = starts[: method.attempts], prepared[: method.attempts]
-        k, hres = solve_with_patience(hocp, attempts[: method.attempts], settings, method.patience, cb)
-        neighbour, lambda_human = starts[k][0], prepared[k][2]
+            order = np.argsort([solver.model_minimum(w0) for w0, _, solver in attempts], kind="stable")
+        order = order[: method.attempts]
+        k, hres = solve_with_patience(hocp, [attempts[i] for i in order], settings, method.patience, cb)
+        neighbour, lambda_human = starts[order[k]][0], prepared[order[k]][2]
 
     rocp = rres = None
     if with_robot:
