@@ -194,9 +194,9 @@ class Cholesky {
   Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
-// Python's lock let go for the scope's C++ work (no Python object touched in it), so that another thread's
-// Python runs meanwhile: a plan's screening solves its starts' models side by side (plan.plan). Taken back
-// on leaving the scope, an exception's way too.
+// Python's lock let go for the scope's C++ work (no Python object touched in it), so that solvers on other
+// threads run meanwhile (a Dask worker's threads, a user's pool; a plan itself screens its starts on one
+// thread: two gave 6.0 against 6.3 ms). Taken back on leaving the scope, an exception's way too.
 class WithoutGIL {
  public:
   WithoutGIL() : state_(PyEval_SaveThread()) {}

@@ -285,8 +285,8 @@ def _warm_starts(
     ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None,
     solver: Solver | None = None,
 ) -> list[tuple]:
-    """(``Neighbour``, its warm start on ``ocp``, that start's emulation cost, its evaluation) for each
-    candidate demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep
+    """(``Neighbour``, its warm start on ``ocp``, that start's evaluation: its rollout and emulation cost)
+    for each candidate demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep
     the nearer one first. The neighbours are the plan's, each replayed at most once, or the ``predictor``'s where
     it keeps them (``memory.NearestNeighbour.neighbour``: replayed once for every plan). ``solver``: a
     ``Solver`` of ``ocp`` to roll them out with."""
@@ -295,8 +295,8 @@ def _warm_starts(
     neighbours = [make(d, human_task, scene) for d in candidates]
     starts = [(n, n.warm_start(ocp, agent)) for n in neighbours]
     evaluations = [solver.evaluate(w) for _, w in starts]
-    costs = [e.cost for e in evaluations]
-    return [(*starts[i], costs[i], evaluations[i]) for i in np.argsort(costs, kind="stable")]
+    order = np.argsort([e.cost for e in evaluations], kind="stable")
+    return [(*starts[i], evaluations[i]) for i in order]
 
 
 def rank_neighbours(
@@ -356,10 +356,10 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
 
 def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask):
     """(w0, extra cost or None, lambda_H) of the human problem learning from the neighbour of ``start``
-    (``_warm_starts``: Neighbour, warm start, its cost, its evaluation) with ``method``; the warm start only when
-    it costs no more than the cold start (``better_start``)."""
-    neighbour, w_warm, warm_cost, _ = start
-    w0 = w_warm if method.warm and warm_cost <= cold_cost else cold
+    (``_warm_starts``: Neighbour, warm start, its evaluation) with ``method``; the warm start only when it
+    costs no more than the cold start (``better_start``)."""
+    neighbour, w_warm, warm = start
+    w0 = w_warm if method.warm and warm.cost <= cold_cost else cold
     if not method.imitation:
         return w0, None, None
     lam = method.human_lambda(neighbour.cost)
@@ -411,7 +411,7 @@ def plan(
         if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
             attempts = [(w0, extra, Solver(hocp, extra, settings)) for w0, extra in attempts]
             for (w0, _, solver), start in zip(attempts, starts):  # their rollouts are made: costs only
-                rolled = start[3] if w0 is start[1] else cold_rolled
+                rolled = start[2] if w0 is start[1] else cold_rolled
                 solver.evaluate_rollout(w0, rolled.X, rolled.U)
             order = np.argsort([solver.model_minimum(w0) for w0, _, solver in attempts], kind="stable")
         order = order[: method.attempts]
