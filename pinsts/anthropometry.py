@@ -67,9 +67,10 @@ ROBOT_LIMITS_DEG = {  # mechanical ranges of the robot's actuators
 HUMAN_EFFORT = 400.0  # N m, URDF effort limit (informative; the OCPs regularise torques instead)
 # N m, the robot's rated joint torques: what it is meant to do is carry out the assistance plans over the
 # experiments' ranges (60 to 100 kg, 1.6 to 2.0 m, R from 1 to 1e4). Each limit is the peak |tau_R| of
-# 71 such plans (benchmarks/robot_effort.py, results/robot_effort.txt), rounded up to 100 N m; the
-# plans do not enforce them (torques are regularised, not bounded): `pinsts solve` reports the ratio.
-ROBOT_EFFORT = {"ankle": 3500.0, "knee": 2400.0, "hip": 1200.0, "shoulder": 600.0, "elbow": 300.0}
+# 71 such plans (benchmarks/robot_effort.py, results/robot_effort.txt), rounded up to 100 N m, and never
+# lowered when the plans ask less (the shoulder's 600); the plans do not enforce them (torques are
+# regularised, not bounded): `pinsts solve` reports the ratio.
+ROBOT_EFFORT = {"ankle": 4600.0, "knee": 3000.0, "hip": 1500.0, "shoulder": 600.0, "elbow": 300.0}
 HUMAN_DAMPING = 3.0  # N m s / rad, passive joint viscosity (URDF <dynamics damping>; see tasks.human)
 ROBOT_DAMPING = 3.0  # N m s / rad
 VELOCITY_LIMIT = 10.0  # rad/s

@@ -49,7 +49,7 @@ def test_the_reference_body_stands_at_every_corner_of_R(R):
 
 @pytest.mark.slow
 @pytest.mark.xfail(
-    reason="measured: 39 of 200 plans do not hold, 34 of them with R_ankle = R_knee = 1e4 (the human problem "
+    reason="measured: 31 of 200 plans do not hold, 29 of them with R_ankle = R_knee = 1e4 (the human problem "
     "crawling to the cap, the robot's ankle beyond its effort limit at t = 0, the robot's crawl); docs/design.md",
     strict=False,
 )

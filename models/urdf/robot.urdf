@@ -147,7 +147,7 @@
     <child link="shank"/>
     <origin xyz="0.0 0.0 0.0756" rpy="0.0 -0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit effort="3500.0" velocity="10.0" lower="-1.0471975511965976" upper="1.0471975511965976"/>
+    <limit effort="4600.0" velocity="10.0" lower="-1.0471975511965976" upper="1.0471975511965976"/>
     <dynamics damping="3.0" friction="0.0"/>
   </joint>
   <joint name="knee" type="revolute">
@@ -155,7 +155,7 @@
     <child link="thigh"/>
     <origin xyz="0.0 0.0 0.45" rpy="0.0 -0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit effort="2400.0" velocity="10.0" lower="-2.6179938779914944" upper="0.17453292519943295"/>
+    <limit effort="3000.0" velocity="10.0" lower="-2.6179938779914944" upper="0.17453292519943295"/>
     <dynamics damping="3.0" friction="0.0"/>
   </joint>
   <joint name="hip" type="revolute">
@@ -163,7 +163,7 @@
     <child link="trunk"/>
     <origin xyz="0.0 0.0 0.432" rpy="0.0 -0.0 0.0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit effort="1200.0" velocity="10.0" lower="-0.5235987755982988" upper="2.6179938779914944"/>
+    <limit effort="1500.0" velocity="10.0" lower="-0.5235987755982988" upper="2.6179938779914944"/>
     <dynamics damping="3.0" friction="0.0"/>
   </joint>
   <joint name="shoulder" type="revolute">
