@@ -33,20 +33,28 @@ def peaks(args):
     return situation, method, np.abs(p.robot.U[:, 5:10]).max(axis=0), p.converged
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tests", type=int, default=10, help="test situations per experiment (default 10)")
-    parser.add_argument("--workers", type=int, default=os.cpu_count())
-    args = parser.parse_args()
+def rating_plans(tests: int = 10) -> list[tuple[Situation, str, str]]:
+    """The plans the ratings are set from, as (situation, method, library path): the shipped
+    demonstrations' situations with ``std``, the first ``tests`` test situations of each experiment
+    (seed 0) with ``std`` and ``combined``, and ``make demo``'s plan, last."""
     jobs = []
     for experiment in (1, 2):
         library = load_library(SHIPPED[experiment])
         for d in library.demos:
             jobs.append((d.situation, "std", SHIPPED[experiment]))
-        for s in test_situations(experiment, args.tests, 0):
+        for s in test_situations(experiment, tests, 0):
             jobs += [(s, "std", SHIPPED[experiment]), (s, "combined", SHIPPED[experiment])]
     demo = Situation(75.0, 1.75, (10.0, 300.0, 30.0))  # make demo's plan
     jobs.append((demo, "combined", SHIPPED[2]))
+    return jobs
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tests", type=int, default=10, help="test situations per experiment (default 10)")
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
+    args = parser.parse_args()
+    jobs = rating_plans(args.tests)
     with executor(args.workers) as pool:
         rows = list(pool.map(peaks, jobs))
     P = np.array([r[2] for r in rows])

@@ -132,3 +132,26 @@ def test_the_demo_plan_respects_the_robot_effort_limits():
     peak, limit = np.abs(p.robot.U[:, 5:10]).max(axis=0), robot().model.effortLimit
     assert np.all(peak <= limit), (peak, limit)
     assert np.array_equal(p.robot_ocp.plant.model.effortLimit[5:], limit)
+
+
+def test_the_robot_ratings_cover_the_plans_they_are_set_from():
+    """The paper's robot's effort limits are the envelope of the plans of ``benchmarks/robot_effort.py``
+    (docs/design.md, Robot effort limits): every one of those plans, solved on today's problem, stays
+    within the URDF's limits. A change of the problems that asks the robot more fails here until the
+    ratings are made again (they were once left at an earlier problem's envelope, 30% short)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from robot_effort import peaks, rating_plans
+
+    from pinsts.engine import executor
+    from pinsts.models import robot
+
+    limit = robot().model.effortLimit
+    with executor(2) as pool:
+        rows = list(pool.map(peaks, rating_plans(10)))
+    assert len(rows) == 71
+    P = np.array([row[2] for row in rows])
+    worst = np.argmax(P / limit, axis=0)
+    assert np.all(P <= limit), [(j, P[k, j], limit[j], rows[k][0], rows[k][1]) for j, k in enumerate(worst)]
