@@ -8,8 +8,9 @@
 Every test runs the four methods, each its whole pipeline (its own human solution feeds its own robot
 problem). Random draws are seeded: demonstrations from ``default_rng([seed, experiment, 0])``, tests from
 ``default_rng([seed, experiment, 1])``. A finished test is appended to ``results.jsonl`` at once, so an
-interrupted run resumes where it stopped; the tables and the figure are made from the records sorted
-by test index.
+interrupted run resumes where it stopped; once every test is done the file is rewritten in test order
+(atomically, each line as it was), and the tables and the figure are made from the records sorted by
+test index.
 """
 
 from __future__ import annotations
@@ -412,6 +413,17 @@ def _drop_torn_tail(path: str) -> None:
             f.truncate(data.rfind(b"\n") + 1)
 
 
+def _sort_by_test(path: str) -> None:
+    """Rewrite a complete ``results.jsonl`` in test order, atomically (the journal is written in the
+    order the tests finish; in test order two runs' files compare line by line). The lines are kept
+    byte for byte."""
+    with open(path, encoding="utf-8") as f:
+        lines = f.read().splitlines(keepends=True)
+    ordered = sorted(lines, key=lambda line: json.loads(line)["test"])
+    if ordered != lines:
+        write_text(path, "".join(ordered))
+
+
 def _read_config(path: str) -> dict:
     try:
         with open(path, encoding="utf-8") as f:
@@ -583,6 +595,7 @@ def run_experiment(
     records = [r for r in read_results(output) if r["test"] < tests]
     stats = statistics(records)
     if len(records) == tests:
+        _sort_by_test(results_path)
         write_outputs(output, records, stats, experiment)
     return {"finished": len(records), "tests": tests, **stats}
 

@@ -111,10 +111,11 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
         f.write('{"test": 2, "methods": {"std"')  # a line torn by the interruption
     final = run_experiment(1, str(cut), **kwargs)
     assert final["finished"] == 3
-    # the finished test is not run again: its line (with its timings) is kept, no test is written twice
+    # the finished test is not run again: its line (with its timings) is kept, no test is written twice,
+    # and the finished journal is in test order (the tests finish in any order)
     lines = (cut / "results.jsonl").read_text().splitlines()
-    assert lines[0] == finished and len(lines) == 3
-    assert sorted(json.loads(line)["test"] for line in lines) == [0, 1, 2]
+    assert finished in lines and len(lines) == 3
+    assert [json.loads(line)["test"] for line in lines] == [0, 1, 2]
     assert _strip_times(read_results(str(cut))) == _strip_times(read_results(str(whole)))
     assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
     for name in ("table2.md", "fig2.png", "summary.json", "config.json"):
@@ -390,3 +391,13 @@ def test_an_experiment_builds_its_library_into_its_folder_and_reads_it_back(tmp_
     assert run_experiment(1, str(out), **kwargs)["finished"] == 1
     with pytest.raises(PinstsError, match="holds 2 demonstrations of seed 0, this run asks for 3"):
         run_experiment(1, str(out), **{**kwargs, "demos": 3})
+
+
+def test_a_finished_journal_is_rewritten_in_test_order_line_for_line(tmp_path):
+    from pinsts.experiments import _sort_by_test
+
+    lines = ['{"test": 2, "x": 1.0000000000000002}\n', '{"test": 0, "x": 3}\n', '{"test": 1, "x": [1, 2]}\n']
+    path = tmp_path / "results.jsonl"
+    path.write_text("".join(lines))
+    _sort_by_test(str(path))
+    assert path.read_text() == lines[1] + lines[2] + lines[0]
