@@ -30,7 +30,7 @@ def peaks(args):
     situation, method, library_path = args
     predictor = None if method == "std" else load_library(library_path).predictor()
     p = plan(situation, method, predictor)
-    return situation, method, np.abs(p.robot.U[:, 5:10]).max(axis=0), p.converged
+    return situation, method, np.abs(p.robot_torques()[1]).max(axis=0), p.converged
 
 
 def rating_plans(tests: int = 10) -> list[tuple[Situation, str, str]]:

@@ -129,7 +129,7 @@ def test_the_demo_plan_respects_the_robot_effort_limits():
 
     situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
     p = plan(situation, "combined", load_library(default_library(situation)).predictor())
-    peak, limit = np.abs(p.robot.U[:, 5:10]).max(axis=0), robot().model.effortLimit
+    peak, limit = np.abs(p.robot_torques()[1]).max(axis=0), robot().model.effortLimit
     assert np.all(peak <= limit), (peak, limit)
     assert np.array_equal(p.robot_ocp.plant.model.effortLimit[5:], limit)
 
