@@ -11,19 +11,19 @@ For a standard subject (80 kg, 1.8 m, R = (1, 1, 1)) and a disabled one (R = (1,
 
 The floors are measured in the same run, at the states of the solution, as the median of ``--reps``
 blocks. A per-iteration breakdown follows, from timers around the solver's parts: the damped steps
-(``Solver.damped_step``: the line-search trials and the geodesic probe, each a rollout with its cost
+(``damped steps``: the line-search trials and the geodesic probe, each a rollout with its cost
 terms, and the step's Cholesky solves; on the compiled core one call; on the Python path the rollouts
-alone are shown beside them), the linearisation (``Solver.linearise``: the dynamics derivatives A, B, the control law's Jacobians,
+alone are shown beside them), the linearisation (``linearisation``: the dynamics derivatives A, B, the control law's Jacobians,
 the forward sensitivities Su, Uw and the residuals' Jacobian in w, Jw = Jx Su + Ju Uw; on the compiled
 core one call, on the Python path the derivatives alone are shown beside it), the Gauss-Newton
-assembly (Jw^T r, Jw^T Jw; on the Python path Jw too) and the rest (Cholesky solves, bookkeeping).
+assembly (Jw^T r, Jw^T Jw; on the Python path Jw too) and the rest (Cholesky solves, bookkeeping); each is a stage the solver reports to its ``timer``.
 The paper reports about 0.13 s per iteration (its Section IV); ours is printed beside it.
 
 Run single-threaded::
 
     OMP_NUM_THREADS=1 python benchmarks/bench_ilqr.py [--reps 3]
 
-Both paths run side by side (``pinsts.core``): the Python path, the reference, and the compiled core.
+Both backends run side by side (``pinsts.backend``): the Python path, the reference, and the compiled core.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from collections import defaultdict
 import numpy as np
 import pinocchio as pin
 
-from pinsts import core, dynamics
+from pinsts import core
 from pinsts.ilqr import Settings, Solver
 from pinsts.models import coupled_plant, human, robot
 from pinsts.tasks import human as human_task
@@ -49,57 +49,32 @@ SUBJECTS = {
     "standard": Situation(80.0, 1.8, (1.0, 1.0, 1.0)),
     "disabled": Situation(80.0, 1.8, (1.0, 1000.0, 10.0)),
 }
-PATHS = {False: "Python path", True: "compiled core"}  # pinsts.core: both, side by side in one run
+PATHS = {"python": "Python path", "compiled": "compiled core"}  # pinsts.backend: both, side by side in one run
 PARTS = ("damped steps", "linearisation", "Gauss-Newton assembly", "rest")
 
 
-class TimedSolver(Solver):
-    """The solver with timers around its parts (seconds accumulated in ``self.timers``)."""
+class Clock:
+    """The seconds and calls of each stage of a solve (a solver's ``timer``: it changes nothing of the
+    solve)."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(self):
         self.timers = defaultdict(float)
         self.counts = defaultdict(int)
 
-    def _timed(self, key, fn, *args):
-        start = time.perf_counter()
-        try:
-            return fn(*args)
-        finally:
-            self.timers[key] += time.perf_counter() - start
-            self.counts[key] += 1
-
-    def rollout(self, w):
-        return self._timed("rollouts", super().rollout, w)
-
-    # (the damped step, not evaluate: a subclass's own evaluate would take the line search off the compiled core)
-    def damped_step(self, d, cur, mu):  # the line search's trials and the geodesic probe
-        return self._timed("damped steps", super().damped_step, d, cur, mu)
-
-    def linearise(self, X, U, sensitivities=True, out=None):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
-        return self._timed("linearisation", super().linearise, X, U, sensitivities, out)
-
-    def gauss_newton(self, *args):
-        return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
+    def __call__(self, stage: str, seconds: float) -> None:
+        self.timers[stage] += seconds
+        self.counts[stage] += 1
 
 
-def timed_solve(ocp, w0, reps: int, compiled: bool):
-    """Solve ``reps`` times on the compiled core or the Python path; the run with the median wall time:
-    (result, {part: s}, rollouts, derivatives)."""
-    original = dynamics.trajectory_derivatives
+def timed_solve(ocp, w0, reps: int, backend: str):
+    """Solve ``reps`` times on the backend (``python`` or ``compiled``); the run with the median wall time:
+    (result, {part: s}, rollouts, linearisations)."""
     runs = []
     for _ in range(reps):
-        solver = TimedSolver(ocp, settings=Settings(), compiled=compiled)
-
-        def derivatives(*args, _solver=solver):
-            return _solver._timed("derivatives", original, *args)
-
-        dynamics.trajectory_derivatives = derivatives
-        try:
-            result = solver.solve(w0)
-        finally:
-            dynamics.trajectory_derivatives = original
-        t = solver.timers
+        clock = Clock()
+        solver = Solver(ocp, settings=Settings(), backend=backend, timer=clock)
+        result = solver.solve(w0)
+        t = clock.timers
         parts = {
             "damped steps": t["damped steps"],
             "linearisation": t["linearisation"],
@@ -108,7 +83,7 @@ def timed_solve(ocp, w0, reps: int, compiled: bool):
         parts["rest"] = result.time_s - sum(parts.values())
         parts["rollouts"] = t["rollouts"]  # within the damped steps (the Python path's only)
         parts["derivatives"] = t["derivatives"]  # within the linearisation (the Python path's only)
-        runs.append((result, parts, solver.evaluations, solver.counts["linearisation"]))
+        runs.append((result, parts, solver.evaluations, clock.counts["linearisation"]))
     runs.sort(key=lambda run: run[0].time_s)
     return runs[len(runs) // 2]
 
@@ -169,25 +144,25 @@ def main() -> None:
         h = human(situation.mass, situation.height)
         hocp = human_task.human_problem(situation, HumanTask(), agent=h)
         per_iteration = {}
-        for compiled in PATHS:
-            hres, hparts, hroll, hder = timed_solve(hocp, human_task.cold_start(hocp), args.reps, compiled)
+        for backend in PATHS:
+            hres, hparts, hroll, hder = timed_solve(hocp, human_task.cold_start(hocp), args.reps, backend)
             T = hocp.T
             floor_h = aba_derivatives_time(h.model, hres.X, hres.U, T, 51)
-            per_iteration["human", compiled] = report_problem(
-                f"human (eq. 7), {PATHS[compiled]}", hres, hparts, hroll, hder,
+            per_iteration["human", backend] = report_problem(
+                f"human (eq. 7), {PATHS[backend]}", hres, hparts, hroll, hder,
                 [(f"T = {T} ABA derivatives, nv = 5", floor_h)],
             )
 
             r = robot()
             rocp = robot_task.robot_problem(h, hocp, hres, RobotTask(), r=r)
-            rres, rparts, rroll, rder = timed_solve(rocp, robot_task.cold_start(rocp), args.reps, compiled)
+            rres, rparts, rroll, rder = timed_solve(rocp, robot_task.cold_start(rocp), args.reps, backend)
             coupled = coupled_plant(h, r, hocp.plant.dt).model
             floor_c = aba_derivatives_time(coupled, rres.X[:, np.r_[0:10, 10:20]], rres.U, T, 51)
             # 2T calls on one agent's model (the robot's, nv = 5), at the robot's states
             XR = np.hstack([rres.X[:, 5:10], rres.X[:, 15:20]])
             floor_2t = aba_derivatives_time(r.model, XR, rres.U[:, 5:10], 2 * T, 51)
-            per_iteration["robot", compiled] = report_problem(
-                f"robot (eq. 8), {PATHS[compiled]}",
+            per_iteration["robot", backend] = report_problem(
+                f"robot (eq. 8), {PATHS[backend]}",
                 rres,
                 rparts,
                 rroll,
@@ -198,7 +173,7 @@ def main() -> None:
                 ],
             )
         for problem in ("human", "robot"):
-            ratio = per_iteration[problem, True] / per_iteration[problem, False]
+            ratio = per_iteration[problem, "compiled"] / per_iteration[problem, "python"]
             print(f"  {problem}: compiled core / Python path, time per iteration: {ratio:.2f}")
 
 

@@ -1,7 +1,7 @@
 """Time to plan for a new situation: both problems, method ``combined``, the shipped library (issue 15).
 
 Over Experiment 2's first ``--tests`` test situations (seed 0, the experiments' own draw), each planned
-on the Python path and on the compiled core in turn (``pinsts.core``), side by side in one run: the
+on the Python path and on the compiled core in turn (``pinsts.backend``), side by side in one run: the
 wall time of ``pinsts.plan.plan`` (the neighbour's choice, both solves, the robot's IK and problem),
 its median and 90th percentile per path, and the ratio of the medians.
 
@@ -21,12 +21,12 @@ from pinsts.experiments import test_situations
 from pinsts.memory import SHIPPED, load_library
 from pinsts.plan import Method, plan
 
-PATHS = {"python": False, "compiled": True}
+PATHS = ("python", "compiled")  # pinsts.backend's names, chosen through PINSTS_CORE
 
 
-def timed_plan(situation, predictor, compiled: bool) -> tuple[float, int]:
-    """(wall time [s], iterations of both problems) of one combined plan on one path."""
-    os.environ[core.ENV] = "compiled" if compiled else "python"
+def timed_plan(situation, predictor, backend: str) -> tuple[float, int]:
+    """(wall time [s], iterations of both problems) of one combined plan on one backend."""
+    os.environ[core.ENV] = backend
     start = time.perf_counter()
     p = plan(situation, Method("combined"), predictor)
     return time.perf_counter() - start, p.human.iterations + p.robot.iterations
@@ -38,12 +38,12 @@ def main() -> None:
     a = ap.parse_args()
     predictor = load_library(SHIPPED[2]).predictor()
     situations = test_situations(2, a.tests, 0)
-    timed_plan(situations[0], predictor, True)  # warm-up: imports, caches
+    timed_plan(situations[0], predictor, "compiled")  # warm-up: imports, caches
     times = {name: [] for name in PATHS}
     iterations = {name: [] for name in PATHS}
     for s in situations:
-        for name, compiled in PATHS.items():  # alternating: the machine's drift hits both alike
-            t, it = timed_plan(s, predictor, compiled)
+        for name in PATHS:  # alternating: the machine's drift hits both alike
+            t, it = timed_plan(s, predictor, name)
             times[name].append(t)
             iterations[name].append(it)
     print(f"{a.tests} test situations of Experiment 2 (seed 0), combined, shipped library; "

@@ -47,28 +47,15 @@ BASES = (5, 10, 20, 40)
 STAGES = ("damped steps", "linearisation", "Gauss-Newton assembly", "other")
 
 
-class TimedSolver(Solver):
-    """``Solver`` with its stages timed (seconds accumulated in ``self.clock``)."""
+class Clock:
+    """The seconds of each stage of a solve (a solver's ``timer``: it changes nothing of the solve)."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
+    def __init__(self):
         self.clock = dict.fromkeys(STAGES, 0.0)
 
-    def _timed(self, stage, fn, *args):
-        start = time.perf_counter()
-        out = fn(*args)
-        self.clock[stage] += time.perf_counter() - start
-        return out
-
-    # (the damped step, not evaluate: a subclass's own evaluate would take the line search off the compiled core)
-    def damped_step(self, d, cur, mu):  # the line search's trials and the geodesic probe: rollouts and costs
-        return self._timed("damped steps", super().damped_step, d, cur, mu)
-
-    def linearise(self, X, U, sensitivities=True, out=None):  # A/B, the law's Jacobians, Su/Uw, residual Jacobians
-        return self._timed("linearisation", super().linearise, X, U, sensitivities, out)
-
-    def gauss_newton(self, *args):
-        return self._timed("Gauss-Newton assembly", super().gauss_newton, *args)
+    def __call__(self, stage: str, seconds: float) -> None:
+        if stage in self.clock:
+            self.clock[stage] += seconds
 
 
 def derivative_floor(ocp, calls: int = 2000) -> float:
@@ -86,22 +73,23 @@ def derivative_floor(ocp, calls: int = 2000) -> float:
     return float(np.min(blocks))
 
 
-def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene(), compiled: bool = True) -> dict:
+def measure(task: HumanTask, reps: int, iterations: int, scene: Scene = Scene(), backend: str = "compiled") -> dict:
     ocp = human_problem(SITUATION, task, scene)
     settings = Settings(max_iter=iterations)
     w0 = cold_start(ocp)
     per_iter, clocks, rollouts = [], [], []
     for _ in range(reps):
-        solver = TimedSolver(ocp, None, settings, compiled)
+        clock = Clock()
+        solver = Solver(ocp, None, settings, backend, timer=clock)
         r = solver.solve(w0)
         assert r.iterations == iterations, (
             f"T={scene.T}, n_basis={task.n_basis}: stopped after {r.iterations} ({r.status})"
         )
         per_iter.append(r.time_s / r.iterations)
-        clocks.append(solver.clock)
+        clocks.append(clock.clock)
         rollouts.append(solver.evaluations / r.iterations)
     tracemalloc.start()
-    Solver(ocp, None, settings, compiled).solve(w0)
+    Solver(ocp, None, settings, backend).solve(w0)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     i = int(np.argsort(per_iter)[len(per_iter) // 2])
@@ -196,16 +184,16 @@ def main(argv=None):
     )
     a = ap.parse_args(argv)
     runs = {}
-    for compiled in (False, True):  # the Python path and the compiled core, in one run
-        by_T = [measure(HumanTask(), a.reps, a.iterations, Scene(T=T, dt=2.0 / T), compiled) for T in HORIZONS]
-        by_basis = [measure(HumanTask(n_basis=n), a.reps, a.iterations, Scene(), compiled) for n in BASES]
-        runs[compiled] = (by_T, by_basis)
+    for backend in ("python", "compiled"):  # the Python path and the compiled core, in one run
+        by_T = [measure(HumanTask(), a.reps, a.iterations, Scene(T=T, dt=2.0 / T), backend) for T in HORIZONS]
+        by_basis = [measure(HumanTask(n_basis=n), a.reps, a.iterations, Scene(), backend) for n in BASES]
+        runs[backend] = (by_T, by_basis)
     print(
         f"pinsts {a.iterations} iterations from the cold start, median of {a.reps}; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; "
         f"the compiled core's recursion: {core.kernels()}"
     )
-    for compiled, (by_T, by_basis) in runs.items():
-        path = "compiled core" if compiled else "Python path"
+    for backend, (by_T, by_basis) in runs.items():
+        path = "compiled core" if backend == "compiled" else "Python path"
         print_table(by_T, f"{path}, horizon (5 RBFs per channel, 2 s of motion):")
         T = np.array([r["T"] for r in by_T], dtype=float)
         slope = np.polyfit(np.log(T), np.log([r["best_per_iter_s"] for r in by_T]), 1)[0]

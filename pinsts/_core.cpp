@@ -4,7 +4,7 @@
 // closed-loop rollout of a control law (control.rollout), the kinematics pass of a trajectory
 // (kinematics.Workspace.kinematics), the dynamics' derivatives A, B (dynamics.trajectory_derivatives),
 // the control law's Jacobians (control.ControlLaw.jacobians), the forward sensitivity recursion of eqs.
-// (2)-(3) (ilqr.Solver.linearise), the cost terms and their Jacobian in w (tasks.costs: CostProgram),
+// (2)-(3) (backend.python.PythonProblem.sensitivities), the cost terms and their Jacobian in w (tasks.costs: CostProgram),
 // the whole linearisation in one call (linearise), a solver's problem bound once with its damped step
 // (Problem), the motion torques along a motion (dynamics.motion_torques) and the robot's IK (tasks.robot).
 // Three translation units share _core.hpp: this one (the derivatives, the law's Jacobians, the recursion,
@@ -227,7 +227,7 @@ const double *packed(const RefMat &M, Mat &copy) {
   return copy.data();
 }
 
-// The forward sensitivities of eqs. (2)-(3) (ilqr.Solver.linearise; _recursion.hpp): with A (T * nx, nx),
+// The forward sensitivities of eqs. (2)-(3) (backend.python.PythonProblem.sensitivities; _recursion.hpp): with A (T * nx, nx),
 // B (T * nx, nu), EPhi (T * nu, nw), and the law's Kx (T * nv, nx), KF (T * nv, 2) (null: no bias),
 // Su ((T+1) * nx, nw) and Uw (T * nu, nw). Where Kx's v columns are all zero (no spring-damper) or KF is
 // (no compensation), their products are skipped. On the kernels of pinsts._kernels where they are in

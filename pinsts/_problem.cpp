@@ -20,13 +20,25 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
 // A CostProgram holds the terms of a problem's costs (the emulation cost's, then the extra's), each from
 // the spec its Python twin gives (``Term.compiled_spec``, a dict) with the weight's scale s per row. It
 // evaluates the weighted residuals r (m,) of a trajectory, stacked term by term, knot-major (the order of
-// ilqr.Solver.evaluate), and their Jacobian in the weights Jw = (Jx Su + Ju Uw) (m, nw) (the order of
-// ilqr.Solver.gauss_newton). The frame terms read one kinematics pass of its own over the knots they use.
+// backend.python.PythonProblem.evaluate), and their Jacobian in the weights Jw = (Jx Su + Ju Uw) (m, nw) (the order of
+// backend.python.PythonProblem.gauss_newton). The frame terms read one kinematics pass of its own over the knots they use.
 
 namespace {
 
-enum Kind { STATE = 0, CONTROL = 1, BOX = 2, EFFORT = 3, COM = 4, FRAME_TRACK = 5, ANNULUS = 6, FRAME_BOX = 7,
-            FRAME_SPEED = 8 };
+enum Kind { STATE, CONTROL, BOX, EFFORT, COM, FRAME_TRACK, ANNULUS, FRAME_BOX, FRAME_SPEED };
+
+// The one table of the term kinds: the name a spec gives (``Term.compiled_spec``'s "kind"), its case here.
+// Exported as ``_core.TERM_KINDS`` (the names), so that Python numbers nothing.
+const std::pair<const char *, Kind> KINDS[] = {
+    {"state", STATE}, {"control", CONTROL}, {"box", BOX}, {"effort", EFFORT}, {"com", COM},
+    {"frame_track", FRAME_TRACK}, {"annulus", ANNULUS}, {"frame_box", FRAME_BOX}, {"frame_speed", FRAME_SPEED},
+};
+
+Kind kind_named(const std::string &name) {
+  for (const auto &[known, kind] : KINDS)
+    if (name == known) return kind;
+  throw std::invalid_argument("CostProgram: unknown term kind '" + name + "'");
+}
 
 // numpy's logaddexp(0, z), the softplus, in its own arithmetic (npy_logaddexp)
 inline double softplus(double z) {
@@ -107,7 +119,7 @@ class CostProgram {
     for (int i = 0; i < bp::len(specs); ++i) {
       const bp::dict d = bp::extract<bp::dict>(specs[i]);
       CostTerm c;
-      c.kind = bp::extract<int>(d["kind"]);
+      c.kind = kind_named(bp::extract<std::string>(d["kind"]));
       c.knots = as_ints(d, "knots");
       c.s = as_vec(d, "scale");
       c.m = (int)c.s.size();
@@ -200,7 +212,7 @@ class CostProgram {
   }
 
   // The weighted residuals r (m,) and their Jacobian in the weights Jw (m, nw), from the sensitivities
-  // Su ((T+1) nx, nw) and Uw (T nu, nw) (ilqr.Solver.gauss_newton's Jw = Jx Su + Ju Uw), on a kinematics
+  // Su ((T+1) nx, nw) and Uw (T nu, nw) (backend.python.PythonProblem.gauss_newton's Jw = Jx Su + Ju Uw), on a kinematics
   // pass of its own.
   bp::tuple jacobian(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
                      const RefMat &Uw) {
@@ -491,7 +503,7 @@ int linearise_into(const Model &model, Data &data, const RefMat &X, const RefMat
                    const RefVec &damping, const std::vector<int> &frames, const RefVec &signs, const Law &law,
                    const RefMat &EPhi, CostProgram &program, OutMat Jw, Vec &kept, Eigen::VectorXi &index);
 
-// The solver's whole linearisation in one call (ilqr.Solver.linearise with the costs' compiled twin):
+// The solver's whole linearisation in one call (backend.compiled.CompiledProblem.linearise with the costs' compiled twin):
 // derivatives, the law's Jacobians, the sensitivities and the cost terms' Jacobian in w, the functions
 // above in turn on one kinematics pass (Pass), without handing A, B, Kx, Su or Uw back to Python.
 // The rows of nonzero Jacobian (CostProgram::jacobian_rows) into Jw's first k: returns (k, r (k,), rows (k,)).
@@ -549,15 +561,15 @@ struct Trial {
   double cost = INFINITY, total = INFINITY;
 };
 
-// A problem of the solver bound once (ilqr.Solver with the costs' compiled twin): the plant's step, the
+// A problem of the solver bound once (backend.compiled.CompiledProblem): the plant's step, the
 // control law, x0, the bases Phi of the decision channels (OCP.weights_to_controls) and the costs' program.
-// Its evaluations (Solver.evaluate), its linearisation (Solver.linearise) and the damped step
-// (Solver.damped_step: the line search of Solver.line_search, the geodesic correction of
-// Solver._geodesic_acceleration, the damping raises), the same steps as the Python loop's, without handing
+// Its evaluations (PythonProblem.evaluate), its linearisation (PythonProblem.linearise) and the damped step
+// (PythonProblem.damped_step: the line search of PythonProblem.line_search, the geodesic correction of
+// PythonProblem.geodesic_acceleration, the damping raises), the same steps as the Python loop's, without handing
 // arguments, trials and probes across at each call.
 class Problem {
  public:
-  // step: the plant's step and the law as control.core_step gives them (dt, damping, force frames, their
+  // step: the plant's step and the law as backend.compiled.core_step gives them (dt, damping, force frames, their
   // signs, gravity mask, compensated frame, its sign, tracking)
   Problem(const bp::object &model, const bp::object &data, const RefVec &x0, const RefMat &Phi,
           const bp::list &channels, const bp::object &u0, const bp::tuple &step, const RefMat &EPhi,
@@ -581,7 +593,7 @@ class Problem {
                       geodesic_h, geodesic_ratio};
   }
 
-  // (X, U, r, emulation cost, total cost) of the weights w (nw,): Solver.evaluate
+  // (X, U, r, emulation cost, total cost) of the weights w (nw,): PythonProblem.evaluate
   bp::tuple evaluate(const RefVec &w) {
     {
       WithoutGIL unlocked;
@@ -598,7 +610,7 @@ class Problem {
     return U0;
   }
 
-  // (k, r (k,), rows (k,)) with Jw's first k rows written: Solver.linearise(X, U, sensitivities=False)
+  // (k, r (k,), rows (k,)) with Jw's first k rows written: CompiledProblem.linearise(X, U, sensitivities=False)
   bp::tuple linearise(const RefMat &X, const RefMat &U, OutMat Jw) {
     return linearise_parsed(model_, data_, X, U, dt_, damping_, frames_, signs_, law_, EPhi_, program_, Jw);
   }
@@ -661,7 +673,7 @@ class Problem {
     Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod;
   };
 
-  // Solver.line_search: the step v of damping mu with its geodesic correction a, backtracked until the
+  // PythonProblem.line_search: the step v of damping mu with its geodesic correction a, backtracked until the
   // Armijo condition holds (the accepted trial in trial_)
   bool line_search(const RefVec &w, const RefVec &r, double total, const RefVec &gw, const RefMat &Hw,
                    const RefMat &D, const RefMat &Jw, const Eigen::Ref<const Eigen::VectorXi> &rows, double mu,
@@ -684,7 +696,7 @@ class Problem {
     return false;
   }
 
-  // Solver._geodesic_acceleration: r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) on the rows Jw holds,
+  // PythonProblem.geodesic_acceleration: r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) on the rows Jw holds,
   // a = -M^-1 Jw^T r_vv, used only where 2 |a| <= ratio |v|
   bool geodesic(const RefVec &w, const RefVec &r, const RefMat &Jw, const Eigen::Ref<const Eigen::VectorXi> &rows,
                 const Vec &v, const Factor &M, Vec &a, int &evaluations) {
@@ -720,6 +732,9 @@ class Problem {
 };
 
 void export_problem() {
+  bp::list kinds;
+  for (const auto &entry : KINDS) kinds.append(entry.first);
+  bp::scope().attr("TERM_KINDS") = bp::tuple(kinds);
   bp::def("rollout", &rollout,
           "rollout(model, data, x0, U0, dt, damping, force_frames, signs, gravity_mask, compensate_frame, "
           "compensate_sign, tracking) -> (X, U)");
@@ -732,7 +747,7 @@ void export_problem() {
   bp::class_<Problem, boost::noncopyable>(
       "Problem",
       "Problem(model, data, x0, Phi, channels, u0, step, EPhi, program): a solver's problem bound once "
-      "(step: control.core_step's tuple)",
+      "(step: backend.compiled.core_step's tuple)",
       bp::init<const bp::object &, const bp::object &, const RefVec &, const RefMat &, const bp::list &,
                const bp::object &, const bp::tuple &, const RefMat &, const bp::object &>())
       .def("set_settings", &Problem::set_settings,

@@ -113,8 +113,6 @@ def _progress(enabled: bool):
 
 
 def cmd_solve(args) -> dict:
-    import numpy as np
-
     from .ilqr import Settings
     from .memory import default_library, load_library, settings_signature
     from .plan import Method, plan
@@ -169,29 +167,6 @@ def cmd_solve(args) -> dict:
             "weights": list(p.demo.situation.weights),
         }
     )
-    summary["imitation"] = (
-        None
-        if not method.imitation
-        else {
-            "kappa_human": method.kappa_human,
-            "lambda_human": p.lambda_human,
-            "lambda_robot": method.lambda_robot,
-        }
-    )
-    U, plant = p.robot.U, p.robot_ocp.plant
-    outcome = p.outcome.summary()
-    summary["final"] = {
-        "human_segments_from_vertical_deg": outcome["human_segments_from_vertical_deg"],
-        "max_joint_speed": outcome["max_joint_speed"],
-        "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, plant.layout.force] ** 2, axis=1)))),
-    }
-    _, tau, limit = p.robot_torques()
-    peak = np.abs(tau).max(axis=0)
-    summary["robot_effort"] = {  # the plan's peak joint torques against the robot URDF's effort limits
-        "peak_N_m": peak.round(3).tolist(),
-        "limit_N_m": limit.tolist(),
-        "max_ratio": float(np.max(peak / limit)),
-    }
     summary["assistant"] = {"name": args.robot, "base_distance": distance}
     if not args.json:
         print(f"robot: {args.robot}, {distance:g} m in front of the person")

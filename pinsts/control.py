@@ -22,7 +22,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from . import core
 from .dynamics import Plant, force_torque_derivative, point_velocity_derivative
 from .kinematics import PLANAR, WORLD, Kinematics
 
@@ -103,16 +102,11 @@ class ControlLaw:
         return sign * J[PLANAR]
 
     # --- its Jacobians along a trajectory (the linearisation) ------------------------------------------
-    def jacobians(
-        self, plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics, compiled: bool = False
-    ):
+    def jacobians(self, plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics):
         """How the bias moves the torques, for all T steps at once: Kx (T, nv, nx) = dtau/dx and
         KF (T, nv, 2) = dtau/dF (through the force compensation); zeros without a bias. ``kin`` holds
-        ``frames(plant)`` along X (the Python path's); ``compiled``: in the compiled core."""
+        ``frames(plant)`` along X. The Python path's, the reference (``backend.compiled`` has its twin)."""
         model, nv, T = plant.model, plant.nv, U.shape[0]
-        if compiled:  # the same, in the compiled core (its own kinematics pass)
-            Kx, KF = core.module().law_jacobians(model, data, X[:T], U, *core_law(plant, self))
-            return Kx.reshape(T, nv, plant.nx), KF.reshape(T, nv, 2)
         Kx = np.zeros((T, nv, plant.nx))
         KF = np.zeros((T, nv, 2))
         if self.gravity is not None:
@@ -148,12 +142,10 @@ class ControlLaw:
         Kx[:, :, nv:] += tr.mask[:, None] * dtau_dv
 
 
-def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray, compiled: bool = False):
+def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray):
     """States X (T+1, nx) and applied controls (T, nu) of the closed loop: the law's torques added to
-    the open-loop controls U (T, nu) step by step (U is not changed). ``compiled``: in the compiled
-    core (``pinsts.core``; a Pinocchio ``Plant`` only), else this Python loop, the reference."""
-    if compiled and isinstance(plant, Plant):
-        return _compiled_rollout(plant, law, data, x0, U)
+    the open-loop controls U (T, nu) step by step (U is not changed). The Python loop, the reference
+    (``backend.compiled`` has its twin)."""
     U = U.copy()
     X = np.empty((U.shape[0] + 1, plant.nx))
     X[0] = x0
@@ -162,23 +154,3 @@ def rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np
             law.apply(plant, data, X[t], U[t])
         X[t + 1] = plant.step(data, X[t], U[t])
     return X, U
-
-
-def _compiled_rollout(plant: Plant, law: ControlLaw, data: pin.Data, x0: np.ndarray, U: np.ndarray):
-    """``rollout`` in the compiled core: the same law, the same steps."""
-    return core.module().rollout(plant.model, data, x0, U, *core_step(plant, law))
-
-
-def core_step(plant: Plant, law: ControlLaw) -> tuple:
-    """The plant's step and the law as the compiled core's rollout, evaluation and linearisation take them:
-    (dt, damping, force frames, their signs, *core_law)."""
-    return (plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs, *core_law(plant, law))
-
-
-def core_law(plant: Plant, law: ControlLaw) -> tuple:
-    """The law as the compiled core's functions take it: (gravity mask or None, compensated frame or -1, its sign,
-    (follower, target, Kp, Kd, mask) or None)."""
-    frame, sign = (-1, 0.0) if law.compensate is None else plant.force_points[law.compensate]
-    tr = law.tracking
-    tracking = None if tr is None else (tr.follower, tr.target, float(tr.Kp), float(tr.Kd), tr.mask)
-    return law.gravity, int(frame), float(sign), tracking

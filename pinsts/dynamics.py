@@ -32,7 +32,6 @@ from functools import cache, cached_property
 import numpy as np
 import pinocchio as pin
 
-from . import core
 from .kinematics import PLANAR, WORLD, Kinematics, Workspace
 
 
@@ -118,11 +117,9 @@ class Plant:
         """``x+ = f(x, u)`` (``step``): x (nx,), u (nu,) -> (nx,)."""
         return step(self, data, x, u)
 
-    def derivatives(
-        self, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None, compiled: bool = False
-    ):
+    def derivatives(self, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None):
         """A (T, nx, nx), B (T, nx, nu) along a trajectory (``trajectory_derivatives``, eq. 1)."""
-        return trajectory_derivatives(self, data, X, U, kin, compiled)
+        return trajectory_derivatives(self, data, X, U, kin)
 
 
 def _world_force(F: np.ndarray) -> np.ndarray:
@@ -252,15 +249,12 @@ def point_velocity_derivative(J: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.cross(J[..., 3:, :], after, **cross) + np.cross(before, J[..., :3, :], **cross)
 
 
-def trajectory_derivatives(
-    plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None, compiled: bool = False
-):
+def trajectory_derivatives(plant: Plant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin: Kinematics | None = None):
     """Exact Jacobians of ``f`` along a trajectory: A (T, nx, nx), B (T, nx, nu) at (X[t], U[t]) (eq. 1).
 
     ``kin``: the trajectory's kinematics with the force points' frames, if a pass has computed them
-    (``kinematics.Workspace``); else this function runs its own. ``compiled``: the per-knot ABA
-    derivatives and their assembly into A and B in the compiled core (``pinsts.core``), else the Python
-    loop, the reference.
+    (``kinematics.Workspace``); else this function runs its own. The Python path's, the reference (the
+    compiled core has its twin: ``backend.compiled``).
 
     Per step, Pinocchio's kinematics (the force points' Jacobians), then its analytical ABA derivatives
     at the effective torque; for all steps at once, the force's generalised torque, the world-force
@@ -271,9 +265,6 @@ def trajectory_derivatives(
     """
     T, nv, dt, model = U.shape[0], plant.nv, plant.dt, plant.model
     frames = [frame_id for frame_id, _ in plant.force_points]
-    if compiled:  # the same per knot, in the compiled core
-        A, B = core.module().derivatives(model, data, X[:T], U, dt, plant.damping, frames, plant.signs)
-        return A.reshape(T, 2 * nv, 2 * nv), B.reshape(T, 2 * nv, nv + 2)
     Q, V, tau, F = X[:T, :nv], X[:T, nv:], U[:, :nv], U[:, nv:]
     J = np.empty((T, len(frames), 6, nv))
     if kin is None:  # no pass made yet: this function's own, on the caller's data
@@ -325,19 +316,22 @@ def step_derivatives(plant: Plant, data: pin.Data, x: np.ndarray, u: np.ndarray)
 # --- kinematics: Pinocchio's own functions -------------------------------------------------------
 
 
+def finite_difference_motion(Q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The joint speeds V (T+1, nv) and accelerations A (T, nv) along joint angles Q (T+1, nv) that the
+    semi-implicit Euler step integrates exactly (v_0 = 0: at rest)."""
+    V = np.vstack([np.zeros((1, Q.shape[1])), np.diff(Q, axis=0) / dt])
+    return V, np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
+
+
 def motion_torques(
-    model: pin.Model, Q: np.ndarray, dt: float, compiled: bool | None = None, data: pin.Data | None = None
+    model: pin.Model, Q: np.ndarray, dt: float, data: pin.Data | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """``M(q) a + C(q, v) v`` (T, nv) along joint angles Q (T+1, nv), gravity excluded, with v_t (T+1, nv)
-    and a_t the finite differences of Q that the semi-implicit Euler step integrates exactly
-    (v_0 = 0: at rest). Returns the torques and V. ``compiled``: the RNEA loop in the compiled core
-    (``pinsts.core.use_compiled``); ``data``: the model's Pinocchio data to work in (a new one by
-    default)."""
+    and a_t their finite differences (``finite_difference_motion``). Returns the torques and V.
+    ``data``: the model's Pinocchio data to work in (a new one by default). The Python path's RNEA loop
+    (a backend's ``motion_torques`` runs it where that backend runs)."""
     data = model.createData() if data is None else data
-    V = np.vstack([np.zeros((1, model.nv)), np.diff(Q, axis=0) / dt])
-    A = np.diff(V, axis=0) / dt  # a_t = (v_{t+1} - v_t) / dt, t < T
-    if core.use_compiled(compiled):
-        return core.module().motion_torques(model, data, Q, V, A), V
+    V, A = finite_difference_motion(Q, dt)
     tau = np.array(
         [pin.rnea(model, data, Q[t], V[t], A[t]) - pin.computeGeneralizedGravity(model, data, Q[t]) for t in range(len(A))]
     )

@@ -39,15 +39,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
 
 import numpy as np
 
-from . import core
-from .control import ControlLaw, core_step, rollout
+from .backend import Evaluation, Stacked, Timer, choose, timed  # noqa: F401 (Stacked: importable here)
+from .control import ControlLaw
 from .cost import Cost, Residual, Term  # noqa: F401 (Residual and Term: the cost API, importable here)
 from .dynamics import Plant
-from .kinematics import Workspace
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,31 +194,10 @@ class ILQRResult:
         }
 
 
-@dataclass
-class _Eval:
-    w: np.ndarray
-    X: np.ndarray
-    U: np.ndarray
-    cost: float  # emulation
-    total: float  # emulation + extra
-    r: np.ndarray | None = None  # all residuals stacked, emulation terms first
-
-
-class Stacked(NamedTuple):
-    """Every weighted residual r (m,) and its Jacobian in the weights Jw (m, nw), stacked in summing
-    order (what ``Solver.linearise`` returns from the costs' compiled twin); or, with ``rows`` (k,),
-    only those rows of the stack, the others' Jacobian being zero (the solver's own linearisation)."""
-
-    Jw: np.ndarray
-    r: np.ndarray
-    rows: np.ndarray | None = None
-
-
-@dataclass
-class _Direction:
-    """The Gauss-Newton model at the current weights (eq. 11): gw (nw,), Hw (nw, nw), the stacked
-    residual Jacobian Jw (m, nw) and the damping's scaling D (nw, nw); ``rows``: the rows of the
-    residual stack Jw holds (None: all)."""
+@dataclass(frozen=True, eq=False)
+class Direction:
+    """The Gauss-Newton model at an evaluation (eq. 11, ``backend.Model``: gw, Hw, Jw, rows) with the
+    scaling D (nw, nw) of its Levenberg-Marquardt damping."""
 
     gw: np.ndarray
     Hw: np.ndarray
@@ -229,10 +206,19 @@ class _Direction:
     rows: np.ndarray | None = None
 
 
-def _scored(w, X, U, cost: float, total: float, r: np.ndarray) -> _Eval:
-    """The evaluation of w with its rollout X, U, costs and residuals r; inf costs (and no residuals)
-    where the total is not finite (a diverged trial, simply rejected)."""
-    return _Eval(w, X, U, cost, total, r) if np.isfinite(total) else _Eval(w, X, U, np.inf, np.inf)
+@dataclass(frozen=True, eq=False)
+class Start:
+    """Where a solve begins: the evaluation of its first weights (``Solver.evaluate``,
+    ``Solver.evaluate_rollout``) and, where it was taken there, its Gauss-Newton model (``Solver.model_at``;
+    it may live in the solver's own array: valid for that solver's solve until its next linearisation).
+    A solve from a ``Start`` makes neither again."""
+
+    evaluation: Evaluation
+    model: Direction | None = None
+
+    @property
+    def w(self) -> np.ndarray:
+        return self.evaluation.w
 
 
 _TINY = 1e-300  # keeps D's floor positive when Hw is zero
@@ -240,289 +226,90 @@ _TINY = 1e-300  # keeps D's floor positive when Hw is zero
 
 class Solver:
     """Batch iLQR (Gauss-Newton over CP weights) for one ``OCP``, with an optional ``extra`` cost
-    (e.g. imitation, eq. 9) added to the emulation cost; keeps its own Pinocchio workspace.
-    ``compiled``: the per-knot loops in the compiled core or in Python (``pinsts.core.use_compiled``:
-    None, the default, is ``$PINSTS_CORE`` or the compiled core when it was built)."""
+    (e.g. imitation, eq. 9) added to the emulation cost.
+
+    The solver keeps only the loop (``solve``): the stopping rule, the damping's schedule and the order
+    of the steps. Everything per knot is its problem's (``self.problem``, made once by the backend:
+    ``backend.choose(backend)``, the Python reference or the compiled core): ``evaluate`` (a rollout and
+    its costs), ``model`` (the Gauss-Newton model, eq. 11), ``damped_step`` (the line search at a
+    damping, raised until a step is accepted) and ``factor``. ``timer(stage, seconds)`` hears the wall
+    time of each stage (``linearisation``, ``Gauss-Newton assembly``, ``damped steps``; on the Python
+    path also ``rollouts`` and ``derivatives``): instrumentation, not another path.
+    """
 
     def __init__(
-        self, ocp: OCP, extra: Cost | None = None, settings: Settings = Settings(), compiled: bool | None = None
+        self, ocp: OCP, extra: Cost | None = None, settings: Settings = Settings(), backend=None,
+        timer: Timer | None = None,
     ):
         self.ocp = ocp
         self.extra = extra
         self.settings = settings
-        self.compiled = core.use_compiled(compiled) and isinstance(ocp.plant, Plant)
-        self.workspace = Workspace(ocp.plant.model, ocp.plant.create_data(), self.compiled)
-        self.data = self.workspace.data
-        costs = (ocp.cost,) if extra is None else (ocp.cost, extra)
-        self.cost_frames = tuple(dict.fromkeys(f for c in costs for f in c.frames))
-        # the costs' compiled twin (None: a term without one, or the Python path); it reads its own frames
-        self.program = core.cost_program(costs, ocp.T, ocp.plant.nx, ocp.plant.nu) if self.compiled else None
-        self._stack = None if self.program is None else np.empty((self.program.rows, ocp.nw))
-        force_frames = tuple(frame for frame, _ in ocp.plant.force_points)
-        cost_frames = () if self.program is not None else self.cost_frames
-        self.frames = tuple(dict.fromkeys(force_frames + ocp.law.frames(ocp.plant) + cost_frames))
-        self.EPhi = ocp.EPhi
-        self.evaluations = 0  # the rollouts this solver has made (each evaluation is one)
-        # the problem bound once in the compiled core (the costs' twin, the step, the law, x0, the bases): its
-        # evaluations, linearisation and damped step without per-call arguments; the damped step runs there
-        # unless a subclass overrides a method of it (its own evaluate, line search or geodesic correction)
-        self.problem = None
-        if self.program is not None:
-            self.problem = core.module().Problem(
-                ocp.plant.model, self.data, ocp.x0, ocp.Phi, list(ocp.channels), ocp.u0,
-                core_step(ocp.plant, ocp.law), self.EPhi.reshape(-1, ocp.nw), self.program,
-            )
-        self._compiled_step = self.problem is not None and all(
-            getattr(type(self), name) is getattr(Solver, name)
-            for name in ("evaluate", "line_search", "_geodesic_acceleration")
-        )
-        self._bound_settings = None
-        # (w, _Eval, _Direction or None): the last evaluation, with the model model_minimum took there, for
-        # a solve from its weights (``solve``)
-        self._start = None
+        self.timer = timer
+        self.problem = choose(backend).problem(ocp, extra, timer)
+
+    @property
+    def evaluations(self) -> int:
+        """The rollouts this solver has made (each evaluation is one)."""
+        return self.problem.evaluations
 
     # --- rollout and cost ----------------------------------------------------------------------
     def rollout(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States X (T+1, nx) and applied controls U (T, nu) of the control law with weights w (the open-loop
-        controls from the bound problem where there is one: the same numbers as ``evaluate``'s)."""
-        ocp = self.ocp
-        U0 = ocp.weights_to_controls(w) if self.problem is None else self.problem.controls(np.asarray(w, dtype=float))
-        return rollout(ocp.plant, ocp.law, self.data, ocp.x0, U0, self.compiled)
+        """States X (T+1, nx) and applied controls U (T, nu) of the control law with weights w."""
+        return self.problem.rollout(w)
 
-    def residuals(self, kin, X: np.ndarray, U: np.ndarray, derivatives: bool) -> list[Residual]:
-        """Every weighted residual at (X, U), the emulation cost's terms first; ``kin`` the kinematics
-        of X (at least the costs' frames)."""
-        out = self.ocp.cost.residuals(kin, X, U, derivatives)
-        if self.extra is not None:
-            out += self.extra.residuals(kin, X, U, derivatives)
-        return out
+    def evaluate(self, w: np.ndarray) -> Evaluation:
+        """The rollout of the weights w (nw,) and its costs (one rollout: ``evaluations`` counts them)."""
+        return self.problem.evaluate(w)
 
-    def evaluate(self, w: np.ndarray) -> _Eval:
-        """The rollout of the weights w (nw,) and its costs (one rollout: ``evaluations`` counts them).
-        A solve from w next goes on from it (``solve``)."""
-        e = self._evaluate(w)
-        self._start = (np.array(w, dtype=float), e, None)  # its own copy of w: the caller's may change
-        return e
-
-    def _evaluate(self, w: np.ndarray) -> _Eval:
-        self.evaluations += 1
-        if self.problem is not None:  # the controls, the rollout, the same residuals and sums: one compiled call
-            X, U, r, cost, total = self.problem.evaluate(np.asarray(w, dtype=float))
-            return _scored(w, X, U, cost, total, r)  # (inf where a state is not finite: the core checks X)
-        X, U = self.rollout(w)
-        return self._costs(w, X, U)
-
-    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> _Eval:
+    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> Evaluation:
         """The evaluation of the weights w whose rollout X (T+1, nx), U (T, nu) is known (another solver's
-        of the same OCP: a rollout does not depend on the costs): this solver's residuals and costs on
-        it, no rollout. A solve or ``model_minimum`` from w next goes on from it."""
-        if self.program is not None and np.all(np.isfinite(X)):
-            r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
-            e = _scored(w, X, U, cost, total, r)
-        else:
-            e = self._costs(w, X, U)
-        self._start = (np.array(w, dtype=float), e, None)
-        return e
-
-    def _costs(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> _Eval:
-        """The costs of the rollout X, U of w on the Python path."""
-        if not np.all(np.isfinite(X)):
-            return _Eval(w, X, U, np.inf, np.inf)
-        n = len(self.ocp.cost.items)
-        kin = self.workspace.kinematics(X, self.cost_frames)
-        r = [res.r.reshape(-1) for res in self.residuals(kin, X, U, False)]
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverged trial is simply rejected
-            cost = float(sum(np.sum(ri**2) for ri in r[:n]))
-            total = cost + float(sum(np.sum(ri**2) for ri in r[n:]))
-        return _scored(w, X, U, cost, total, np.concatenate(r))
+        of the same OCP: a rollout does not depend on the costs): this solver's costs on it, no rollout."""
+        return self.problem.evaluate_rollout(w, X, U)
 
     def emulation_cost(self, w: np.ndarray) -> float:
         return self.evaluate(w).cost
 
     def term_costs(self, X: np.ndarray, U: np.ndarray) -> dict[str, float]:
         """{name: that term's weighted cost} at (X, U), the emulation cost's terms and the extra's."""
-        kin = self.workspace.kinematics(X, self.cost_frames)
-        out = self.ocp.cost.by_name(kin, X, U)
-        return out if self.extra is None else {**out, **self.extra.by_name(kin, X, U)}
-
-    # --- linearisation ---------------------------------------------------------------------------
-    def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True, out: np.ndarray | None = None):
-        """Su (T+1, nx, nw) = dx_t/dw, Uw (T, nu, nw) = du_t/dw (forward recursion, eqs. 2-3) and the
-        weighted residuals with their Jacobians, all from one kinematics pass over X: a list of
-        ``Residual`` (the Python path), or, from the costs' compiled twin, ``Stacked``: the residuals
-        and their Jacobian in w already assembled (each compiled step makes its own pass).
-
-        ``sensitivities=False`` (the solver's own use: the Gauss-Newton model needs only Jw and r): with
-        the costs' compiled twin, the whole linearisation is one call of the compiled core, the same
-        steps without handing A, B, Su, Uw back, only the rows of nonzero Jacobian (``Stacked.rows``),
-        and Su, Uw are None. ``out`` (``(program.rows, nw)``): the array that Jacobian is written into
-        (``Stacked.Jw`` is then a view of it, until the next call with it), else a new one."""
-        ocp, plant = self.ocp, self.ocp.plant
-        nv, T = plant.nv, ocp.T
-        compiled = self.compiled
-        if not sensitivities and self.program is not None:
-            nw = ocp.nw
-            Jw = np.empty((self.program.rows, nw)) if out is None else out
-            k, r, rows = self.problem.linearise(X, U, Jw)
-            return None, None, Stacked(Jw[:k], r, rows)
-        kin = None if self.program is not None else self.workspace.kinematics(X, self.frames)
-        A, B = plant.derivatives(self.data, X, U, kin, compiled)
-        Kx, KF = ocp.law.jacobians(plant, self.data, X, U, kin, compiled)
-        biased = ocp.law.biased
-        if compiled:
-            nx, nu, nw = plant.nx, plant.nu, ocp.nw
-            bias = (Kx.reshape(T * nv, nx), KF.reshape(T * nv, 2)) if biased else (None, None)
-            Su, Uw = core.module().sensitivities(
-                A.reshape(T * nx, nx), B.reshape(T * nx, nu), self.EPhi.reshape(T * nu, nw), *bias, nv, plant.dt
-            )
-            Su, Uw = Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw)
-        else:
-            Su = np.zeros((T + 1, plant.nx, ocp.nw))
-            Uw = self.EPhi.copy()
-            for t in range(T):
-                if biased:  # du/dw through the control law's bias: K_t Su_t (+ its force dependence)
-                    Uw[t, :nv] += Kx[t] @ Su[t] + KF[t] @ Uw[t, nv:]
-                Su[t + 1] = A[t] @ Su[t] + B[t] @ Uw[t]  # eq. (2), column block of S_u Psi
-        if self.program is not None:
-            return Su, Uw, self.program_jacobian(X, U, Su, Uw)
-        return Su, Uw, self.residuals(kin, X, U, True)
-
-    def program_jacobian(self, X: np.ndarray, U: np.ndarray, Su: np.ndarray, Uw: np.ndarray) -> Stacked:
-        """The residuals at (X, U) and their Jacobian in w from Su, Uw, by the costs' compiled twin."""
-        nw = self.ocp.nw
-        Jw, r = self.program.jacobian(self.ocp.plant.model, self.data, X, U, Su.reshape(-1, nw), Uw.reshape(-1, nw))
-        return Stacked(Jw, r)
-
-    def sensitivities(self, X: np.ndarray, U: np.ndarray):
-        """Su (T+1, nx, nw) = dx_t/dw and Uw (T, nu, nw) = du_t/dw by forward recursion (eqs. 2-3)."""
-        return self.linearise(X, U)[:2]
-
-    def gauss_newton(self, Su, Uw, residuals):
-        """Gradient gw (nw,) and Gauss-Newton Hessian Hw (nw, nw) of sum ||r||^2 / 2 (eq. 11), with the
-        stacked residual Jacobian Jw (m, nw) and residuals r (m,). ``residuals``: ``linearise``'s."""
-        if isinstance(residuals, Stacked):  # assembled by the compiled core
-            J, r = residuals.Jw, residuals.r
-            return J.T @ r, J.T @ J, J, r
-        nw = self.ocp.nw
-        blocks = []
-        for res in residuals:
-            if res.r.size == 0:
-                continue
-            Jw = np.zeros(res.r.shape + (nw,))
-            if res.Jx is not None:
-                Jw += np.matmul(res.Jx, Su[res.knots])
-            if res.Ju is not None:
-                Jw += np.matmul(res.Ju, Uw[res.knots])
-            blocks.append((Jw.reshape(-1, nw), res.r.reshape(-1)))
-        J = np.concatenate([b[0] for b in blocks])
-        r = np.concatenate([b[1] for b in blocks])
-        return J.T @ r, J.T @ J, J, r
-
-    def _geodesic_acceleration(self, cur: _Eval, Jw: np.ndarray, v: np.ndarray, M, rows=None):
-        """Second-order correction along the valley (Transtrum and Sethna's geodesic acceleration).
-
-        r_vv ~ (2/h) ((r(w + h v) - r(w)) / h - Jw v) is the residuals' second directional derivative;
-        a = -M^-1 Jw^T r_vv (M: the step's damped matrix, factored, ``_Factor``; ``rows``: the rows of
-        the residuals Jw holds, None for all). Returned only when it is small beside v
-        (2|a| <= ratio |v|), else None.
-        """
-        h = self.settings.geodesic_h
-        probe = self.evaluate(cur.w + h * v)
-        if probe.r is None:
-            return None
-        dr = probe.r - cur.r if rows is None else probe.r[rows] - cur.r[rows]
-        r_vv = (2.0 / h) * (dr / h - Jw @ v)
-        a = M.solve(-(Jw.T @ r_vv))
-        return a if 2.0 * np.linalg.norm(a) <= self.settings.geodesic_ratio * np.linalg.norm(v) else None
+        return self.problem.term_costs(X, U)
 
     # --- the iterations --------------------------------------------------------------------------
-    def direction(self, cur: _Eval) -> _Direction:
+    def direction(self, cur: Evaluation) -> Direction:
         """The Gauss-Newton model at ``cur`` (eq. 11) and the scaling D of its damping."""
-        s = self.settings
-        self._start = None  # a model kept from model_minimum is in the array written below
-        # the stacked Jacobian in the solver's own array: this direction's until the next one
-        Su, Uw, residuals = self.linearise(cur.X, cur.U, sensitivities=False, out=self._stack)
-        gw, Hw, Jw, _ = self.gauss_newton(Su, Uw, residuals)
+        gw, Hw, Jw, rows = self.problem.model(cur)
         diag = np.diag(Hw)
-        D = np.diag(np.maximum(diag, s.diag_floor * max(np.max(diag), _TINY)))
-        return _Direction(gw, Hw, Jw, D, residuals.rows if isinstance(residuals, Stacked) else None)
+        D = np.diag(np.maximum(diag, self.settings.diag_floor * max(np.max(diag), _TINY)))
+        return Direction(gw, Hw, Jw, D, rows)
 
-    def predicted_decrease(self, d: _Direction) -> float:
+    def predicted_decrease(self, d: Direction) -> float:
         """The decrease of the total cost the full, undamped Gauss-Newton step promises (eq. 11): the cost
         less the minimum of its model, -gw^T dw with Hw dw = -gw (damped by diag_floor D)."""
-        dw_gn = _Factor(d.Hw + self.settings.diag_floor * d.D, self.compiled).solve(-d.gw)
+        dw_gn = self.problem.factor(d.Hw + self.settings.diag_floor * d.D).solve(-d.gw)
         return -d.gw @ dw_gn
 
-    def model_minimum(self, w: np.ndarray) -> float:
-        """The total cost the Gauss-Newton model at the weights w predicts at its minimum (one rollout and
-        one linearisation, no iteration; the solver's last evaluation where it was at w); inf where the
-        rollout diverges."""
-        kept = self._kept(w)
-        cur = self.evaluate(w) if kept is None else kept[0]
-        if not np.isfinite(cur.total):
+    def model_at(self, evaluation: Evaluation) -> Start:
+        """A solve's start at ``evaluation`` with its Gauss-Newton model (one linearisation; none where the
+        rollout diverged)."""
+        return Start(evaluation, self.direction(evaluation) if np.isfinite(evaluation.total) else None)
+
+    def model_minimum(self, start: Start) -> float:
+        """The total cost the Gauss-Newton model of ``start`` (``model_at``) predicts at its minimum;
+        inf where the rollout diverges."""
+        if start.model is None:
             return np.inf
-        d = self.direction(cur)
-        self._start = (np.array(w, dtype=float), cur, d)  # a solve from w starts from this model (``solve``)
-        return cur.total - self.predicted_decrease(d)
+        return start.evaluation.total - self.predicted_decrease(start.model)
 
-    def _kept(self, w: np.ndarray):
-        """(the last evaluation, the model model_minimum took there or None) if they are at the weights w,
-        else None; taken: a later call does not find them again."""
-        kept, self._start = self._start, None
-        return None if kept is None or not np.array_equal(kept[0], w) else kept[1:]
-
-    def converged(self, d: _Direction, cur: _Eval) -> bool:
+    def converged(self, d: Direction, cur: Evaluation) -> bool:
         """The convergence rule: the full, undamped Gauss-Newton step predicts a relative decrease of
         at most ``tol``."""
         return self.predicted_decrease(d) <= self.settings.tol * cur.total
 
-    def line_search(self, d: _Direction, cur: _Eval, mu: float):
-        """The step of damping mu (eq. 11, Levenberg-Marquardt), with its geodesic correction,
-        backtracked until the Armijo condition holds. Returns (accepted _Eval or None, last alpha)."""
-        s = self.settings
-        M = _Factor(d.Hw + mu * d.D, self.compiled)  # factored once for the step and its geodesic correction
-        v = M.solve(-d.gw)
-        a = self._geodesic_acceleration(cur, d.Jw, v, M, d.rows) if s.geodesic else None
-        slope = 2.0 * d.gw @ v  # d c / d alpha at alpha = 0 (c = sum r^2)
-        alpha = 1.0
-        while alpha >= s.alpha_min:
-            step = alpha * v if a is None else alpha * v + 0.5 * alpha**2 * a
-            trial = self.evaluate(cur.w + step)
-            if trial.total <= cur.total + s.armijo * alpha * slope:
-                return trial, alpha
-            alpha *= s.backtrack
-        return None, alpha
-
-    def damped_step(self, d: _Direction, cur: _Eval, mu: float):
-        """A line search at damping mu, the damping raised until one is accepted (at most
-        ``max_damping_raises`` times). Returns (accepted _Eval or None, alpha, the damping used).
-        With the problem bound in the compiled core, the same steps run there (``_core.Problem.damped_step``)."""
-        s = self.settings
-        if self._compiled_step and d.rows is not None:  # (rows: the compiled linearisation's stacked Jacobian)
-            return self._compiled_damped_step(d, cur, mu)
-        for _ in range(s.max_damping_raises + 1):
-            accepted, alpha = self.line_search(d, cur, mu)
-            if accepted is not None:
-                return accepted, alpha, mu
-            mu = max(mu * s.mu_raise, s.mu_after_raise)
-        return None, alpha, mu
-
-    def _compiled_damped_step(self, d: _Direction, cur: _Eval, mu: float):
-        """``damped_step`` in the compiled core: its line search, geodesic probe and damping raises, the
-        trials' rollouts counted in ``evaluations``."""
-        s = self.settings
-        if s is not self._bound_settings:  # the settings the core reads, bound again when they change
-            self.problem.set_settings(
-                s.alpha_min, s.backtrack, s.armijo, s.mu_raise, s.mu_after_raise, s.max_damping_raises,
-                s.geodesic, s.geodesic_h, s.geodesic_ratio,
-            )
-            self._bound_settings = s
-        self._start = None  # the core's trials are not evaluate's
-        accepted, alpha, mu, n, w, X, U, r, cost, total = self.problem.damped_step(
-            cur.w, cur.r, cur.total, d.gw, d.Hw, d.D, d.Jw, d.rows, mu
-        )
-        self.evaluations += n
-        return (_Eval(w, X, U, cost, total, r) if accepted else None), alpha, mu
+    def damped_step(self, d: Direction, cur: Evaluation, mu: float):
+        """A line search at damping mu (eq. 11, Levenberg-Marquardt), the damping raised until a step is
+        accepted (at most ``max_damping_raises`` times). Returns (accepted Evaluation or None, alpha, the
+        damping used)."""
+        with timed(self.timer, "damped steps"):
+            return tuple(self.problem.damped_step(d, cur, mu, self.settings))
 
     def next_damping(self, mu: float, alpha: float) -> float:
         """Less damping after a full step, more after a shortened one, within [mu_min, mu_max]."""
@@ -530,19 +317,25 @@ class Solver:
         mu = mu / s.mu_shrink if alpha == 1.0 else mu * s.mu_grow
         return min(max(mu, s.mu_min), s.mu_max)
 
-    def solve(self, w0: np.ndarray | None = None, callback: Callable | None = None) -> ILQRResult:
-        """Iterate from ``w0`` (zeros by default) until the convergence rule, a stall or max_iter. Where
-        the solver's last evaluation was at ``w0`` (e.g. ``emulation_cost``), that rollout is its first,
-        and the model of a ``model_minimum`` there its first model: neither is made again."""
-        start = time.perf_counter()
-        w = np.zeros(self.ocp.nw) if w0 is None else np.array(w0, dtype=float)
-        if w.shape != (self.ocp.nw,):
-            raise ValueError(f"initial weights must have shape ({self.ocp.nw},), got {w.shape}")
-        cur, model = self._kept(w) or (self.evaluate(w), None)
+    def solve(
+        self, w0: np.ndarray | None = None, callback: Callable | None = None, *, start: Start | None = None,
+        max_iter: int | None = None,
+    ) -> ILQRResult:
+        """Iterate from ``w0`` (zeros by default), or from ``start`` (its evaluation and model, made by
+        this solver: neither is made again), until the convergence rule, a stall or ``max_iter``
+        (``settings.max_iter`` by default) iterations. ``callback(iteration, evaluation)`` after each."""
+        t0 = time.perf_counter()
+        if start is None:
+            w = np.zeros(self.ocp.nw) if w0 is None else np.array(w0, dtype=float)
+            if w.shape != (self.ocp.nw,):
+                raise ValueError(f"initial weights must have shape ({self.ocp.nw},), got {w.shape}")
+            start = Start(self.evaluate(w))
+        cur, model = start.evaluation, start.model
+        max_iter = self.settings.max_iter if max_iter is None else max_iter
         costs = [cur.cost]
         mu = self.settings.mu0
         status, iterations = ("max_iterations" if np.isfinite(cur.total) else "stalled"), 0
-        while iterations < self.settings.max_iter and status == "max_iterations":
+        while iterations < max_iter and status == "max_iterations":
             d, model = (self.direction(cur) if model is None else model), None
             if self.converged(d, cur):
                 status = "converged"
@@ -564,40 +357,16 @@ class Solver:
             iterations=iterations,
             converged=status == "converged",
             status=status,
-            time_s=time.perf_counter() - start,
+            time_s=time.perf_counter() - t0,
             cost=cur.cost,
             costs=np.array(costs),
             total_cost=cur.total,
         )
 
 
-class _Factor:
-    """A symmetric positive (semi-)definite H (n, n) factored once for several right-hand sides:
-    Cholesky (NumPy's, or with ``compiled`` Eigen's in the compiled core), least squares where it
-    fails."""
-
-    def __init__(self, H: np.ndarray, compiled: bool = False):
-        self.H = H
-        self._solve = None
-        if compiled:
-            factor = core.module().Cholesky(H)
-            self._solve = factor.solve if factor.ok else None
-            return
-        try:
-            L = np.linalg.cholesky(H)
-        except np.linalg.LinAlgError:
-            return
-        self._solve = lambda b: np.linalg.solve(L.T, np.linalg.solve(L, b))
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        if self._solve is None:
-            return np.linalg.lstsq(self.H, b, rcond=None)[0]
-        return self._solve(b)
-
-
 def solve(
-    ocp: OCP, w0=None, extra: Cost | None = None, settings: Settings = Settings(), callback=None, compiled=None
+    ocp: OCP, w0=None, extra: Cost | None = None, settings: Settings = Settings(), callback=None, backend=None
 ):
     """Solve ``ocp`` from ``w0`` with an optional ``extra`` cost (e.g. imitation); returns ILQRResult.
-    ``compiled``: the compiled core or the Python path (``pinsts.core.use_compiled``)."""
-    return Solver(ocp, extra, settings, compiled).solve(w0, callback)
+    ``backend``: where it runs (``backend.choose``: the compiled core by default where it was built)."""
+    return Solver(ocp, extra, settings, backend).solve(w0, callback)

@@ -20,8 +20,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from . import core
-
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 PLANAR = slice(0, 3, 2)  # x and z of a 3-vector or of a Jacobian's linear rows (a view, no copy)
 
@@ -54,13 +52,14 @@ class Workspace:
     ----------
     model : pin.Model of the plant
     data : its pin.Data (a new one by default)
-    compiled : each pass in the compiled core (``pinsts.core``), else the Python loop, the reference
+    backend : where each pass runs (a backend's ``kinematics``, ``pinsts.backend``); None: this module's
+        Python loop (``frame_kinematics``), the reference
     """
 
-    def __init__(self, model: pin.Model, data: pin.Data | None = None, compiled: bool = False):
+    def __init__(self, model: pin.Model, data: pin.Data | None = None, backend=None):
         self.model = model
         self.data = model.createData() if data is None and model is not None else data
-        self.compiled = compiled
+        self._pass = frame_kinematics if backend is None else backend.kinematics
         self._other: dict[int, tuple[pin.Model, pin.Data]] = {}
 
     def data_for(self, model: pin.Model) -> pin.Data:
@@ -77,17 +76,63 @@ class Workspace:
         frames = tuple(dict.fromkeys(frames))
         if not frames:  # nothing to read: no pass
             return Kinematics({}, {}, self)
-        model, data, nv, K = self.model, self.data, self.model.nv, X.shape[0]
-        if self.compiled:
-            P, J = core.module().kinematics(model, data, X[:, :nv], [int(f) for f in frames])
-            P, J = P.reshape(K, len(frames), 3), J.reshape(K, 6, len(frames), nv)
-            Ps = {f: P[:, i].copy() for i, f in enumerate(frames)}
-            return Kinematics(Ps, {f: J[:, :, i].copy() for i, f in enumerate(frames)}, self)
-        P = {f: np.empty((K, 3)) for f in frames}
-        J = {f: np.empty((K, 6, nv)) for f in frames}
-        for t in range(K):
-            pin.computeJointJacobians(model, data, X[t, :nv])
-            for f in frames:
-                P[f][t] = pin.updateFramePlacement(model, data, f).translation
-                J[f][t] = pin.getFrameJacobian(model, data, f, WORLD)
+        P, J = self._pass(self.model, self.data, X, frames)
         return Kinematics(P, J, self)
+
+
+def frame_kinematics(model: pin.Model, data: pin.Data, X: np.ndarray, frames: tuple[int, ...]):
+    """({frame: P (K, 3) [m]}, {frame: J (K, 6, nv)}): Pinocchio's joint Jacobians at each knot of X
+    (K, >= nv), then each frame's placement and world-aligned Jacobian."""
+    nv, K = model.nv, X.shape[0]
+    P = {f: np.empty((K, 3)) for f in frames}
+    J = {f: np.empty((K, 6, nv)) for f in frames}
+    for t in range(K):
+        pin.computeJointJacobians(model, data, X[t, :nv])
+        for f in frames:
+            P[f][t] = pin.updateFramePlacement(model, data, f).translation
+            J[f][t] = pin.getFrameJacobian(model, data, f, WORLD)
+    return P, J
+
+
+_DAMPING_2X2 = 1e-8 * np.eye(2)  # of J J^T in the IK's damped pseudo-inverse
+
+
+def damped_ik(model: pin.Model, data: pin.Data, tip: int, target, q, joints, pull, iterations: int) -> np.ndarray:
+    """Damped least-squares IK of frame ``tip`` to ``target`` (tx, tz) [m] in the model's own frame, from q
+    (nv,) on the joints ``joints`` (indices into q), the others kept; returns q [rad].
+
+    Each iteration: q += -J^+ e + (I - J^+ J) u, with J^+ = J^T (J J^T + 1e-8 I)^-1, e the (x, z) error
+    and u the null-space pull of the positions ``pull`` among the joints back to 0 (gain 0.1). The 2x2
+    solve is Cramer's rule in scalars: a planned motion runs 5000 of these, and NumPy's per-call
+    overhead was most of their time.
+    """
+    tx, tz = target
+    q = np.array(q, dtype=float)
+    joints, pull = list(joints), list(pull)
+    n = len(joints)
+    for _ in range(iterations):
+        J = pin.computeFrameJacobian(model, data, q, tip, WORLD)
+        p = data.oMf[tip].translation  # computeFrameJacobian has placed the frame at q
+        ex, ez = p[0] - tx, p[2] - tz
+        if ex * ex + ez * ez < 1e-20:
+            break
+        J = J[0:3:2, joints]  # rows x, z
+        upright = np.zeros(n)
+        upright[pull] = -0.1 * q[joints][pull]
+        A = J @ J.T + _DAMPING_2X2
+        b = J @ upright
+        b0, b1 = ex + b[0], ez + b[1]
+        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+        y = np.array([A[1, 1] * b0 - A[0, 1] * b1, A[0, 0] * b1 - A[1, 0] * b0]) / det
+        q[joints] += upright - J.T @ y
+    return q
+
+
+def ik_path(model: pin.Model, data: pin.Data, tip: int, base: pin.SE3, targets, q0, joints, pull, iterations: int):
+    """Joint angles Q (K, nv) [rad] along the world (x, z) targets (K-1, 2) [m] of frame ``tip`` of a
+    model placed at ``base``: ``damped_ik`` of each target from the previous answer, from q0."""
+    Q, inverse = [np.array(q0, dtype=float)], base.inverse()
+    for x, z in np.asarray(targets, dtype=float).reshape(-1, 2):
+        target = inverse.act(np.array([x, 0.0, z]))[[0, 2]]
+        Q.append(damped_ik(model, data, tip, target, Q[-1], joints, pull, iterations))
+    return np.array(Q)

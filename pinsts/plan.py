@@ -15,7 +15,7 @@ Each method runs the whole pipeline: its own human solution feeds its own robot 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pinocchio
@@ -23,7 +23,8 @@ import pinocchio
 from . import __version__
 from .cost import Cost
 from .errors import PinstsError
-from .ilqr import OCP, ILQRResult, Settings, Solver, solve
+from .backend import Evaluation
+from .ilqr import OCP, ILQRResult, Settings, Solver, Start, solve
 from .memory import Demonstration, NearestNeighbour
 from .models import Agent
 from .neighbour import Neighbour
@@ -173,18 +174,40 @@ class Plan:
         return assess(self.human, self.robot, self.effort_violations)
 
     def summary(self) -> dict:
-        """JSON-able summary of both problems, with ``ok`` and ``reasons`` (``outcome``)."""
+        """JSON-able summary of both problems, with ``ok`` and ``reasons`` (``outcome``), the imitation
+        weights used, and with a robot the end state (``final``: the person's segments from vertical
+        [deg], the fastest joint [rad/s], the interaction force's RMS [N]) and the robot's peak torques
+        against its URDF effort limits (``robot_effort``)."""
 
         robot = None if self.robot is None else self.robot.summary()
         outcome = self.outcome
-        return {
-            "method": self.method.name,
+        method = self.method
+        summary = {
+            "method": method.name,
             "ok": outcome.ok,
             "reasons": list(outcome.reasons),
             "human": self.human.summary(),
             "robot": robot,
             "effort_violations": [asdict(v) for v in self.effort_violations],
+            "imitation": None if not method.imitation else {
+                "kappa_human": method.kappa_human, "lambda_human": self.lambda_human, "lambda_robot": method.lambda_robot,
+            },
+            "final": None,
+            "robot_effort": None,
         }
+        if self.robot is not None:
+            U, plant, end = self.robot.U, self.robot_ocp.plant, outcome.summary()
+            summary["final"] = {
+                "human_segments_from_vertical_deg": end["human_segments_from_vertical_deg"],
+                "max_joint_speed": end["max_joint_speed"],
+                "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, plant.layout.force] ** 2, axis=1)))),
+            }
+            _, tau, limit = self.robot_torques()
+            peak = np.abs(tau).max(axis=0)
+            summary["robot_effort"] = {
+                "peak_N_m": peak.round(3).tolist(), "limit_N_m": limit.tolist(), "max_ratio": float(np.max(peak / limit)),
+            }
+        return summary
 
     def to_solution(self) -> Solution:
         """The solution file's content (docs/file-formats.md)."""
@@ -270,33 +293,59 @@ def demonstration_cost(demo: Demonstration, human_task: HumanTask = HumanTask(),
     return Neighbour(demo, human_task, scene).cost
 
 
-def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray, solver: Solver | None = None) -> np.ndarray:
-    """The warm start, unless its emulation cost is higher than the cold start's (ours: a warm start
-    is a guess, and one rollout tells whether it is a better one; the neighbour's weights put some
-    Experiment 2 humans 3 to 6 times above the cold start's cost, and those solves ended in far worse
-    optima). ``solver``: a ``Solver`` of ``ocp`` to roll them out with (its extra cost aside), whose
-    solve from the warm start then goes on from its rollout (``Solver.solve``)."""
+def better_start(ocp: OCP, w_warm: np.ndarray, w_cold: np.ndarray, solver: Solver | None = None) -> Evaluation:
+    """The evaluation of the warm start, unless its emulation cost is higher than the cold start's (ours:
+    a warm start is a guess, and one rollout tells whether it is a better one; the neighbour's weights put
+    some Experiment 2 humans 3 to 6 times above the cold start's cost, and those solves ended in far worse
+    optima). ``solver``: a ``Solver`` of ``ocp`` to roll them out with (its extra cost aside); a solve
+    of it from the returned evaluation (``Start``) makes no rollout of its own."""
     solver = Solver(ocp) if solver is None else solver
-    cold_cost = solver.emulation_cost(w_cold)
-    return w_warm if solver.emulation_cost(w_warm) <= cold_cost else w_cold
+    cold = solver.evaluate(w_cold)
+    warm = solver.evaluate(w_warm)
+    return warm if warm.cost <= cold.cost else cold
+
+
+@dataclass(frozen=True, eq=False)
+class WarmStart:
+    """A candidate demonstration's warm start on a problem: its ``Neighbour``, its weights w (nw,) and
+    their evaluation (rollout and emulation cost)."""
+
+    neighbour: Neighbour
+    w: np.ndarray
+    evaluation: Evaluation
+
+
+@dataclass(frozen=True, eq=False)
+class Attempt:
+    """One solve a plan may make: from the weights ``w0`` (or the ``start`` its solver has evaluated), with
+    the ``extra`` cost (imitation) or None; the ``solver`` that takes it (None: one made for it), the
+    neighbour it learns from and the human's imitation weight ``lambda_human`` (None without)."""
+
+    w0: np.ndarray
+    extra: Cost | None = None
+    solver: Solver | None = None
+    start: Start | None = None
+    neighbour: Neighbour | None = None
+    lambda_human: float | None = None
 
 
 def _warm_starts(
     ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None,
     solver: Solver | None = None,
-) -> list[tuple]:
-    """(``Neighbour``, its warm start on ``ocp``, that start's evaluation: its rollout and emulation cost)
-    for each candidate demonstration (nearest first), cheapest first: one rollout each, no iteration; ties keep
-    the nearer one first. The neighbours are the plan's, each replayed at most once, or the ``predictor``'s where
-    it keeps them (``memory.NearestNeighbour.neighbour``: replayed once for every plan). ``solver``: a
-    ``Solver`` of ``ocp`` to roll them out with."""
+) -> list[WarmStart]:
+    """The ``WarmStart`` of each candidate demonstration (nearest first) on ``ocp``, cheapest first: one
+    rollout each, no iteration; ties keep the nearer one first. The neighbours are the plan's, each
+    replayed at most once, or the ``predictor``'s where it keeps them (``neighbour``: replayed once for
+    every plan). ``solver``: a ``Solver`` of ``ocp`` to roll them out with."""
     solver = Solver(ocp) if solver is None else solver
     make = getattr(predictor, "neighbour", None) or Neighbour
     neighbours = [make(d, human_task, scene) for d in candidates]
-    starts = [(n, n.warm_start(ocp, agent)) for n in neighbours]
-    evaluations = [solver.evaluate(w) for _, w in starts]
-    order = np.argsort([e.cost for e in evaluations], kind="stable")
-    return [(*starts[i], evaluations[i]) for i in order]
+    starts = []
+    for n in neighbours:
+        w = n.warm_start(ocp, agent)
+        starts.append(WarmStart(n, w, solver.evaluate(w)))
+    order = np.argsort([start.evaluation.cost for start in starts], kind="stable")
+    return [starts[i] for i in order]
 
 
 def rank_neighbours(
@@ -305,7 +354,7 @@ def rank_neighbours(
     """The candidate demonstrations (nearest first) ordered by the emulation cost of their warm starts
     (``warm_start``) on ``ocp``, cheapest first: one rollout each, no iteration (ours); ties keep the
     nearer one first."""
-    return [n.demo for n, *_ in _warm_starts(ocp, agent, candidates, human_task, scene)]
+    return [start.neighbour.demo for start in _warm_starts(ocp, agent, candidates, human_task, scene)]
 
 
 def choose_neighbour(
@@ -319,22 +368,20 @@ def choose_neighbour(
 
 
 def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | None, callback=None):
-    """Solve ``ocp`` from each of ``attempts`` in turn, ``(w0, extra cost or None)`` pairs, until one
-    converges: each attempt but the last is given ``patience`` iterations, the last
-    every iteration left of ``settings.max_iter``. Returns (index of the attempt kept, ILQRResult) where
-    the result is the last attempt's with every attempt's iterations, time and cost curve counted
-    (``costs`` joins the curves: the first attempt's, then each next one's after its start).
-    An attempt ``(w0, extra, solver)`` is solved by that ``Solver`` of ``ocp`` and ``extra`` (the one that
-    took its ``model_minimum``, whose model at w0 is its first)."""
+    """Solve ``ocp`` from each of ``attempts`` (``Attempt``) in turn until one converges: each attempt but
+    the last is given ``patience`` iterations, the last every iteration left of ``settings.max_iter``.
+    Returns (index of the attempt kept, ILQRResult) where the result is the last attempt's with every
+    attempt's iterations, time and cost curve counted (``costs`` joins the curves: the first attempt's,
+    then each next one's after its start). An attempt with a ``solver`` is solved by it, from its
+    ``start`` where it has one."""
     attempts = list(attempts)
     spent, elapsed, curves = 0, 0.0, []
-    for k, (w0, extra, *given) in enumerate(attempts):
+    for k, attempt in enumerate(attempts):
         last = k == len(attempts) - 1 or patience is None
         budget = settings.max_iter - spent if last else min(patience, settings.max_iter - spent)
         cb = None if callback is None else (lambda i, state, base=spent: callback(base + i, state))
-        solver = given[0] if given else Solver(ocp, extra)
-        solver.settings = replace(settings, max_iter=budget)
-        result = solver.solve(w0, cb)
+        solver = attempt.solver or Solver(ocp, attempt.extra, settings)
+        result = solver.solve(attempt.w0, cb, start=attempt.start, max_iter=budget)
         spent, elapsed = spent + result.iterations, elapsed + result.time_s
         curves.append(result.costs if not curves else result.costs[1:])
         if result.converged or last or spent >= settings.max_iter:
@@ -354,17 +401,31 @@ def neighbour_candidates(predictor, situation: Situation, k: int | None) -> list
     return [predictor.predict(situation)]
 
 
-def _human_attempt(hocp: OCP, start: tuple, cold: np.ndarray, cold_cost: float, method: Method, task: HumanTask):
-    """(w0, extra cost or None, lambda_H) of the human problem learning from the neighbour of ``start``
-    (``_warm_starts``: Neighbour, warm start, its evaluation) with ``method``; the warm start only when it
-    costs no more than the cold start (``better_start``)."""
-    neighbour, w_warm, warm = start
-    w0 = w_warm if method.warm and warm.cost <= cold_cost else cold
+def _human_attempt(hocp: OCP, start: WarmStart, cold: Evaluation, method: Method, task: HumanTask) -> Attempt:
+    """The ``Attempt`` of the human problem learning from the neighbour of ``start`` with ``method``: from
+    the warm start only when it costs no more than the cold start ``cold`` (``better_start``), with the
+    imitation term where the method has it."""
+    neighbour = start.neighbour
+    w0 = start.w if method.warm and start.evaluation.cost <= cold.cost else cold.w
     if not method.imitation:
-        return w0, None, None
+        return Attempt(w0, neighbour=neighbour)
     lam = method.human_lambda(neighbour.cost)
     joints = np.arange(hocp.plant.nx)[hocp.plant.layout.human_q]
-    return w0, _imitation(hocp, neighbour.demo.human_qw, joints, lam, task.basis, task.n_basis), lam
+    extra = _imitation(hocp, neighbour.demo.human_qw, joints, lam, task.basis, task.n_basis)
+    return Attempt(w0, extra, neighbour=neighbour, lambda_human=lam)
+
+
+def _screened(hocp: OCP, attempts: list[Attempt], starts: list[WarmStart], cold: Evaluation, settings: Settings):
+    """The attempts each with a solver of its own and its start's model (its rollout known: costs only,
+    then one linearisation), the lowest Gauss-Newton model minimum first (``Method.screen``)."""
+    screened = []
+    for attempt, start in zip(attempts, starts):
+        solver = Solver(hocp, attempt.extra, settings)
+        rolled = start.evaluation if attempt.w0 is start.w else cold
+        model = solver.model_at(solver.evaluate_rollout(attempt.w0, rolled.X, rolled.U))
+        screened.append(Attempt(attempt.w0, attempt.extra, solver, model, attempt.neighbour, attempt.lambda_human))
+    order = np.argsort([a.solver.model_minimum(a.start) for a in screened], kind="stable")
+    return [screened[i] for i in order]
 
 
 def plan(
@@ -401,22 +462,15 @@ def plan(
         emulation = Solver(hocp)
         starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor, emulation)
         cold_rolled = emulation.evaluate(cold)
-        cold_cost = cold_rolled.cost
         screened = method.screen is not None and method.warm
         if screened:
             starts = starts[: method.screen]
-        prepared = [_human_attempt(hocp, start, cold, cold_cost, method, human_task) for start in starts]
-        attempts = [(w0, extra) for w0, extra, _ in prepared]
-        order = range(len(starts))
+        attempts = [_human_attempt(hocp, start, cold_rolled, method, human_task) for start in starts]
         if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
-            attempts = [(w0, extra, Solver(hocp, extra, settings)) for w0, extra in attempts]
-            for (w0, _, solver), start in zip(attempts, starts):  # their rollouts are made: costs only
-                rolled = start[2] if w0 is start[1] else cold_rolled
-                solver.evaluate_rollout(w0, rolled.X, rolled.U)
-            order = np.argsort([solver.model_minimum(w0) for w0, _, solver in attempts], kind="stable")
-        order = order[: method.attempts]
-        k, hres = solve_with_patience(hocp, [attempts[i] for i in order], settings, method.patience, cb)
-        neighbour, lambda_human = starts[order[k]][0], prepared[order[k]][2]
+            attempts = _screened(hocp, attempts, starts, cold_rolled, settings)
+        attempts = attempts[: method.attempts]
+        k, hres = solve_with_patience(hocp, attempts, settings, method.patience, cb)
+        neighbour, lambda_human = attempts[k].neighbour, attempts[k].lambda_human
 
     rocp = rres = None
     if with_robot:
@@ -452,13 +506,15 @@ def plan_robot(
         plant = rocp.plant
         joints = np.arange(plant.nx)[plant.layout.robot_q]
         extra = imitation_cost(q_desired, joints, method.lambda_robot, plant.dt)
-    solver = Solver(rocp, extra)  # the first attempt's: a solve from the warm start goes on from its rollout
-    w0 = cold
+    solver = Solver(rocp, extra, settings)  # the first attempt's: a solve from the warm start goes on from its rollout
+    first = Attempt(cold, extra, solver)
     if neighbour is not None and method.warm:
-        w0 = better_start(rocp, robot_task_module.warm_start(rocp, neighbour.demo.robot_w), cold, solver)
-    attempts = [(w0, extra, solver)]
+        warm = robot_task_module.warm_start(rocp, neighbour.demo.robot_w)
+        start = Start(better_start(rocp, warm, cold, solver))
+        first = Attempt(start.w, extra, solver, start)
+    attempts = [first]
     if neighbour is not None:  # a neighbour that has not helped within `patience`: the cold start
-        attempts.append((cold, None))
+        attempts.append(Attempt(cold))
     return rocp, solve_with_patience(rocp, attempts, settings, method.patience, callback)[1]
 
 

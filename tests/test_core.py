@@ -11,8 +11,11 @@ import numpy as np
 import pytest
 
 from pinsts import core
+from pinsts.backend import COMPILED, PYTHON, PythonProblem
+from pinsts.backend.compiled import CoreFactor
+from pinsts.backend.python import NumpyFactor
 from pinsts.control import rollout
-from pinsts.ilqr import Solver, solve
+from pinsts.ilqr import Settings, Solver, solve
 from pinsts.kinematics import Workspace
 from pinsts.models import human
 from pinsts.situation import Situation
@@ -25,7 +28,7 @@ pytestmark = pytest.mark.skipif(PYTHON_ONLY, reason=f"{core.ENV}=python: the Pyt
 
 def test_the_compiled_core_was_built():
     """`make test` builds it (a C++ compiler is installed if missing): its absence is a failed build."""
-    assert core.available(), f"pinsts._core did not load ({core._WHY}); rebuild with `make` (needs g++)"
+    assert core.available(), f"pinsts._core did not load ({core.why()}); rebuild with `make` (needs g++)"
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +37,7 @@ def problems():
     situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
     h = human(situation.mass, situation.height)
     hocp = human_problem(situation, agent=h)
-    hres = solve(hocp, cold_start(hocp), compiled=False)
+    hres = solve(hocp, cold_start(hocp), backend="python")
     return {"human": hocp, "robot": robot_problem(h, hocp, hres)}
 
 
@@ -53,15 +56,15 @@ def _close(a, b, label, rtol=1e-12):
 def test_rollout_and_kinematics_equal_the_python_path(problems, problem):
     ocp = problems[problem]
     p = ocp.plant
-    U0 = ocp.weights_to_controls(_sample(ocp, 1))
-    X_py, U_py = rollout(p, ocp.law, p.create_data(), ocp.x0, U0, compiled=False)
-    X_c, U_c = rollout(p, ocp.law, p.create_data(), ocp.x0, U0, compiled=True)
+    w = _sample(ocp, 1)
+    X_py, U_py = PYTHON.problem(ocp).rollout(w)
+    X_c, U_c = COMPILED.problem(ocp).rollout(w)
     assert np.all(np.isfinite(X_py))
     _close(X_c, X_py, f"{problem} states")
     _close(U_c, U_py, f"{problem} applied controls")
     frames = [f for f, _ in p.force_points]
-    kin_py = Workspace(p.model, compiled=False).kinematics(X_py, frames)
-    kin_c = Workspace(p.model, compiled=True).kinematics(X_py, frames)
+    kin_py = Workspace(p.model).kinematics(X_py, frames)
+    kin_c = Workspace(p.model, backend=COMPILED).kinematics(X_py, frames)
     for f in frames:
         _close(kin_c.P[f], kin_py.P[f], f"{problem} frame {f} positions")
         _close(kin_c.J[f], kin_py.J[f], f"{problem} frame {f} Jacobians")
@@ -71,15 +74,15 @@ def test_rollout_and_kinematics_equal_the_python_path(problems, problem):
 def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems, problem):
     ocp = problems[problem]
     w = _sample(ocp, 2)
-    py, c = Solver(ocp, compiled=False), Solver(ocp, compiled=True)
+    py, c = PYTHON.problem(ocp), COMPILED.problem(ocp)
     X, U = py.rollout(w)
     kin = py.workspace.kinematics(X, py.frames)
-    A_py, B_py = ocp.plant.derivatives(py.data, X, U, kin)
-    A_c, B_c = ocp.plant.derivatives(c.data, X, U, kin, compiled=True)
+    A_py, B_py = py.derivatives(X, U, kin)
+    A_c, B_c = c.derivatives(X, U, kin)
     _close(A_c, A_py, f"{problem} A")
     _close(B_c, B_py, f"{problem} B")
-    K_py = ocp.law.jacobians(ocp.plant, py.data, X, U, kin)
-    K_c = ocp.law.jacobians(ocp.plant, c.data, X, U, kin, compiled=True)
+    K_py = py.law_jacobians(X, U, kin)
+    K_c = c.law_jacobians(X, U, kin)
     for name, a, b in zip(("Kx", "KF"), K_c, K_py):
         if np.any(b):
             _close(a, b, f"{problem} law {name}")
@@ -112,12 +115,15 @@ def test_derivatives_sensitivities_and_residuals_equal_the_python_path(problems,
     _close([e_c.cost, e_c.total], [e_py.cost, e_py.total], f"{problem} emulation and total cost")
 
 
-class _PythonLineSearch(Solver):
-    """A subclass with its own line search (here the inherited one): the damped step then runs the Python
-    loop, on the compiled evaluations."""
+class _PythonLoop:
+    """The Python path's damped step (``PythonProblem.damped_step``: its line search, geodesic probe and
+    damping raises) run on a compiled problem's own evaluations and factor."""
 
-    def line_search(self, d, cur, mu):
-        return super().line_search(d, cur, mu)
+    def __init__(self, solver):
+        self.solver = solver
+
+    def damped_step(self, d, cur, mu):
+        return tuple(PythonProblem.damped_step(self.solver.problem, d, cur, mu, self.solver.settings))
 
 
 @pytest.mark.parametrize("problem", ["human", "robot"])
@@ -131,21 +137,23 @@ def test_the_compiled_damped_step_takes_the_python_loops_steps(problems, problem
     from dataclasses import replace
 
     ocp = problems[problem]
-    c, py = Solver(ocp, compiled=True), _PythonLineSearch(ocp, compiled=True)
-    assert c._compiled_step and not py._compiled_step
+    c = Solver(ocp, backend="compiled")
+    py = _PythonLoop(c)
+    assert c.problem.bound is not None
     cur = c.evaluate(cold_start(ocp))
     raised = 0
     for settings in (c.settings, replace(c.settings, alpha_min=0.75, armijo=0.5)):
-        c.settings = py.settings = settings
+        c.settings = settings
         mu = settings.mu0
         for _ in range(3):
             d = c.direction(cur)
-            n_c, n_py = c.evaluations, py.evaluations
+            n_c = c.evaluations
             got, alpha_c, mu_c = c.damped_step(d, cur, mu)
+            n_py = c.evaluations
             want, alpha_py, mu_py = py.damped_step(d, cur, mu)
             assert got is not None and want is not None
             assert (alpha_c, mu_c) == (alpha_py, mu_py)
-            assert c.evaluations - n_c == py.evaluations - n_py >= 2  # the probe and at least one trial
+            assert n_py - n_c == c.evaluations - n_py >= 2  # the probe and at least one trial
             _close(got.w, want.w, f"{problem} accepted weights")
             _close(got.X, want.X, f"{problem} accepted states")
             _close([got.cost, got.total], [want.cost, want.total], f"{problem} accepted costs")
@@ -158,42 +166,42 @@ def test_the_compiled_damped_step_takes_the_python_loops_steps(problems, problem
     d = c.direction(cur)
     d = replace(d, Hw=-d.Hw)
     assert not np.all(np.linalg.eigvalsh(d.Hw + settings.mu0 * d.D) > 0)
-    n_c, n_py = c.evaluations, py.evaluations
+    n_c = c.evaluations
     got, alpha_c, mu_c = c.damped_step(d, cur, settings.mu0)
+    n_py = c.evaluations
     want, alpha_py, mu_py = py.damped_step(d, cur, settings.mu0)
-    assert (alpha_c, mu_c, c.evaluations - n_c) == (alpha_py, mu_py, py.evaluations - n_py)
+    assert (alpha_c, mu_c, n_py - n_c) == (alpha_py, mu_py, c.evaluations - n_py)
     assert (got is None) == (want is None)
     if got is not None:
         _close(got.w, want.w, f"{problem} accepted weights (indefinite model)")
 
 
-def test_the_bound_problem_and_the_override_rule(problems):
+def test_the_bound_problem_and_a_timer_that_changes_nothing(problems):
     """The bound problem's open-loop controls are ``OCP.weights_to_controls``' (to 1e-12: its own sums)
-    on both problems (the robot's decides a subset of its channels); a subclass's own ``evaluate`` sees
-    every rollout of a solve (its damped step runs the Python loop), and both count the same rollouts
-    in ``evaluations`` as the compiled damped step."""
+    on both problems (the robot's decides a subset of its channels). A timer (the benchmarks'
+    instrumentation) hears every stage of every iteration and changes nothing: the same solve, bit for
+    bit, on the same path, with as many rollouts."""
     for problem in ("human", "robot"):
         ocp = problems[problem]
         w = _sample(ocp, 7)
-        _close(Solver(ocp, compiled=True).problem.controls(w), ocp.weights_to_controls(w), f"{problem} controls")
+        _close(COMPILED.problem(ocp).controls(w), ocp.weights_to_controls(w), f"{problem} controls")
     ocp = problems["human"]
-    seen = []
-
-    class Counting(Solver):
-        def evaluate(self, w):
-            seen.append(w.copy())
-            return super().evaluate(w)
-
-    counting, plain = Counting(ocp, compiled=True), Solver(ocp, compiled=True)
-    assert not counting._compiled_step and plain._compiled_step
-    a, b = counting.solve(cold_start(ocp)), plain.solve(cold_start(ocp))
-    assert a.iterations == b.iterations and a.converged and b.converged
-    assert len(seen) == counting.evaluations == plain.evaluations > 2 * a.iterations
-    assert abs(a.cost - b.cost) <= 1e-8 * b.cost
+    heard = []
+    timed, plain = Solver(ocp, backend="compiled", timer=lambda stage, s: heard.append(stage)), Solver(ocp)
+    a, b = timed.solve(cold_start(ocp)), plain.solve(cold_start(ocp))
+    assert a.converged and a.iterations == b.iterations and np.array_equal(a.w, b.w)
+    assert np.array_equal(a.costs, b.costs) and timed.evaluations == plain.evaluations > 2 * a.iterations
+    for stage in ("linearisation", "Gauss-Newton assembly", "damped steps"):
+        assert heard.count(stage) >= a.iterations, stage
+    python_stages = []
+    Solver(ocp, backend="python", settings=Settings(max_iter=2), timer=lambda stage, s: python_stages.append(stage)).solve(
+        cold_start(ocp)
+    )
+    assert {"rollouts", "derivatives", "linearisation", "damped steps"} <= set(python_stages)
 
 
 def _fused(solver, X, U):
-    stacked = solver.linearise(X, U, sensitivities=False)[2]
+    stacked = solver.problem.linearise(X, U, sensitivities=False)[2]
     return stacked.Jw.copy(), stacked.r.copy(), stacked.rows.copy()
 
 
@@ -206,17 +214,17 @@ def test_a_linearisation_at_the_last_evaluation_reads_its_recorded_kinematics(pr
     nothing of a human solver's."""
     human_ocp, robot_ocp = problems["human"], problems["robot"]
     w, w2 = _sample(human_ocp, 4), _sample(human_ocp, 5)
-    fresh = Solver(human_ocp, compiled=True)
+    fresh = Solver(human_ocp, backend="compiled")
     X, U = fresh.rollout(w)
     want = _fused(fresh, X, U)  # no evaluation before it: its own pass
-    s = Solver(human_ocp, compiled=True)
+    s = Solver(human_ocp, backend="compiled")
     e = s.evaluate(w)
     np.testing.assert_array_equal(e.X, X)
     got = _fused(s, e.X, e.U)  # the recorded kinematics
     other = s.evaluate(w2)
     after_other = _fused(s, X, U)  # X is no longer the last evaluation's
-    s.program.evaluate(human_ocp.plant.model, s.data, other.X, other.U)
-    robot = Solver(robot_ocp, compiled=True)
+    s.problem.program.evaluate(human_ocp.plant.model, s.problem.data, other.X, other.U)
+    robot = Solver(robot_ocp, backend="compiled")
     re = robot.evaluate(_sample(robot_ocp, 6))
     _fused(robot, re.X, re.U)  # the thread's shared arrays, at the robot problem's sizes
     s.evaluate(w)
@@ -247,7 +255,7 @@ def test_every_term_kind_has_its_twin_and_a_user_subclass_runs_in_python(problem
         ),
         ocp.cost.dt,
     )
-    py, c = Solver(ocp, extra, compiled=False), Solver(ocp, extra, compiled=True)
+    py, c = PYTHON.problem(ocp, extra), COMPILED.problem(ocp, extra)
     assert c.program is not None
     w = _sample(ocp, 3)
     X, U = py.rollout(w)
@@ -268,19 +276,19 @@ def test_every_term_kind_has_its_twin_and_a_user_subclass_runs_in_python(problem
             return type(res)(res.knots, res.r + 1.0, res.Jx, res.Ju)
 
     user = Cost((("shifted", Shifted(S, np.zeros(3)), 1.0),), ocp.cost.dt)
-    assert Solver(ocp, user, compiled=True).program is None
-    a, b = Solver(ocp, user, compiled=True).evaluate(w), Solver(ocp, user, compiled=False).evaluate(w)
+    assert COMPILED.problem(ocp, user).program is None
+    a, b = Solver(ocp, user, backend="compiled").evaluate(w), Solver(ocp, user, backend="python").evaluate(w)
     _close(a.r, b.r, "a user's term, evaluated on the Python path beside the compiled rollout")
     plain = Cost((("plain", StateTarget(S, np.zeros(3)), 1.0),), ocp.cost.dt)
-    assert np.allclose(a.r[-3:] - Solver(ocp, plain, compiled=True).evaluate(w).r[-3:], 1.0)
+    assert np.allclose(a.r[-3:] - Solver(ocp, plain, backend="compiled").evaluate(w).r[-3:], 1.0)
 
 
 @pytest.mark.parametrize("problem", ["human", "robot"])
 def test_a_solve_ends_at_the_same_cost_on_both_paths(problems, problem):
     ocp = problems[problem]
     w0 = np.zeros(ocp.nw)
-    py = solve(ocp, w0, compiled=False)
-    c = solve(ocp, w0, compiled=True)
+    py = solve(ocp, w0, backend="python")
+    c = solve(ocp, w0, backend="compiled")
     assert py.converged and c.converged, (py.status, c.status)
     assert abs(c.cost - py.cost) <= 1e-8 * py.cost, (c.cost, py.cost)
     assert abs(c.iterations - py.iterations) <= 1, (c.iterations, py.iterations)
@@ -295,7 +303,7 @@ def test_solves_on_threads_equal_the_same_solves_one_after_the_other(problems):
 
     def run(job):
         ocp, w0 = job
-        r = Solver(ocp, compiled=True).solve(w0)
+        r = Solver(ocp, backend="compiled").solve(w0)
         return r.iterations, r.w, r.costs
 
     alone = [run(job) for job in starts]
@@ -332,20 +340,18 @@ def test_the_robot_ik_equals_the_python_path(problems, monkeypatch, assistant):
 
 
 def test_the_damped_step_solves_equal_the_python_path():
-    """The Levenberg-Marquardt step's factor (``ilqr._Factor``): Eigen's Cholesky in the core and
-    NumPy's give the same solutions to 1e-12 on a Gauss-Newton-like system (conditioning 1e8), and
-    both fall back to least squares on an indefinite matrix."""
-    from pinsts.ilqr import _Factor
-
+    """The Levenberg-Marquardt step's factor (``backend.compiled.CoreFactor``, ``backend.python.NumpyFactor``):
+    Eigen's Cholesky in the core and NumPy's give the same solutions to 1e-12 on a Gauss-Newton-like
+    system (conditioning 1e8), and both fall back to least squares on an indefinite matrix."""
     rng = np.random.default_rng(6)
     J = rng.normal(size=(300, 35)) * np.logspace(0, -4, 35)
     H, b = J.T @ J + 1e-12 * np.eye(35), rng.normal(size=35)
-    x_py, x_c = _Factor(H, compiled=False).solve(b), _Factor(H, compiled=True).solve(b)
+    x_py, x_c = NumpyFactor(H).solve(b), CoreFactor(H).solve(b)
     assert np.linalg.norm(H @ x_py - b) <= 1e-6 * np.linalg.norm(b)
     _close(x_c, x_py, "Cholesky solve")
     indefinite = np.diag([1.0, -1.0, 2.0])
-    for compiled in (False, True):
-        assert np.allclose(_Factor(indefinite, compiled).solve(np.ones(3)), [1.0, -1.0, 0.5])
+    for factor in (NumpyFactor, CoreFactor):
+        assert np.allclose(factor(indefinite).solve(np.ones(3)), [1.0, -1.0, 0.5])
 
 
 def test_motion_torques_and_a_retargeted_warm_start_equal_the_python_path(problems, monkeypatch):
@@ -357,8 +363,9 @@ def test_motion_torques_and_a_retargeted_warm_start_equal_the_python_path(proble
     ocp = problems["human"]
     X, U = rollout(ocp.plant, ocp.law, ocp.plant.create_data(), ocp.x0, ocp.weights_to_controls(_sample(ocp, 4)))
     Q, F = X[:, :5], U[:, 5:]
-    tau_py, V_py = motion_torques(ocp.plant.model, Q, 0.02, compiled=False)
-    tau_c, V_c = motion_torques(ocp.plant.model, Q, 0.02, compiled=True)
+    tau_py, V_py = PYTHON.motion_torques(ocp.plant.model, Q, 0.02)
+    tau_c, V_c = COMPILED.motion_torques(ocp.plant.model, Q, 0.02)
+    assert np.array_equal(motion_torques(ocp.plant.model, Q, 0.02)[0], tau_py)
     assert np.array_equal(V_c, V_py) and np.abs(tau_py).max() > 1.0
     _close(tau_c, tau_py, "motion torques")
     out = {}
@@ -403,7 +410,7 @@ def test_the_kernels_sensitivities_equal_the_core_recursion(problems, problem):
     if not _cpu_runs_the_kernels():
         pytest.skip("this CPU lacks AVX2 or FMA")
     ocp = problems[problem]
-    s = Solver(ocp, compiled=True)
+    s = Solver(ocp, backend="compiled")
     X, U = s.rollout(_sample(ocp, 7))
     out = {}
     was = core.kernels() == "avx2-fma"  # the process's choice, restored after
@@ -412,7 +419,7 @@ def test_the_kernels_sensitivities_equal_the_core_recursion(problems, problem):
             pytest.skip("pinsts._kernels was not built")
         for simd in (True, False):
             assert core.select_kernels(simd) == ("avx2-fma" if simd else "baseline")
-            Su, Uw, _ = s.linearise(X, U)
+            Su, Uw, _ = s.problem.linearise(X, U)
             out[simd] = (Su, Uw, _fused(s, X, U))
     finally:
         core.select_kernels(was)

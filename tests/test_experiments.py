@@ -155,8 +155,8 @@ def test_a_warm_start_is_used_only_when_it_costs_less_than_the_cold_start():
     cold = cold_start(ocp)
     better = solve(ocp, cold, settings=Settings(max_iter=5)).w
     worse = cold + 50.0 * np.random.default_rng(0).normal(size=ocp.nw)
-    assert better_start(ocp, better, cold) is better
-    assert better_start(ocp, worse, cold) is cold
+    assert better_start(ocp, better, cold).w is better
+    assert better_start(ocp, worse, cold).w is cold
 
 
 def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():

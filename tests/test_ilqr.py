@@ -13,7 +13,7 @@ import pytest
 from helpers import assert_numdiff, numdiff
 
 from pinsts.cost import Cost, Residual, Term
-from pinsts.ilqr import OCP, Settings, Solver, solve
+from pinsts.ilqr import OCP, Settings, Solver, Start, solve
 from pinsts.primitives import psi, rbf
 from pinsts.tasks.costs import BoxPenalty, ControlRegularisation, Imitation, StateTarget
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
@@ -58,7 +58,7 @@ class LinearPlant:
     def step(self, data, x, u):
         return self.A @ x + self.B @ u
 
-    def derivatives(self, data, X, U, kin=None, compiled=False):
+    def derivatives(self, data, X, U, kin=None):
         T = U.shape[0]
         return np.broadcast_to(self.A, (T,) + self.A.shape), np.broadcast_to(self.B, (T,) + self.B.shape)
 
@@ -148,7 +148,7 @@ def test_linear_solver_stub_matches_the_dense_model(lq, rng):
     w = rng.normal(size=lq.nw)
     s = Solver(lq)
     X, U = s.rollout(w)
-    Su, Uw = s.sensitivities(X, U)
+    Su, Uw, _ = s.problem.linearise(X, U)
     assert_numdiff(Su.reshape(-1, lq.nw), lambda ww: s.rollout(ww)[0].reshape(-1), w, rtol=1e-8, label="Su")
     assert_numdiff(Uw.reshape(-1, lq.nw), lambda ww: s.rollout(ww)[1].reshape(-1), w, rtol=1e-8, label="Uw")
 
@@ -159,8 +159,8 @@ def test_linear_solver_stub_matches_the_dense_model(lq, rng):
 def _gradient_and_fd(solver: Solver, w: np.ndarray, eps: float = 1e-6):
     """(2 gw, FD of evaluate(w).total): the solver's dc/dw (c = sum r^2) and central differences."""
     cur = solver.evaluate(w)
-    Su, Uw, residuals = solver.linearise(cur.X, cur.U)
-    gw, Hw, _Jw, r = solver.gauss_newton(Su, Uw, residuals)
+    Su, Uw, residuals = solver.problem.linearise(cur.X, cur.U)
+    gw, Hw, _Jw, r = solver.problem.gauss_newton(Su, Uw, residuals)
     assert np.isclose(np.sum(r**2), cur.total, rtol=1e-12), "gauss_newton's residuals are not the cost's"
     fd = numdiff(lambda ww: np.array([solver.evaluate(ww).total]), w, eps=eps)[0]
     return 2.0 * gw, fd, (cur, Su, Uw, gw, Hw)
@@ -262,7 +262,7 @@ def test_robot_forward_sensitivities_match_finite_differences(robot_setup, law):
     w = robot_cold_start(ocp) + np.tile([5.0] * 5 + [10.0, 10.0], ocp.Phi.shape[1]) * rng.normal(size=ocp.nw)
     X, U = solver.rollout(w)
     assert np.all(np.isfinite(X))
-    Su, Uw = solver.sensitivities(X, U)
+    Su, Uw, _ = solver.problem.linearise(X, U)
     assert_numdiff(
         Su.reshape(-1, ocp.nw), lambda ww: solver.rollout(ww)[0].reshape(-1), w, rtol=rtol, label="robot Su"
     )
@@ -306,8 +306,8 @@ def test_warm_start_at_a_converged_solution_converges_at_once(human_ocp):
     assert np.allclose(again.costs[0], first.cost, rtol=1e-12)
 
 
-@pytest.mark.parametrize("compiled", [False, True])
-def test_a_known_rollout_is_evaluated_with_the_solvers_own_costs(human_ocp, compiled, rng):
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_known_rollout_is_evaluated_with_the_solvers_own_costs(human_ocp, backend, rng):
     """``evaluate_rollout``: another solver's rollout of the same weights (without the extra cost) given
     this solver's costs, the same residuals and sums as its own evaluation, without a rollout; its
     model minimum and solve from there are a fresh solver's."""
@@ -315,51 +315,57 @@ def test_a_known_rollout_is_evaluated_with_the_solvers_own_costs(human_ocp, comp
     q = np.arange(human_ocp.plant.nx)[human_ocp.plant.layout.human_q]
     extra = Cost((("imitation", Imitation(rng.normal(size=(human_ocp.T + 1, len(q))), q), 2.0),), human_ocp.plant.dt)
     settings = Settings(max_iter=4)
-    known = Solver(human_ocp, compiled=compiled).evaluate(w0)
-    own = Solver(human_ocp, extra, settings, compiled=compiled)
-    want, want_minimum = own.evaluate(w0), own.model_minimum(w0)
-    want_solve = Solver(human_ocp, extra, settings, compiled=compiled).solve(w0)
-    solver = Solver(human_ocp, extra, settings, compiled=compiled)
+    known = Solver(human_ocp, backend=backend).evaluate(w0)
+    own = Solver(human_ocp, extra, settings, backend)
+    want = own.evaluate(w0)
+    want_minimum = own.model_minimum(own.model_at(want))
+    want_solve = Solver(human_ocp, extra, settings, backend).solve(w0)
+    solver = Solver(human_ocp, extra, settings, backend)
     got = solver.evaluate_rollout(w0, known.X, known.U)
     assert solver.evaluations == 0
     assert got.cost == pytest.approx(want.cost, rel=1e-12) and got.total == pytest.approx(want.total, rel=1e-12)
     np.testing.assert_allclose(got.r, want.r, rtol=1e-12, atol=1e-12)
     assert got.total > got.cost  # the extra's rows were added
-    assert solver.model_minimum(w0) == pytest.approx(want_minimum, rel=1e-9) and solver.evaluations == 0
-    solved = solver.solve(w0)
+    start = solver.model_at(got)
+    assert solver.model_minimum(start) == pytest.approx(want_minimum, rel=1e-9) and solver.evaluations == 0
+    solved = solver.solve(start=start)
     assert solved.iterations == want_solve.iterations
     np.testing.assert_allclose(solved.w, want_solve.w, rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("compiled", [False, True])
-def test_a_solve_goes_on_from_the_solvers_last_evaluation_and_model(human_ocp, compiled):
-    """A solve from the weights the solver last evaluated (or took ``model_minimum`` at) starts from that
-    rollout (and model): the same iterations and weights as a fresh solver's, one rollout (and one
-    linearisation) fewer; weights changed in place after their evaluation are rolled out anew."""
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_a_solve_from_a_start_makes_neither_its_rollout_nor_its_model_again(human_ocp, backend):
+    """A solve from a ``Start`` (an evaluation, or ``model_at``'s evaluation and model) starts from that
+    rollout (and model): the same iterations and weights as a solve from the weights, one rollout (and
+    one linearisation) fewer. A solver keeps nothing between calls: after an evaluation, a solve from
+    weights rolls them out anew."""
     w0 = cold_start(human_ocp) + 0.3
     settings = Settings(max_iter=6)
 
     def counted(first=None):  # (result, rollouts and linearisations of the solve)
-        solver = Solver(human_ocp, settings=settings, compiled=compiled)
-        if first is not None:
-            getattr(solver, first)(w0)
+        solver = Solver(human_ocp, settings=settings, backend=backend)
+        start = None
+        if first == "evaluate":
+            start = Start(solver.evaluate(w0))
+        elif first == "model_at":
+            start = solver.model_at(solver.evaluate(w0))
         linearisations = []
         solver.direction = lambda cur, own=solver.direction: linearisations.append(1) or own(cur)
         before = solver.evaluations
-        return solver.solve(w0), solver.evaluations - before, len(linearisations)
+        result = solver.solve(None if start else w0, start=start)
+        return result, solver.evaluations - before, len(linearisations)
 
     want, rollouts, linearisations = counted()
-    for first in ("evaluate", "model_minimum"):
+    for first in ("evaluate", "model_at"):
         got, n, k = counted(first)
         assert got.iterations == want.iterations and np.array_equal(got.w, want.w), first
         assert np.array_equal(got.costs, want.costs)
-        assert n == rollouts - 1 and k == linearisations - (first == "model_minimum"), first
-    solver = Solver(human_ocp, settings=settings, compiled=compiled)
-    w = w0.copy()
-    solver.evaluate(w)
-    w[:] = cold_start(human_ocp)  # the evaluated array changed: its rollout is not the one of these weights
-    moved = solver.solve(w)
-    assert np.array_equal(moved.w, Solver(human_ocp, settings=settings, compiled=compiled).solve(cold_start(human_ocp)).w)
+        assert n == rollouts - 1 and k == linearisations - (first == "model_at"), first
+    solver = Solver(human_ocp, settings=settings, backend=backend)
+    solver.evaluate(w0)
+    before = solver.evaluations
+    again = solver.solve(w0)
+    assert solver.evaluations - before == rollouts and np.array_equal(again.w, want.w)
 
 
 @pytest.mark.parametrize("smoothing", [0.0, 0.05])
@@ -510,21 +516,13 @@ def test_the_line_search_refuses_a_step_that_raises_the_cost_a_little():
 def test_a_line_search_that_finds_no_decrease_stalls_without_moving():
     """A term whose Jacobian has the wrong sign: every step the model promises ascends the true cost.
     All (max_damping_raises + 1) x 7 trials (alpha = 1 ... 1/64) are refused: 'stalled', w unchanged."""
-    evaluations = []
-
-    class Counting(Solver):
-        def evaluate(self, w):
-            evaluations.append(w.copy())
-            return super().evaluate(w)
-
     solver = toy_solver(rosenbrock, lambda w: -rosenbrock_jacobian(w), 2, geodesic=False)
-    solver.__class__ = Counting
     w0 = np.array([-1.2, 1.0])
     result = solver.solve(w0)
     assert result.status == "stalled" and not result.converged and result.iterations == 0
     assert np.array_equal(result.w, w0) and result.costs.shape == (1,)
     s = solver.settings
-    assert len(evaluations) == 1 + (s.max_damping_raises + 1) * 7
+    assert solver.evaluations == 1 + (s.max_damping_raises + 1) * 7
 
 
 def test_a_non_finite_start_stalls_at_once():

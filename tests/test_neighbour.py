@@ -85,24 +85,24 @@ def test_candidates_must_be_a_positive_whole_number(bad):
 
 def test_a_neighbour_that_does_not_help_in_time_is_given_up_and_every_iteration_counts(problem, demos):
     from pinsts.ilqr import solve
-    from pinsts.plan import solve_with_patience
+    from pinsts.plan import Attempt, solve_with_patience
 
     _, _, ocp = problem
     wild, cold = demos[2].human_w, np.zeros(ocp.nw)  # a start a few iterations do not mend
     alone = solve(ocp, cold)
     first = solve(ocp, wild, settings=Settings(max_iter=3))
     assert first.iterations == 3 and not first.converged and alone.converged  # the set-up
-    k, result = solve_with_patience(ocp, [(wild, None), (cold, None)], Settings(), patience=3)
+    k, result = solve_with_patience(ocp, [Attempt(wild), Attempt(cold)], Settings(), patience=3)
     assert k == 1 and result.converged and result.status == "converged"
     assert result.iterations == 3 + alone.iterations
     np.testing.assert_array_equal(result.costs, np.concatenate([first.costs, alone.costs[1:]]))
     np.testing.assert_array_equal(result.X, alone.X)
     # the last attempt gets what is left of max_iter, and the cap is reported as such
-    k, capped = solve_with_patience(ocp, [(wild, None), (cold, None)], Settings(max_iter=5), patience=3)
+    k, capped = solve_with_patience(ocp, [Attempt(wild), Attempt(cold)], Settings(max_iter=5), patience=3)
     assert k == 1 and capped.iterations == 5 and capped.status == "max_iterations" and not capped.converged
     assert capped.costs.shape == (6,)
     # without patience the first attempt runs to the end
-    k, kept = solve_with_patience(ocp, [(cold, None), (wild, None)], Settings(), patience=None)
+    k, kept = solve_with_patience(ocp, [Attempt(cold), Attempt(wild)], Settings(), patience=None)
     assert k == 0 and kept.iterations == alone.iterations
 
 
@@ -183,16 +183,18 @@ def test_the_model_minimum_is_the_gauss_newton_models_least_cost(problem, demos)
     the Python path's stacked residuals and Jacobian, below the start's own cost."""
     _, _, ocp = problem
     w = demos[2].human_w
-    solver = Solver(ocp, compiled=False)
+    solver = Solver(ocp, backend="python")
     cur = solver.evaluate(w)
-    Su, Uw, residuals = solver.linearise(cur.X, cur.U)
-    _, _, J, r = solver.gauss_newton(Su, Uw, residuals)
+    Su, Uw, residuals = solver.problem.linearise(cur.X, cur.U)
+    _, _, J, r = solver.problem.gauss_newton(Su, Uw, residuals)
     dw = np.linalg.lstsq(J, -r, rcond=None)[0]
     want = float(np.sum((r + J @ dw) ** 2))
-    for compiled in (False, True):
-        got = Solver(ocp, compiled=compiled).model_minimum(w)
+    for backend in ("python", "compiled"):
+        s = Solver(ocp, backend=backend)
+        got = s.model_minimum(s.model_at(s.evaluate(w)))
         assert got == pytest.approx(want, rel=1e-6) and got < 0.5 * cur.total
-    assert Solver(ocp).model_minimum(demos[0].human_w) == np.inf  # a diverging start
+    s = Solver(ocp)
+    assert s.model_minimum(s.model_at(s.evaluate(demos[0].human_w))) == np.inf  # a diverging start
 
 
 def test_warm_starts_are_tried_in_the_order_their_models_promise(problem, demos, monkeypatch):
@@ -203,7 +205,7 @@ def test_warm_starts_are_tried_in_the_order_their_models_promise(problem, demos,
     nn = NearestNeighbour("log").fit([d.situation for d in demos], demos)
     promised = []
 
-    def model_minimum(self, w):
+    def model_minimum(self, start):
         return promised.pop(0)
 
     monkeypatch.setattr(Solver, "model_minimum", model_minimum)

@@ -48,7 +48,7 @@ class StateTarget(Term):
     def compiled_spec(self, T, nx, nu):
         k = np.atleast_1d(_knots(self.knots, T) % (T + 1))
         m = self.S.shape[0]
-        return {"kind": 0, "rows": m, "knots": k, "S": _f(self.S), "target": _f(np.broadcast_to(self.target, (len(k), m)))}
+        return {"kind": "state", "rows": m, "knots": k, "S": _f(self.S), "target": _f(np.broadcast_to(self.target, (len(k), m)))}
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,7 +66,7 @@ class ControlRegularisation(Term):
 
     def compiled_spec(self, T, nx, nu):
         reference = np.zeros((T, nu)) if self.reference is None else self.reference
-        return {"kind": 1, "rows": nu, "knots": np.arange(T), "target": _f(np.broadcast_to(reference, (T, nu)))}
+        return {"kind": "control", "rows": nu, "knots": np.arange(T), "target": _f(np.broadcast_to(reference, (T, nu)))}
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +102,7 @@ class BoxPenalty(Term):
     def compiled_spec(self, T, nx, nu):
         m = self.S.shape[0]
         return {
-            "kind": 2, "rows": m, "knots": np.arange(1, T + 1), "S": _f(self.S), "eps": float(self.smoothing),
+            "kind": "box", "rows": m, "knots": np.arange(1, T + 1), "S": _f(self.S), "eps": float(self.smoothing),
             "lower": _f(np.broadcast_to(self.lower, (m,))), "upper": _f(np.broadcast_to(self.upper, (m,))),
         }
 
@@ -131,7 +131,7 @@ class EffortLimits(Term):
     def compiled_spec(self, T, nx, nu):
         channels = np.atleast_1d(np.asarray(self.channels, dtype=int))
         return {
-            "kind": 3, "rows": len(channels), "knots": np.arange(T), "channels": channels,
+            "kind": "effort", "rows": len(channels), "knots": np.arange(T), "channels": channels,
             "limit": _f(np.broadcast_to(self.limit, channels.shape)), "eps": float(self.smoothing),
         }
 
@@ -181,7 +181,7 @@ class ComOverSupport(Term):
         if step != 1 or stop - start != self.model.nv:
             return None
         return {
-            "kind": 4, "rows": 1, "knots": np.atleast_1d(_knots(self.knots, T) % (T + 1)), "model": self.model,
+            "kind": "com", "rows": 1, "knots": np.atleast_1d(_knots(self.knots, T) % (T + 1)), "model": self.model,
             "q_start": start, "lower": _f([self.lower]), "upper": _f([self.upper]),
         }
 
@@ -207,7 +207,7 @@ class Imitation(Term):
         n = len(self.q_index)
         S = np.zeros((n, nx))
         S[np.arange(n), self.q_index] = 1.0
-        return {"kind": 0, "rows": n, "knots": np.arange(1, T + 1), "S": S, "target": _f(self.q_desired[1 : T + 1])}
+        return {"kind": "state", "rows": n, "knots": np.arange(1, T + 1), "S": S, "target": _f(self.q_desired[1 : T + 1])}
 
 
 class FrameTerm(Term):
@@ -263,7 +263,7 @@ class FrameTracking(FrameTerm):
     def compiled_spec(self, T, nx, nu):
         other = -1 if self.other_frame is None else int(self.other_frame)
         target = np.zeros((T + 1, 2)) if self.target is None else _f(self.target)
-        return {"kind": 5, "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame), "other": other,
+        return {"kind": "frame_track", "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame), "other": other,
                 "target": target}
 
 
@@ -292,7 +292,7 @@ class FrameInAnnulus(FrameTerm):
 
     def compiled_spec(self, T, nx, nu):
         return {
-            "kind": 6, "rows": 1, "knots": np.arange(1, T + 1), "frame": int(self.frame),
+            "kind": "annulus", "rows": 1, "knots": np.arange(1, T + 1), "frame": int(self.frame),
             "centre": _f(self.centre), "lower": _f([self.inner]), "upper": _f([self.outer]),
         }
 
@@ -313,7 +313,7 @@ class FrameInBox(FrameTerm):
 
     def compiled_spec(self, T, nx, nu):
         return {
-            "kind": 7, "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame),
+            "kind": "frame_box", "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame),
             "lower": _f(np.broadcast_to(self.lower, (2,))), "upper": _f(np.broadcast_to(self.upper, (2,))),
         }
 
@@ -332,7 +332,7 @@ class FrameSpeed(FrameTerm):
         return r, point_velocity_derivative(J, V)[:, PLANAR], J[:, PLANAR]
 
     def compiled_spec(self, T, nx, nu):
-        return {"kind": 8, "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame)}
+        return {"kind": "frame_speed", "rows": 2, "knots": np.arange(1, T + 1), "frame": int(self.frame)}
 
 
 def _f(a) -> np.ndarray:

@@ -18,46 +18,23 @@ each term by its name in the cost (``cost.Cost``), each W that term's weight in 
 
 The last terms are ours: the robot holds the hands, so they must stay within its reach (a ring around
 the robot's shoulder where it first takes the hands, at most 0.9 of its arm length, in front of the robot's base by
-``chest_clearance`` and no higher than that shoulder). Without it the predicted arms swing
-freely (over the head and back) to help the trunk, a motion no assisting robot could follow; and a
-held hand moves smoothly (the hand-speed term), without which a large initial pull flings the arms up
-faster than any robot arm could follow. The arm-speed term (``arms``, weight 1) is ours too: the
-paper is silent on how the held arms may move, and with them free the problem has many near-equal
-optima (arm swings that trade shoulder torque for robot force), along which Gauss-Newton crawls and
-between which a demonstration's arm strategy pulls a neighbour into a worse one. Measured on 20
-Experiment 2 tests (seed 1): ``std`` 68.7 -> 51.3 mean iterations (median 47 -> 28), ``combined``
-122.9 -> 24.5 (one test at the cap -> none); the optimum costs a few percent more effort.
+``chest_clearance`` and no higher than that shoulder), weighted as nearly a constraint (``reach``
+3e5): without it the predicted arms swing freely (over the head and back) to help the trunk, a motion
+no assisting robot could follow. A held hand moves smoothly (``hand_speed``): a large initial pull
+would fling the arms up faster than any robot arm could follow. The held arms' speed is penalised
+(``arms``, weight 1): the paper is silent on how they may move, and with them free the problem has many
+near-equal optima (arm swings that trade shoulder torque for robot force) along which Gauss-Newton
+crawls.
 
 ``R = (R_ankle, R_knee, R_hip)``; shoulder and elbow keep a fixed R = ``r_arm`` = 100. A high R_j makes that joint's torque
 expensive, and the optimum shifts the effort to the robot's force.
 
 ``r_arm = 100`` is ours too (the paper is silent on the arms' effort). It reads as effort normalised by
 strength: arm joints are several times weaker than healthy leg joints, so a person pulled up by the
-hands lets the pull go through the arms rather than pulling with them. It is also what removes the
-tail: with ``r_arm = 1`` the arms' torque and the robot's force trade almost freely, and ``std`` crawled
-along that valley. Measured from the cold start on the 27 situations of the eight committed seed runs
-where ``std`` needed 240 or more iterations, plus 16 others drawn at random: ``r_arm = 1`` 683 and 55
-mean iterations (8 at the 1000 cap); ``r_arm = 100`` with the two weights below 41 mean, at most 121,
-none capped (``r_arm`` 10: 177, two capped; 30: 158, three capped). With the arms no longer placing
-the hands and helping the trunk for free, two weights went up with it: ``upright`` 1e3 -> 6e3 (at 1e3
-the worst of those 43 ended 9.4 deg from vertical, at 6e3 2.2 deg) and ``reach`` 1e3 -> 3e3 (at 1e3
-the predicted hand of heavily disabled persons left the robot's reach, and the robot controller's
-planned motion could not follow it: of the 16 plans whose robot solve failed in a first run of the
-eight seeds with ``r_arm = 100`` alone, 10 hold with both). Penalising the arms' speed harder instead
-(``arms`` = 50) also ends the crawl, but it carries the hands forward with the trunk, and the robot
-controller then crawls (Experiment 2 seed 2, 40 tests: robot ``std`` 75.6 mean iterations against
-13.5, two at the cap).
-
-``reach`` 3e3 -> 3e5 (ours): the ring is nearly a constraint. At high R the leg torques cost so much
-that a soft ring was worth leaving: the robot's pull carried the hands over the head (2.1-2.2 m up for
-a 1.8-1.9 m person, out of the robot's reach), the robot's planned motion (IK along the hand path)
-spun through thousands of degrees and its first rollout diverged. Over the four seeds of both
-experiments (100 tests each), robot solves not converged went from 2 and 10 (pipeline) and 5 and 22
-(the shared problem) to 1 and 1 of 1,600 each (0 since the robot's joint-limit softplus is wider,
-tasks/robot.py); the 99th percentile of human ``combined`` from 46 and 62 iterations to 34 and 36, of
-robot ``combined`` from 32 and 72 to 20 and 26. At 3e4 the robot solves not converged were 3 and 5;
-at 1e6 Experiment 2 held 1,464 plans of 1,600 (3e5: 1,550). docs/design.md, "Robust planning", has
-the rest.
+hands lets the pull go through the arms rather than pulling with them; with it the arms' torque and
+the robot's force no longer trade almost freely. The weights and the measurements that set them
+(``r_arm``, ``upright`` 6e3, ``reach`` 3e5, ``arms``) are in docs/design.md, "The human problem's
+weights".
 
 Sitting posture (t = 0, at rest): shank vertical, thigh horizontal, trunk upright, upper arms 10 deg
 below horizontal and forearms 10 deg above, reaching forward to where the robot holds the hands:
@@ -77,11 +54,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .. import core
+from ..backend import choose
 from ..control import ControlLaw
 from ..cost import Cost
-from ..dynamics import motion_torques
-from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult, Settings, Solver, solve
 from ..kinematics import PLANAR, Workspace
 from ..models import Agent, check_damping, human_plant
@@ -222,9 +197,9 @@ def inertial_torques(agent: Agent, Q: np.ndarray, dt: float, F: np.ndarray) -> n
     under the hand force F (T, 2): ``M(q) a + C(q, v) v - J(q)^T F``, with v and a the finite
     differences of Q that the semi-implicit Euler step integrates exactly."""
     data = agent.model.createData()  # one workspace for the torques and the hand's Jacobian
-    tau, _ = motion_torques(agent.model, Q, dt, data=data)
+    tau, _ = choose().motion_torques(agent.model, Q, dt, data)
     T = len(tau)
-    J = Workspace(agent.model, data, core.use_compiled()).kinematics(Q[:T], [agent.tip]).J[agent.tip]
+    J = Workspace(agent.model, data, choose()).kinematics(Q[:T], [agent.tip]).J[agent.tip]
     return tau - np.einsum("tcj,tc->tj", J[:, PLANAR], F)
 
 

@@ -29,21 +29,11 @@ spinning arm). The cost ``c_R``::
 each term by its name in the cost, each W its weight in ``RobotWeights`` (``effort``'s the pair
 (r_R, wF)).
 
-``together``'s weight is 1e5 (it was 1e6 until the human problem's ``r_arm`` went to 100,
-tasks/human.py). The Cartesian spring-damper already holds the end-effector on the hand, and at 1e6
-this term made the robot's problem stiff where the robot works at its joint limits (short persons):
-of 7 robot ``std`` solves that crawled to the cap (six of them in Experiment 2), 5 converge at 1e5.
-Over the four seeds of both experiments (100 tests each), robot solves not converged in the pipeline
-went from 4 and 19 to 2 and 10 of 1,600, and the 99th percentile of robot ``combined`` from 57 and 127
-iterations to 32 and 72. The end-effector stays within about a millimetre of the hand (RMS, from the
-term's cost).
-
-The joint-limit penalty's softplus is 0.05 rad wide (``RobotTask.limit_smoothing``; it was 0.01).
-The last robot solves that crawled to the cap slid along the shoulder's upper limit (Experiment 1
-seed 2 test 30: the cost 22.993 at iteration 10, 22.981 at 300), where the narrow softplus still bent
-the Gauss-Newton model; at 0.05 both such solves converge (in 15 and 14 iterations), and over the four
-seeds of both experiments no robot solve of any method reaches the cap (1 and 1 of 1,600 at 0.01, in
-the pipeline and on the shared problem alike). 0.03 converged both in 31 and 22.
+``together``'s weight is 1e5: the Cartesian spring-damper already holds the end-effector on the hand
+(within about a millimetre, RMS), and a heavier term makes the problem stiff where the robot works at
+its joint limits. The joint-limit penalty's softplus is 0.05 rad wide (``RobotTask.limit_smoothing``):
+a narrower one bends the Gauss-Newton model where a joint slides along its limit. docs/design.md, "The
+robot problem's weights", gives the measurements behind both.
 
 The robot starts at rest, legs upright, its trunk and arm placed by inverse kinematics so that its
 end-effector is on the human's hand with the trunk as upright as possible (``initial_robot_posture``).
@@ -56,10 +46,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .. import core
+from ..backend import choose
 from ..control import ControlLaw, Tracking
 from ..cost import Cost
-from ..dynamics import motion_torques
 from ..errors import PinstsError
 from ..ilqr import OCP, ILQRResult
 from ..kinematics import PLANAR, Workspace
@@ -109,59 +98,22 @@ def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
     return r.base.inverse().act(np.array([target_xz[0], 0.0, target_xz[1]]))[[0, 2]]
 
 
-_DAMPING_2X2 = 1e-8 * np.eye(2)  # of J J^T in the IK's damped pseudo-inverse
-
-
 def _reach(r: Agent):
-    """The IK's joints (a slice or index array into q), the positions among them pulled to 0 and the
-    first guess [deg]: the agent's ``reach`` (``robots.Reach``), else Table I's."""
+    """The IK's joints (indices into q), the positions among them pulled to 0 and the first guess [deg]:
+    the agent's ``reach`` (``robots.Reach``), else Table I's."""
     if r.reach is None:
-        return UPPER_BODY, (0,), TABLE_I_GUESS_DEG
-    return np.array(r.reach.joints), r.reach.pull, r.reach.guess_deg
-
-
-def _core_reach(r: Agent) -> tuple[list[int], list[int]]:
-    """The IK's joints and pulled positions (``_reach``) as the compiled core's ``ik`` takes them: lists
-    of joint indices into q and of positions among those joints."""
-    joints, pull, _ = _reach(r)
-    index = list(range(r.model.nv)[joints]) if isinstance(joints, slice) else [int(j) for j in joints]
-    return index, [int(k) for k in pull]
+        return list(range(r.model.nv)[UPPER_BODY]), (0,), TABLE_I_GUESS_DEG
+    return [int(j) for j in r.reach.joints], r.reach.pull, r.reach.guess_deg
 
 
 def _ik(r: Agent, target_xz: np.ndarray, q: np.ndarray, iterations: int = 500, data: pin.Data | None = None) -> np.ndarray:
-    """Damped least-squares IK from q (nr,) on the agent's reach joints (Table I's: hip, shoulder and
-    elbow), the others (the legs) kept; returns q [rad].
-
-    Each iteration: q += -J^+ e + (I - J^+ J) u, with J^+ = J^T (J J^T + 1e-8 I)^-1, e the (x, z) error
-    and u the null-space pull of the pulled joints (Table I's: the hip) back to 0 (gain 0.1). The 2x2
-    solve is Cramer's rule in scalars: a planned motion runs 5000 of these, and NumPy's per-call
-    overhead was most of their time. ``data``: the robot model's Pinocchio data, reused across calls (a
-    new one by default).
-    """
-    model = r.model
-    data = model.createData() if data is None else data
-    tx, tz = _in_robot_frame(r, target_xz)
-    q = np.array(q, dtype=float)
+    """Damped least-squares IK (``kinematics.damped_ik``) of the end-effector to the world point
+    ``target_xz`` (2,) [m] from q (nr,) on the agent's reach joints (Table I's: hip, shoulder and elbow,
+    the hip pulled upright), the others (the legs) kept; returns q [rad]. ``data``: the robot model's
+    Pinocchio data, reused across calls (a new one by default)."""
+    data = r.model.createData() if data is None else data
     joints, pull, _ = _reach(r)
-    if core.use_compiled():  # the same iterations in the compiled core
-        return core.module().ik(model, data, int(r.tip), float(tx), float(tz), q, *_core_reach(r), iterations)
-    n = len(range(model.nv)[joints]) if isinstance(joints, slice) else len(joints)
-    for _ in range(iterations):
-        J = pin.computeFrameJacobian(model, data, q, r.tip, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        p = data.oMf[r.tip].translation  # computeFrameJacobian has placed the frame at q
-        ex, ez = p[0] - tx, p[2] - tz
-        if ex * ex + ez * ez < 1e-20:
-            break
-        J = J[0:3:2, joints]  # rows x, z
-        upright = np.zeros(n)
-        upright[list(pull)] = -0.1 * q[joints][list(pull)]
-        A = J @ J.T + _DAMPING_2X2
-        b = J @ upright
-        b0, b1 = ex + b[0], ez + b[1]
-        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-        y = np.array([A[1, 1] * b0 - A[0, 1] * b1, A[0, 0] * b1 - A[1, 0] * b0]) / det
-        q[joints] += upright - J.T @ y
-    return q
+    return choose().ik(r.model, data, r.tip, _in_robot_frame(r, target_xz), q, joints, pull, iterations)
 
 
 def initial_robot_posture(r: Agent, target_xz: np.ndarray, guess_deg=None) -> np.ndarray:
@@ -203,18 +155,13 @@ def planned_robot_motion(r: Agent, hand_path: np.ndarray, q0: np.ndarray) -> np.
     """Robot joint angles Q (K, 5) [rad] that keep the end-effector on the planned hand path (K, 2)
     [m]: the IK of each knot started from the previous knot's answer (a continuous motion from q0).
     Where the path leaves the robot's reach the IK stops at its nearest point."""
-    Q, data = [np.array(q0, dtype=float)], r.model.createData()
-    if core.use_compiled():  # the same, knot after knot, in the compiled core
-        targets = np.asarray(hand_path[1:], dtype=float).reshape(-1, 2)
-        return core.module().ik_path(r.model, data, int(r.tip), r.base, targets, Q[0], *_core_reach(r), 50)
-    for target in hand_path[1:]:
-        Q.append(_ik(r, target, Q[-1], iterations=50, data=data))
-    return np.array(Q)
+    joints, pull, _ = _reach(r)
+    return choose().ik_path(r.model, r.model.createData(), r.tip, r.base, hand_path[1:], q0, joints, pull, 50)
 
 
 def hand_path(h: Agent, Q_H: np.ndarray) -> np.ndarray:
     """World (x, z) [m] of the human's hand (K, 2) along its joint angles Q_H (K, 5) [rad]."""
-    P = Workspace(h.model, compiled=core.use_compiled()).kinematics(Q_H, [h.tip]).P[h.tip]
+    P = Workspace(h.model, backend=choose()).kinematics(Q_H, [h.tip]).P[h.tip]
     return P[:, PLANAR].copy()
 
 
@@ -246,7 +193,7 @@ def feedforward_torques(r: Agent, Q: np.ndarray, dt: float) -> np.ndarray:
     """Torques (T, 5) beyond gravity that move the robot along Q (T+1, 5) [rad] in semi-implicit Euler:
     ``M(q) a + C(q, v) v + b v`` with v, a the finite differences of Q (computed-torque feed-forward)
     and b the model's joint damping."""
-    tau, V = motion_torques(r.model, Q, dt)
+    tau, V = choose().motion_torques(r.model, Q, dt)
     return tau + r.model.damping * V[:-1]
 
 
