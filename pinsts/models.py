@@ -25,7 +25,7 @@ from .anthropometry import (  # noqa: F401  (the damping constants: re-exported,
 )
 from .dynamics import Plant
 from .errors import PinstsError
-from .urdf import TIP_FRAME, urdf_string
+from .urdf import TIP_FRAME, anthropometry_xml
 
 ROBOT_MASS = REFERENCE_MASS  # kg
 ROBOT_HEIGHT = REFERENCE_HEIGHT  # m
@@ -94,11 +94,12 @@ def make_agent(
     """Build an agent from its URDF, generated from (kind, mass [kg], height [m]) and its passive joint
     ``damping`` [N m s/rad] (one value or one per joint; default ``HUMAN_DAMPING`` / ``ROBOT_DAMPING``),
     which Pinocchio loads into ``model.damping``."""
-    xml = urdf_string(kind, mass, height, damping, **kwargs)
+    anthro = anthropometry(mass, height, kind, **kwargs)  # once: the URDF and the agent share it
+    xml = anthropometry_xml(anthro, kind, damping)
     model = pin.buildModelFromXML(xml)
     return Agent(
         kind=kind,
-        anthro=anthropometry(mass, height, kind, **kwargs),
+        anthro=anthro,
         model=model,
         urdf=xml,
         tip=model.getFrameId(TIP_FRAME[kind]),

@@ -170,9 +170,14 @@ def build_urdf(anthro: Anthropometry, agent: str = "human", damping=None) -> you
 def urdf_string(agent: str, mass: float, height: float, damping=None, **kwargs) -> str:
     """The URDF XML (indented) of an ``agent`` ('human' or 'robot') of ``mass`` [kg] and ``height`` [m],
     with passive joint ``damping`` [N m s/rad] (``joint_damping``)."""
+    return anthropometry_xml(anthropometry(mass, height, agent, **kwargs), agent, damping)
+
+
+def anthropometry_xml(anthro, agent: str, damping=None) -> str:
+    """The URDF XML (indented) of an ``agent`` with the segments ``anthro`` (``anthropometry``)."""
     from lxml import etree
 
-    urdf = build_urdf(anthropometry(mass, height, agent, **kwargs), agent, damping)
+    urdf = build_urdf(anthro, agent, damping)
     return etree.tostring(
         urdf.write_xml(), xml_declaration=True, encoding="utf-8", pretty_print=True
     ).decode()
