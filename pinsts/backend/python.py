@@ -10,14 +10,7 @@ solver four things, nothing else::
                                   geodesic correction, the damping raised until a step is accepted
     factor(H)                     H factored for several right-hand sides
 
-Legend (T steps, K = T + 1 knots)::
-
-    X   (T+1, nx)  states           U   (T, nu)  controls
-    A   (T, nx, nx) df/dx           B   (T, nx, nu) df/du              (eq. 1)
-    Su  (T+1, nx, nw) dx_t/dw, the paper's S_u Psi built by forward sensitivity, never dense (eqs. 2-3)
-    Uw  (T, nu, nw) du_t/dw
-    r   residuals, c = sum ||r||^2 ;  Jw = dr/dw = Jx Su + Ju Uw
-    gw  = Jw^T r  (nw,)             Hw = Jw^T Jw (nw, nw)   Gauss-Newton
+The symbols and shapes (X, U, A, B, Su, Uw, r, Jw, gw, Hw) are the legend of ``pinsts.ilqr``.
 """
 
 from __future__ import annotations
