@@ -245,7 +245,8 @@ def cmd_robots(args) -> dict:
 
 
 def cmd_demos(args) -> dict:
-    from .experiments import build_library, journal_path
+    from .experiments.records import journal_path
+    from .experiments.run import build_library
     from .memory import save_library
 
     check_writable(args.output)
@@ -276,7 +277,8 @@ def cmd_demos(args) -> dict:
 def cmd_experiment(args) -> dict:
     import time
 
-    from .experiments import run_experiment, run_seeds, seeds_markdown, table2_markdown
+    from .experiments.report import seeds_markdown, table2_markdown
+    from .experiments.run import run_experiment, run_seeds
     from .memory import load_library
     from .plan import Method
 

@@ -168,7 +168,7 @@ def test_an_interrupted_library_build_keeps_its_journal_and_resumes_to_the_same_
     """A build stopped after 4 solves keeps them in its journal (a torn last line is dropped); the
     resumed build solves none of them again and gives the library of an uninterrupted build; a
     journal of other settings is refused, naming the setting."""
-    from pinsts import experiments
+    from pinsts.experiments import run as experiments
 
     monkeypatch.setattr(experiments, "_solve_demo", _fake_solve)
     whole = build_library(2, count=6, seed=4, workers=1)

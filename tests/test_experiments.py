@@ -183,7 +183,7 @@ def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():
 
 
 def test_workers_never_exceed_the_tests_and_the_shipped_library_is_reused(tmp_path, monkeypatch):
-    import pinsts.experiments as ex
+    import pinsts.experiments.run as ex
     from pinsts.memory import SHIPPED
 
     asked = []
@@ -203,7 +203,7 @@ def test_workers_never_exceed_the_tests_and_the_shipped_library_is_reused(tmp_pa
 
 
 def test_the_interrupt_message_says_that_rerunning_resumes(tmp_path, monkeypatch, capsys):
-    import pinsts.experiments as ex
+    import pinsts.experiments.run as ex
     from pinsts.cli import main
 
     def interrupted(*args, **kwargs):
@@ -334,7 +334,7 @@ def test_build_library_replaces_candidates_that_do_not_converge(monkeypatch):
     """Of candidates 0, 1, 2, 3, 4, ... the fake solves fail 1 and 3: a library of 3 holds candidates
     0, 2, 4 in that order, counts the 2 failures, and records its settings; when too few converge the
     build is refused."""
-    from pinsts import experiments
+    from pinsts.experiments import run as experiments
     from pinsts.experiments import build_library
     from pinsts.memory import settings_signature
     from pinsts.tasks.human import HumanTask
@@ -377,7 +377,7 @@ def test_an_experiment_builds_its_library_into_its_folder_and_reads_it_back(tmp_
     """Without a library the run builds one (stand-in solves and tests) into OUTPUT/demos.npz with
     this run's settings; resuming reads that file instead of building again; another demonstration
     count is refused."""
-    from pinsts import experiments
+    from pinsts.experiments import run as experiments
 
     monkeypatch.setattr(experiments, "_solve_demo", _zero_demo)
     monkeypatch.setattr(experiments, "_run_test", _one_iteration_test)

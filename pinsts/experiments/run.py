@@ -1,0 +1,378 @@
+"""Running the experiments: building a demonstration library (resumable through its journal), the
+four methods on every test, one experiment into a folder (``run_experiment``), several seeds
+(``run_seeds``).
+
+Every test runs the four methods, each its whole pipeline (its own human solution feeds its own robot
+problem), and every robot method once more on the robot problem that follows std's human solution.
+The solves run on local processes or a Dask cluster (``engine.executor``); the files do not depend on
+where or in which order they ran.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from concurrent.futures import as_completed
+
+import numpy as np
+import pinocchio
+
+from .. import __version__
+from ..atomic import write_atomic, write_text
+from ..checks import first_difference, is_int
+from ..engine import executor
+from ..errors import PinstsError
+from ..ilqr import Settings
+from ..memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
+from ..plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
+from ..scene import Scene
+from ..tasks.human import HumanTask
+from ..tasks.robot import RobotTask
+from .design import (
+    _check_demo_count,
+    _check_experiment,
+    _check_seed,
+    demo_situations,
+    distinct_situations,
+    test_situations,
+)
+from .records import (
+    SHARED,
+    _check_folder,
+    _config,
+    _drop_torn_tail,
+    _journal_header,
+    _journal_line,
+    _sort_by_test,
+    journal_path,
+    read_journal,
+    read_results,
+)
+from .report import seed_statistics, seeds_markdown, statistics, write_outputs
+
+
+def _solve_demo(args):
+    situation, human_task, robot_task, settings = args
+    p = plan(situation, "std", None, human_task, robot_task, settings)
+    return (demonstration(p) if p.converged else None), p.summary()
+
+
+def _window(candidates: list, solved: dict, count: int) -> tuple[list[int], bool]:
+    """The candidates still to solve, and whether the library is decided. The library is the first
+    ``count`` candidates (in stream order) that converged; the window is the shortest prefix of the
+    stream that would hold ``count`` of them if every unsolved candidate in it converged."""
+    todo, possible = [], 0
+    for i in range(len(candidates)):
+        if i not in solved:
+            todo.append(i)
+        if i not in solved or solved[i] is not None:
+            possible += 1
+        if possible == count:
+            break
+    return todo, not todo
+
+
+def build_library(
+    experiment: int,
+    count: int = 15,
+    seed: int = 0,
+    workers: int | None = None,
+    human_task: HumanTask = HumanTask(),
+    robot_task: RobotTask = RobotTask(),
+    settings: Settings = Settings(),
+    progress: bool = False,
+    scheduler: str | None = None,
+    journal: str | None = None,
+    stop_after: int | None = None,
+) -> Library:
+    """Solve the standard problems for ``count`` demonstration situations: on ``workers`` local
+    processes, or on the Dask cluster at ``scheduler`` (``engine.executor``).
+
+    The library is the first ``count`` candidates of the seeded stream (``demo_situations``) that
+    converge; the others are replaced by the next ones. With ``journal`` (a path, e.g.
+    ``journal_path(output)``) every solved candidate is appended to it as it finishes, and a journal
+    left by an interrupted build is read first: its candidates are not solved again. The library does
+    not depend on where, in which order or in how many runs its candidates were solved.
+    ``stop_after``: raise KeyboardInterrupt after that many newly solved candidates (to test resuming).
+    """
+    _check_demo_count(experiment, count)
+    _check_seed(seed)
+    candidates = demo_situations(experiment, min(3 * count, distinct_situations(experiment)), seed)
+    header = _journal_header(experiment, seed, settings_signature(human_task, robot_task, settings))
+    solved = {}
+    if journal is not None and os.path.exists(journal):
+        _drop_torn_tail(journal)
+        # the whole stream: a journal of a larger library holds later candidates (the stream is the same)
+        stream = demo_situations(experiment, distinct_situations(experiment), seed)
+        solved = {i: d for i, d in read_journal(journal, header, stream).items() if i < len(candidates)}
+    todo, decided = _window(candidates, solved, count)
+    new, out, bar = 0, None, None
+    try:
+        with executor(min(workers or os.cpu_count() or 1, count), scheduler) as pool:
+            bar = _bar(
+                count, f"demos exp{experiment}", "demo", progress, sum(d is not None for d in solved.values())
+            )
+            if journal is not None:  # opened once the workers are there (a refusal writes nothing)
+                out = open(journal, "a", encoding="utf-8")
+                if not solved:
+                    out.truncate(0)
+                    out.write(json.dumps(header) + "\n")
+            while not decided:
+                jobs = {
+                    pool.submit(_solve_demo, (candidates[i], human_task, robot_task, settings)): i
+                    for i in todo
+                }
+                for job in as_completed(jobs):  # each as it finishes; the library is put in order below
+                    i, (demo, _) = jobs[job], job.result()
+                    solved[i] = demo
+                    if out is not None:
+                        out.write(_journal_line(i, candidates[i], demo))
+                        out.flush()
+                        os.fsync(out.fileno())
+                    bar.update(demo is not None)
+                    new += 1
+                    if stop_after is not None and new >= stop_after:
+                        raise KeyboardInterrupt
+                todo, decided = _window(candidates, solved, count)
+    finally:
+        if bar is not None:
+            bar.close()
+        if out is not None:
+            out.close()
+    chosen = [i for i in sorted(solved) if solved[i] is not None][:count]  # _window: no gap before
+    if len(chosen) < count:
+        raise PinstsError(f"only {len(chosen)} of {count} demonstrations converged")
+    demos, last = [solved[i] for i in chosen], chosen[-1]
+    meta = {
+        "experiment": experiment,
+        "seed": seed,
+        "count": count,
+        "failed_candidates": sum(solved[i] is None for i in range(last)),
+        "metric": "log" if experiment == 1 else "normalised",
+        **settings_signature(human_task, robot_task, settings),
+        "versions": {"pinsts": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__},
+    }
+    return Library(tuple(demos), meta)
+
+
+def _bar(total: int, desc: str, unit: str, enabled: bool, done: int = 0):
+    """A tqdm bar on stderr; ``done`` items finished before (a resumed run) do not count in its rate."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=done, desc=desc, unit=unit, disable=not enabled, leave=False)
+
+
+def _record(r) -> dict:
+    return {**r.summary(), "costs": [float(c) for c in r.costs]}
+
+
+def _run_test(args) -> dict:
+    index, situation, library, human_task, robot_task, settings, weights = args
+    predictor = library.predictor()
+    record = {
+        "test": index,
+        "situation": {"mass": situation.mass, "height": situation.height, "weights": list(situation.weights)},
+        "methods": {},
+        "ok": {},
+    }
+    plans = {}
+    for name in METHODS:
+        method = Method(name, kappa_human=weights[0], lambda_robot=weights[1], candidates=weights[2])
+        p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings)
+        record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
+        record["ok"][name] = p.outcome.ok  # the plan holds (outcome.py)
+    record["neighbour"] = library.demos.index(
+        plans["combined"].demo
+    )  # the chosen one (plan.choose_neighbour)
+    # every robot method once more, on the robot problem that follows std's human solution
+    base = plans["std"]
+    body = Scene().human(situation.mass, situation.height)
+    record[SHARED] = {"std": record["methods"]["std"]["robot"]}
+    for name in METHODS[1:]:
+        p = plans[name]
+        _, rres = plan_robot(
+            body, base.human_ocp, base.human, p.method, p.neighbour, human_task, robot_task, settings
+        )
+        record[SHARED][name] = _record(rres)
+    return record
+
+
+def _check_library(library: Library, experiment: int, signature: dict, name: str) -> None:
+    """The one rule for libraries (``memory.check_settings``), and a library of this experiment."""
+    check_settings(library, signature, name)
+    if library.meta.get("experiment") not in (None, experiment):
+        raise PinstsError(
+            f"{name} is a library of experiment {library.meta['experiment']}, this is experiment {experiment}"
+        )
+
+
+def _shipped_library(experiment: int, count: int, seed: int, signature: dict) -> str | None:
+    """The shipped library's path if it is the one this run would build (same experiment, seed, count
+    and settings), else None."""
+    path = SHIPPED.get(experiment)
+    if path is None or not os.path.exists(path):
+        return None
+    meta = load_library(path).meta
+    same = (meta.get("experiment"), meta.get("seed"), meta.get("count")) == (experiment, seed, count)
+    return path if same and first_difference({k: meta.get(k) for k in signature}, signature) is None else None
+
+
+def run_experiment(
+    experiment: int,
+    output: str,
+    tests: int = 100,
+    demos: int = 15,
+    seed: int = 0,
+    workers: int | None = None,
+    library: Library | None = None,
+    human_task: HumanTask = HumanTask(),
+    robot_task: RobotTask = RobotTask(),
+    settings: Settings = Settings(),
+    imitation_weights: tuple[float, float] | None = None,
+    candidates: int | None = CANDIDATES,
+    progress: bool = False,
+    stop_after: int | None = None,
+    scheduler: str | None = None,
+) -> dict:
+    """Run (or resume, or extend to more tests) an experiment into the folder ``output``; returns the
+    summary statistics.
+
+    Everything is checked before anything is written: the arguments, the library (the settings of
+    this run, this experiment), and an existing folder's config (the same settings, at most ``tests``
+    tests), library and results; a refusal names the setting that differs. Without ``library``, the
+    folder's ``demos.npz`` is used, else the shipped library when it is the one this run would build,
+    else one is built. ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its
+    defaults if None; ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many
+    newly finished tests (to test resuming). The tests (and a library built here) run on ``workers``
+    local processes, or on the Dask cluster at ``scheduler`` (``engine.executor``); each finished test
+    is appended as it comes, and the files are the same either way (made from the records by index).
+    """
+    _check_experiment(experiment)
+    if not is_int(tests) or tests < 1:
+        raise PinstsError(f"an experiment needs at least one test, got {tests}")
+    _check_demo_count(experiment, demos)
+    _check_seed(seed)
+    weights = (*(imitation_weights or (KAPPA_HUMAN, LAMBDA_ROBOT)), candidates)
+    Method("combined", kappa_human=weights[0], lambda_robot=weights[1], candidates=candidates)  # checks them
+    signature = settings_signature(human_task, robot_task, settings)
+    demos_path = os.path.join(output, "demos.npz")
+    if os.path.exists(output) and not os.path.isdir(output):
+        raise PinstsError(f"cannot write into {output}: it is a file")
+    if library is not None:
+        _check_library(library, experiment, signature, "the library")
+    elif os.path.exists(demos_path):
+        library = load_library(demos_path, expect=signature)
+        _check_library(library, experiment, signature, demos_path)
+        if len(library.demos) != demos or library.meta.get("seed") != seed:
+            raise PinstsError(
+                f"{demos_path} holds {len(library.demos)} demonstrations of seed {library.meta.get('seed')}, "
+                f"this run asks for {demos} of seed {seed}; use another output folder"
+            )
+    situations = test_situations(experiment, tests, seed)
+    shipped = None if library is not None else _shipped_library(experiment, demos, seed, signature)
+    if shipped is not None:
+        library = load_library(shipped, expect=signature)
+    lib_meta = library.meta if library is not None else {"experiment": experiment, "seed": seed}
+    config = _config(
+        experiment,
+        tests,
+        seed,
+        lib_meta,
+        demos if library is None else len(library.demos),
+        signature,
+        weights,
+    )
+    old = _check_folder(output, config, experiment, seed, situations) if os.path.isdir(output) else None
+
+    created = not os.path.isdir(output)
+    try:
+        os.makedirs(output, exist_ok=True)
+        if library is None:
+            journal = journal_path(demos_path)
+            library = build_library(
+                experiment,
+                demos,
+                seed,
+                workers,
+                human_task,
+                robot_task,
+                settings,
+                progress,
+                scheduler,
+                journal,
+            )
+            save_library(demos_path, library)
+            os.remove(journal)
+        elif shipped is not None and not os.path.exists(demos_path):
+            write_atomic(demos_path, lambda tmp: shutil.copyfile(shipped, tmp), suffix=".npz")
+        if old is None or old["tests"] != tests:  # a new folder, or one extended to more tests
+            write_text(
+                os.path.join(output, "config.json"), json.dumps(config, indent=1, sort_keys=True) + "\n"
+            )
+    except BaseException:
+        if created and os.path.isdir(output) and not os.path.exists(journal_path(demos_path)):
+            shutil.rmtree(output)  # nothing of this run is worth keeping yet: leave no empty folder
+        raise
+
+    results_path = os.path.join(output, "results.jsonl")
+    _drop_torn_tail(results_path)
+    done = {r["test"] for r in read_results(output)}
+    todo = [i for i in range(tests) if i not in done]
+    bar = _bar(tests, f"exp{experiment}", "test", progress, done=len(done))
+    new = 0
+    if todo and (stop_after is None or stop_after > 0):
+        n_workers = min(workers or os.cpu_count() or 1, len(todo))  # never more processes than tests
+        with executor(n_workers, scheduler) as pool, open(results_path, "a") as out:
+            futures = [
+                pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, weights))
+                for i in todo
+            ]
+            for future in as_completed(futures):
+                out.write(json.dumps(future.result()) + "\n")
+                out.flush()
+                os.fsync(out.fileno())
+                bar.update(1)
+                new += 1
+                if stop_after is not None and new >= stop_after:
+                    for f in futures:
+                        f.cancel()
+                    break
+    bar.close()
+    records = [r for r in read_results(output) if r["test"] < tests]
+    stats = statistics(records)
+    if len(records) == tests:
+        _sort_by_test(results_path)
+        write_outputs(output, records, stats, experiment)
+    return {"finished": len(records), "tests": tests, **stats}
+
+
+def seed_folder(output: str, seed: int) -> str:
+    """Where ``run_seeds`` keeps one seed's experiment folder: ``output/seed<seed>``."""
+    return os.path.join(output, f"seed{seed}")
+
+
+def run_seeds(experiment: int, output: str, seeds, **kwargs) -> dict:
+    """Run (or resume) one experiment for each of ``seeds``, each into its own folder
+    (``seed_folder``; a whole ``run_experiment`` folder, resumable), then Table II over the seeds
+    (``seed_statistics``) into ``output/table2.md`` and ``output/summary.json``. ``kwargs`` go to
+    ``run_experiment`` (a ``library`` is used for every seed)."""
+    seeds = list(seeds)
+    for seed in seeds:
+        _check_seed(seed)
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise PinstsError(f"seeds must be distinct, at least one, got {seeds}")
+    finished = {}
+    for seed in seeds:
+        finished[seed] = run_experiment(experiment, seed_folder(output, seed), seed=seed, **kwargs)[
+            "finished"
+        ]
+    tests = kwargs.get("tests", 100)
+    out = {"seeds": seeds, "finished": finished, "tests": tests}
+    if all(n == tests for n in finished.values()):
+        runs = [read_results(seed_folder(output, seed)) for seed in seeds]
+        stats = seed_statistics(runs)
+        write_text(os.path.join(output, "table2.md"), seeds_markdown(stats, experiment, seeds))
+        write_text(os.path.join(output, "summary.json"), json.dumps(stats, indent=1, sort_keys=True) + "\n")
+        out.update(stats)
+    return out
