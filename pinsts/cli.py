@@ -141,7 +141,9 @@ def cmd_solve(args) -> dict:
     predictor, library_path = None, None
     if method.needs_demos or args.library:  # a --library given with std is checked all the same
         library_path = args.library or default_library(situation)
-        library = load_library(library_path, expect=settings_signature(human_task, robot_task, settings, scene))
+        library = load_library(
+            library_path, expect=settings_signature(human_task, robot_task, settings, scene)
+        )
         predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
     try:
@@ -245,23 +247,18 @@ def cmd_robots(args) -> dict:
 
 
 def cmd_demos(args) -> dict:
-    from .experiments.records import journal_path
-    from .experiments.run import build_library
-    from .memory import save_library
+    from .experiments.run import write_library
 
     check_writable(args.output)
-    journal = journal_path(args.output)
-    library = build_library(
+    library = write_library(
+        args.output,
         args.experiment,
         args.count,
         args.seed,
         args.workers,
         progress=not args.json,
         scheduler=args.scheduler,
-        journal=journal,
     )
-    save_library(args.output, library)
-    os.remove(journal)  # the library is written: nothing left to resume
     summary = {
         "experiment": args.experiment,
         "count": len(library.demos),
@@ -656,8 +653,11 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "json", False):
         print(json.dumps(summary))
     if summary.get("ok") is False:  # a plan was written but does not hold (exit status 3)
-        print(f"pinsts {args.command}: the plan does not hold: {'; '.join(summary['reasons'])}; "
-              f"wrote {summary['output']} anyway (its meta says so)", file=sys.stderr)
+        print(
+            f"pinsts {args.command}: the plan does not hold: {'; '.join(summary['reasons'])}; "
+            f"wrote {summary['output']} anyway (its meta says so)",
+            file=sys.stderr,
+        )
         return 3
     return 0
 

@@ -3,10 +3,11 @@
 - ``design``: the demonstration and test situations of Experiments 1 and 2 (seeded draws).
 - ``records``: the files: test records (``results.jsonl``), the folder's config, the library journal.
 - ``run``: building a library, running an experiment into a folder, several seeds.
+- ``lock``: one writer per output folder or library journal.
 - ``report``: statistics, Table II (markdown, csv), Fig. 2, the files of a finished folder.
 
-The submodules import one way: design <- records <- report <- run. This package re-exports the names
-the rest of the repository imports from ``pinsts.experiments``.
+The submodules import one way: design <- records <- report <- run (``lock`` imports none of them).
+This package re-exports the names the rest of the repository imports from ``pinsts.experiments``.
 """
 
 from .design import (

@@ -37,6 +37,7 @@ from .design import (
     distinct_situations,
     test_situations,
 )
+from .lock import folder_lock, hold, journal_lock
 from .records import (
     SHARED,
     _check_folder,
@@ -156,6 +157,21 @@ def build_library(
     return Library(tuple(demos), meta)
 
 
+def write_library(output: str, experiment: int, count: int = 15, seed: int = 0, *args, **kwargs) -> Library:
+    """Build a library (``build_library``; ``args`` and ``kwargs`` after ``seed`` go to it) into the file
+    ``output``, resumable through its journal (``journal_path(output)``), which is removed once the
+    library is written. The build holds the journal's lock (``lock.journal_lock``) from the start to the
+    end: a second build into the same ``output`` is refused at once."""
+    _check_demo_count(experiment, count)
+    _check_seed(seed)
+    journal = journal_path(output)
+    with hold(journal_lock(journal), output):
+        library = build_library(experiment, count, seed, *args, journal=journal, **kwargs)
+        save_library(output, library)
+        os.remove(journal)  # the library is written: nothing left to resume
+    return library
+
+
 def _bar(total: int, desc: str, unit: str, enabled: bool, done: int = 0):
     """A tqdm bar on stderr; ``done`` items finished before (a resumed run) do not count in its rate."""
     from tqdm import tqdm
@@ -238,16 +254,49 @@ def run_experiment(
     """Run (or resume, or extend to more tests) an experiment into the folder ``output``; returns the
     summary statistics.
 
-    Everything is checked before anything is written: the arguments, the library (the settings of
-    this run, this experiment), and an existing folder's config (the same settings, at most ``tests``
-    tests), library and results; a refusal names the setting that differs. Without ``library``, the
-    folder's ``demos.npz`` is used, else the shipped library when it is the one this run would build,
-    else one is built. ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its
-    defaults if None; ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many
-    newly finished tests (to test resuming). The tests (and a library built here) run on ``workers``
-    local processes, or on the Dask cluster at ``scheduler`` (``engine.executor``); each finished test
-    is appended as it comes, and the files are the same either way (made from the records by index).
+    The run holds the folder's lock (``lock.folder_lock``) from the start: a folder another run is
+    writing is refused at once. Everything is checked before anything else is written: the arguments,
+    the library (the settings of this run, this experiment), and an existing folder's config (the same
+    settings, at most ``tests`` tests), library and results; a refusal names the setting that differs
+    (and removes the folder if this run made it). Without ``library``, the folder's ``demos.npz`` is
+    used, else the shipped library when it is the one this run would build, else one is built.
+    ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its defaults if None;
+    ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many newly finished
+    tests (to test resuming). The tests (and a library built here) run on ``workers`` local processes,
+    or on the Dask cluster at ``scheduler`` (``engine.executor``); each finished test is appended as it
+    comes, and the files are the same either way (made from the records by index).
     """
+    weights = _check_run(experiment, tests, demos, seed, imitation_weights, candidates)
+    tasks = (human_task, robot_task, settings)
+    if os.path.exists(output) and not os.path.isdir(output):
+        raise PinstsError(f"cannot write into {output}: it is a file")
+    created = not os.path.isdir(output)
+    _make_folder(output)
+    with hold(folder_lock(output), output):
+        try:
+            library, situations = _prepare_folder(
+                output, experiment, tests, demos, seed, library, tasks, weights, workers, progress, scheduler
+            )
+        except BaseException:
+            if created and os.path.isdir(output) and not os.path.exists(journal_path(_demos_path(output))):
+                shutil.rmtree(output)  # nothing of this run is worth keeping yet: leave no empty folder
+            raise
+        job = (library, *tasks, weights)
+        _run_tests(output, experiment, situations, job, workers, scheduler, progress, stop_after)
+        return _finish(output, experiment, tests)
+
+
+def _make_folder(output: str) -> None:
+    """Make the folder ``output`` (and its parents) if it is not there."""
+    try:
+        os.makedirs(output, exist_ok=True)
+    except OSError as e:
+        raise PinstsError(f"cannot write into {output}: {e.strerror}") from None
+
+
+def _check_run(experiment, tests, demos, seed, imitation_weights, candidates) -> tuple:
+    """The arguments of ``run_experiment`` checked; returns the weights (kappa_human, lambda_robot,
+    candidates) of the methods."""
     _check_experiment(experiment)
     if not is_int(tests) or tests < 1:
         raise PinstsError(f"an experiment needs at least one test, got {tests}")
@@ -255,10 +304,17 @@ def run_experiment(
     _check_seed(seed)
     weights = (*(imitation_weights or (KAPPA_HUMAN, LAMBDA_ROBOT)), candidates)
     Method("combined", kappa_human=weights[0], lambda_robot=weights[1], candidates=candidates)  # checks them
-    signature = settings_signature(human_task, robot_task, settings)
-    demos_path = os.path.join(output, "demos.npz")
-    if os.path.exists(output) and not os.path.isdir(output):
-        raise PinstsError(f"cannot write into {output}: it is a file")
+    return weights
+
+
+def _demos_path(output: str) -> str:
+    return os.path.join(output, "demos.npz")
+
+
+def _find_library(output, experiment, demos, seed, library, signature) -> tuple[Library | None, str | None]:
+    """The library of the run, checked: the one given, else the folder's ``demos.npz``, else the shipped
+    one when it is the one this run would build (then also its path), else None (one is to be built)."""
+    demos_path = _demos_path(output)
     if library is not None:
         _check_library(library, experiment, signature, "the library")
     elif os.path.exists(demos_path):
@@ -269,65 +325,47 @@ def run_experiment(
                 f"{demos_path} holds {len(library.demos)} demonstrations of seed {library.meta.get('seed')}, "
                 f"this run asks for {demos} of seed {seed}; use another output folder"
             )
-    situations = test_situations(experiment, tests, seed)
     shipped = None if library is not None else _shipped_library(experiment, demos, seed, signature)
     if shipped is not None:
         library = load_library(shipped, expect=signature)
+    return library, shipped
+
+
+def _prepare_folder(
+    output, experiment, tests, demos, seed, library, tasks, weights, workers, progress, scheduler
+):
+    """Check the folder against this run (``records.check_folder``), then give it its library (built
+    here, or the shipped one copied) and its config; returns the library and the test situations."""
+    signature = settings_signature(*tasks)
+    library, shipped = _find_library(output, experiment, demos, seed, library, signature)
     lib_meta = library.meta if library is not None else {"experiment": experiment, "seed": seed}
-    config = _config(
-        experiment,
-        tests,
-        seed,
-        lib_meta,
-        demos if library is None else len(library.demos),
-        signature,
-        weights,
-    )
-    old = _check_folder(output, config, experiment, seed, situations) if os.path.isdir(output) else None
+    count = demos if library is None else len(library.demos)
+    config = _config(experiment, tests, seed, lib_meta, count, signature, weights)
+    situations = test_situations(experiment, tests, seed)
+    old = _check_folder(output, config, experiment, seed, situations)
+    demos_path = _demos_path(output)
+    if library is None:
+        library = write_library(demos_path, experiment, demos, seed, workers, *tasks, progress, scheduler)
+    elif shipped is not None and not os.path.exists(demos_path):
+        write_atomic(demos_path, lambda tmp: shutil.copyfile(shipped, tmp), suffix=".npz")
+    if old is None or old["tests"] != tests:  # a new folder, or one extended to more tests
+        write_text(os.path.join(output, "config.json"), json.dumps(config, indent=1, sort_keys=True) + "\n")
+    return library, situations
 
-    created = not os.path.isdir(output)
-    try:
-        os.makedirs(output, exist_ok=True)
-        if library is None:
-            journal = journal_path(demos_path)
-            library = build_library(
-                experiment,
-                demos,
-                seed,
-                workers,
-                human_task,
-                robot_task,
-                settings,
-                progress,
-                scheduler,
-                journal,
-            )
-            save_library(demos_path, library)
-            os.remove(journal)
-        elif shipped is not None and not os.path.exists(demos_path):
-            write_atomic(demos_path, lambda tmp: shutil.copyfile(shipped, tmp), suffix=".npz")
-        if old is None or old["tests"] != tests:  # a new folder, or one extended to more tests
-            write_text(
-                os.path.join(output, "config.json"), json.dumps(config, indent=1, sort_keys=True) + "\n"
-            )
-    except BaseException:
-        if created and os.path.isdir(output) and not os.path.exists(journal_path(demos_path)):
-            shutil.rmtree(output)  # nothing of this run is worth keeping yet: leave no empty folder
-        raise
 
+def _run_tests(output, experiment, situations, job, workers, scheduler, progress, stop_after) -> None:
+    """Run the tests of ``situations`` not yet in the folder's ``results.jsonl``, appending each record
+    as it finishes; ``job`` = (library, human_task, robot_task, settings, weights) of ``_run_test``."""
     results_path = os.path.join(output, "results.jsonl")
     _drop_torn_tail(results_path)
     done = {r["test"] for r in read_results(output)}
-    todo = [i for i in range(tests) if i not in done]
-    bar = _bar(tests, f"exp{experiment}", "test", progress, done=len(done))
+    todo = [i for i in range(len(situations)) if i not in done]
+    bar = _bar(len(situations), f"exp{experiment}", "test", progress, done=len(done))
     new = 0
     if todo and (stop_after is None or stop_after > 0):
         n_workers = min(workers or os.cpu_count() or 1, len(todo))  # never more processes than tests
         with executor(n_workers, scheduler) as pool, open(results_path, "a") as out:
-            futures = [
-                pool.submit(_run_test, (i, situations[i], library, human_task, robot_task, settings, weights))
-                for i in todo
-            ]
+            futures = [pool.submit(_run_test, (i, situations[i], *job)) for i in todo]
             for future in as_completed(futures):
                 out.write(json.dumps(future.result()) + "\n")
                 out.flush()
@@ -339,10 +377,15 @@ def run_experiment(
                         f.cancel()
                     break
     bar.close()
-    records = [r for r in read_results(output) if r["test"] < tests]
+
+
+def _finish(output: str, experiment: int, tests: int) -> dict:
+    """The statistics of the folder's records; once every test is done, ``results.jsonl`` in test order
+    and Table II, Fig. 2 and the summary written."""
+    records = read_results(output)
     stats = statistics(records)
     if len(records) == tests:
-        _sort_by_test(results_path)
+        _sort_by_test(os.path.join(output, "results.jsonl"))
         write_outputs(output, records, stats, experiment)
     return {"finished": len(records), "tests": tests, **stats}
 
@@ -356,12 +399,20 @@ def run_seeds(experiment: int, output: str, seeds, **kwargs) -> dict:
     """Run (or resume) one experiment for each of ``seeds``, each into its own folder
     (``seed_folder``; a whole ``run_experiment`` folder, resumable), then Table II over the seeds
     (``seed_statistics``) into ``output/table2.md`` and ``output/summary.json``. ``kwargs`` go to
-    ``run_experiment`` (a ``library`` is used for every seed)."""
+    ``run_experiment`` (a ``library`` is used for every seed). The run holds the lock of ``output``
+    (``lock.folder_lock``) from the start, and each seed's run the lock of its own folder."""
     seeds = list(seeds)
     for seed in seeds:
         _check_seed(seed)
     if not seeds or len(set(seeds)) != len(seeds):
         raise PinstsError(f"seeds must be distinct, at least one, got {seeds}")
+    _make_folder(output)
+    with hold(folder_lock(output), output):  # each seed's run holds its own folder's lock too
+        return _run_seeds(experiment, output, seeds, **kwargs)
+
+
+def _run_seeds(experiment: int, output: str, seeds: list, **kwargs) -> dict:
+    """``run_seeds`` once it holds the lock of ``output``."""
     finished = {}
     for seed in seeds:
         finished[seed] = run_experiment(experiment, seed_folder(output, seed), seed=seed, **kwargs)[
