@@ -82,3 +82,59 @@ def test_a_lock_file_left_by_a_killed_run_is_taken_over_and_removed(tmp_path):
     (folder / ".lock").write_text("999999999\n")
     assert run_experiment(1, str(folder), tests=1, stop_after=0)["finished"] == 0
     assert sorted(p.name for p in folder.iterdir()) == ["config.json", "demos.npz"]
+
+
+# --- a results file that two runs wrote --------------------------------------------------------------
+
+
+def _folder_with_a_record(tmp_path):
+    """A valid two-test experiment folder whose results.jsonl holds test 0 (tests/test_bad_files.py)."""
+    from test_bad_files import _experiment_folder
+
+    folder = tmp_path / "e"
+    _experiment_folder(folder)
+    return folder, (folder / "results.jsonl").read_text()
+
+
+def _run_main(capsys, args) -> str:
+    from pinsts.cli import main
+
+    assert main([str(a) for a in args]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    return line
+
+
+def test_a_test_recorded_twice_is_refused_naming_it(tmp_path, capsys):
+    from pinsts.experiments import read_results
+
+    folder, line = _folder_with_a_record(tmp_path)
+    assert [r["test"] for r in read_results(str(folder))] == [0]
+    (folder / "results.jsonl").write_text(line + line)
+    with pytest.raises(PinstsError, match="test 0 is recorded twice"):
+        read_results(str(folder))
+    before = _snapshot(folder)
+    message = _run_main(capsys, ["experiment", "--experiment", "1", "--tests", "2", "--output", folder])
+    assert "test 0 is recorded twice (lines 1 and 2)" in message
+    assert _snapshot(folder) == before
+
+
+@pytest.mark.parametrize("change", ["beyond the tests", "another situation"])
+def test_a_record_of_a_test_outside_the_design_is_refused_naming_it(tmp_path, capsys, change):
+    import json
+
+    from pinsts.experiments import read_results
+
+    folder, line = _folder_with_a_record(tmp_path)
+    record = json.loads(line)
+    if change == "beyond the tests":  # the folder's config has 2 tests
+        record["test"] = 2
+    else:  # test 1 with test 0's situation
+        record["test"] = 1
+    (folder / "results.jsonl").write_text(line + json.dumps(record) + "\n")
+    number = record["test"]
+    with pytest.raises(PinstsError, match=f"test {number} is not a test of this experiment"):
+        read_results(str(folder))
+    before = _snapshot(folder)
+    message = _run_main(capsys, ["experiment", "--experiment", "1", "--tests", "3", "--output", folder])
+    assert f"test {number} is not a test of this experiment" in message
+    assert _snapshot(folder) == before

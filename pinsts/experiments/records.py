@@ -20,6 +20,7 @@ from ..errors import PinstsError
 from ..memory import DEMO_ARRAYS, Demonstration, situation_vector
 from ..plan import METHODS
 from ..situation import Situation
+from .design import test_situations
 
 PROBLEMS = ("human", "robot")
 # the robot's methods on one robot problem, the one that follows std's human solution (equal work)
@@ -143,7 +144,9 @@ RECORD_TYPES = {
 def read_results(folder: str) -> list[dict]:
     """The finished tests of an experiment folder, sorted by test index. A last line without its newline
     (torn by an interruption: that test runs again) is ignored; any other line that is not a complete
-    test record is a one-line PinstsError."""
+    test record, a test recorded twice, or (with the folder's ``config.json``) a test that is not one
+    of the experiment's (an index beyond its tests, or a situation other than its draw) is a one-line
+    PinstsError naming the test."""
     path = os.path.join(folder, "results.jsonl")
     if not os.path.exists(path):
         return []
@@ -152,15 +155,41 @@ def read_results(folder: str) -> list[dict]:
             lines = f.read().split("\n")
     except (OSError, UnicodeDecodeError) as e:
         raise PinstsError(f"cannot read {path} ({type(e).__name__})") from None
-    records = {}
+    records, first_line = {}, {}
     for number, line in enumerate(lines[:-1], start=1):  # lines[-1]: after the last newline
         try:
             r = json.loads(line)
         except (json.JSONDecodeError, RecursionError):
             raise PinstsError(f"{path}: line {number} is not JSON") from None
         check_fields(path, f"line {number}", r, RECORD_TYPES)
-        records[r["test"]] = r
-    return [records[k] for k in sorted(records)]
+        test = r["test"]
+        if test in records:
+            raise PinstsError(
+                f"{path}: test {test} is recorded twice (lines {first_line[test]} and {number}); "
+                "two runs wrote this folder"
+            )
+        records[test], first_line[test] = r, number
+    ordered = [records[k] for k in sorted(records)]
+    config_path = os.path.join(folder, "config.json")
+    if os.path.exists(config_path):
+        _check_design(path, ordered, _read_config(config_path))
+    return ordered
+
+
+def _check_design(path: str, records: list[dict], config: dict) -> None:
+    """Every record is a test of the experiment ``config`` describes: its index below the config's
+    number of tests, its situation that test's draw (``design.test_situations``)."""
+    tests = config["tests"]
+    situations = test_situations(config["experiment"], tests, config["seed"])
+    for r in records:
+        i, s = r["test"], r["situation"]
+        if i >= tests:
+            raise PinstsError(f"{path}: test {i} is not a test of this experiment (it has {tests} tests)")
+        want = situations[i]
+        if not np.allclose(
+            [s["mass"], s["height"], *s["weights"]], [want.mass, want.height, *want.weights], rtol=1e-12
+        ):
+            raise PinstsError(f"{path}: test {i} is not a test of this experiment (another situation)")
 
 
 def _drop_torn_tail(path: str) -> None:
@@ -184,20 +213,27 @@ def _sort_by_test(path: str) -> None:
         write_text(path, "".join(ordered))
 
 
+CONFIG_TYPES = {  # the fields of config.json that its reader needs (the others are compared with a run's)
+    "tests": lambda v: is_int(v) and v >= 1,
+    "experiment": lambda v: v in (1, 2) and is_int(v),
+    "seed": lambda v: is_int(v) and v >= 0,
+}
+
+
 def _read_config(path: str) -> dict:
     try:
         with open(path, encoding="utf-8") as f:
             config = json.load(f)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
         raise PinstsError(f"{path} is not a readable experiment config ({type(e).__name__})") from None
-    check_fields(path, "the config", config, {"tests": lambda v: is_int(v) and v >= 1})
+    check_fields(path, "the config", config, CONFIG_TYPES)
     return config
 
 
-def _check_folder(output: str, config: dict, experiment: int, seed: int, situations) -> dict | None:
+def _check_folder(output: str, config: dict) -> dict | None:
     """Check an existing experiment folder against this run before anything is written: its
     config (the same settings; at most as many tests as this run asks), its results (valid records of
-    these test situations). Returns the stored config, or None for a new folder."""
+    its test situations, ``read_results``). Returns the stored config, or None for a new folder."""
     config_path = os.path.join(output, "config.json")
     if not os.path.exists(config_path):
         if os.path.exists(os.path.join(output, "results.jsonl")):
@@ -218,12 +254,5 @@ def _check_folder(output: str, config: dict, experiment: int, seed: int, situati
             f"{output} holds an experiment of {old['tests']} tests; "
             f"run it with --tests {old['tests']} or more"
         )
-    for r in read_results(output):
-        s = r["situation"]
-        if r["test"] >= old["tests"] or not np.allclose(
-            [s["mass"], s["height"], *s["weights"]],
-            [situations[r["test"]].mass, situations[r["test"]].height, *situations[r["test"]].weights],
-            rtol=1e-12,
-        ):
-            raise PinstsError(f"{output}/results.jsonl: test {r['test']} is not a test of this experiment")
+    read_results(output)  # valid records of this experiment's tests (old["tests"] <= this run's)
     return old

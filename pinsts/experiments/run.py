@@ -342,7 +342,7 @@ def _prepare_folder(
     count = demos if library is None else len(library.demos)
     config = _config(experiment, tests, seed, lib_meta, count, signature, weights)
     situations = test_situations(experiment, tests, seed)
-    old = _check_folder(output, config, experiment, seed, situations)
+    old = _check_folder(output, config)
     demos_path = _demos_path(output)
     if library is None:
         library = write_library(demos_path, experiment, demos, seed, workers, *tasks, progress, scheduler)
