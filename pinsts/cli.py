@@ -16,6 +16,7 @@ import math
 import sys
 
 from .checks import check_writable
+from .engine import WORKER_TIMEOUT_S
 from .errors import PinstsError
 from .ilqr import Settings
 
@@ -258,6 +259,7 @@ def cmd_demos(args) -> dict:
         args.workers,
         progress=not args.json,
         scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
     )
     summary = {
         "experiment": args.experiment,
@@ -297,6 +299,7 @@ def cmd_experiment(args) -> dict:
         demos=args.demos,
         workers=args.workers,
         scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
         library=library,
         imitation_weights=(method.kappa_human, method.lambda_robot),
         candidates=method.candidates,
@@ -439,6 +442,13 @@ def _add_seed_and_workers(p: argparse.ArgumentParser, several: bool = False) -> 
         metavar="ADDRESS",
         help="run the solves on the workers of this Dask scheduler (e.g. tcp://10.0.0.5:8786; "
         "pip install 'pinsts[cluster]') instead of local processes; the files are the same",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=_positive_float,
+        default=WORKER_TIMEOUT_S,
+        metavar="SECONDS",
+        help="with --scheduler: how long its first worker is waited for; without one by then, exit (status 2)",
     )
 
 

@@ -152,6 +152,36 @@ def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.fixture(scope="module")
+def idle_scheduler():
+    """A Dask scheduler on 127.0.0.1 with no worker."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        yield cluster.scheduler_address
+
+
+@pytest.mark.parametrize("command", ["demos", "experiment"])
+def test_a_scheduler_without_workers_exits_after_the_timeout(idle_scheduler, tmp_path, command):
+    """--scheduler-timeout 2: one line saying the scheduler has no worker, exit status 2, after about
+    two seconds (not a wait for ever); `pinsts demos` leaves no file."""
+    import time
+
+    output = tmp_path / ("d.npz" if command == "demos" else "e")
+    args = ["--experiment", "1", "--scheduler", idle_scheduler, "--scheduler-timeout", "2"]
+    args += ["--count", "2"] if command == "demos" else ["--tests", "2", "--demos", "2"]
+    start = time.perf_counter()
+    run = run_cli(command, *args, "--output", str(output), timeout=120)
+    elapsed = time.perf_counter() - start
+    assert run.returncode == 2, run.stderr
+    (line,) = run.stderr.splitlines()
+    assert f"the Dask scheduler at {idle_scheduler} has no worker after 2 s" in line, line
+    assert 2 <= elapsed < 60, elapsed
+    if command == "demos":
+        assert list(tmp_path.iterdir()) == []
+
+
 def _fake_solve(args):
     """A stand-in standard solve (no iLQR): candidates whose ankle weight is 10 do not converge, the
     others give a demonstration that records their situation in its weights."""

@@ -188,7 +188,7 @@ def test_workers_never_exceed_the_tests_and_the_shipped_library_is_reused(tmp_pa
 
     asked = []
     real_executor = ex.executor
-    monkeypatch.setattr(ex, "executor", lambda workers, scheduler=None: asked.append(workers) or real_executor(workers))
+    monkeypatch.setattr(ex, "executor", lambda workers, scheduler=None, timeout=None: asked.append(workers) or real_executor(workers))
     # the shipped Experiment 1 library is the one this run would build: copied, not rebuilt (no pool)
     out = tmp_path / "e"
     ex.run_experiment(1, str(out), tests=1, workers=12, stop_after=0)

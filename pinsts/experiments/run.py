@@ -21,7 +21,7 @@ import pinocchio
 from .. import __version__
 from ..atomic import write_atomic, write_text
 from ..checks import first_difference, is_int
-from ..engine import executor
+from ..engine import WORKER_TIMEOUT_S, executor
 from ..errors import PinstsError
 from ..ilqr import Settings
 from ..memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
@@ -86,6 +86,7 @@ def build_library(
     scheduler: str | None = None,
     journal: str | None = None,
     stop_after: int | None = None,
+    scheduler_timeout: float = WORKER_TIMEOUT_S,
 ) -> Library:
     """Solve the standard problems for ``count`` demonstration situations: on ``workers`` local
     processes, or on the Dask cluster at ``scheduler`` (``engine.executor``).
@@ -96,6 +97,7 @@ def build_library(
     left by an interrupted build is read first: its candidates are not solved again. The library does
     not depend on where, in which order or in how many runs its candidates were solved.
     ``stop_after``: raise KeyboardInterrupt after that many newly solved candidates (to test resuming).
+    ``scheduler_timeout``: how long the scheduler's first worker is waited for (``engine.executor``).
     """
     _check_demo_count(experiment, count)
     _check_seed(seed)
@@ -110,7 +112,7 @@ def build_library(
     todo, decided = _window(candidates, solved, count)
     new, out, bar = 0, None, None
     try:
-        with executor(min(workers or os.cpu_count() or 1, count), scheduler) as pool:
+        with executor(min(workers or os.cpu_count() or 1, count), scheduler, scheduler_timeout) as pool:
             bar = _bar(
                 count, f"demos exp{experiment}", "demo", progress, sum(d is not None for d in solved.values())
             )
@@ -250,6 +252,7 @@ def run_experiment(
     progress: bool = False,
     stop_after: int | None = None,
     scheduler: str | None = None,
+    scheduler_timeout: float = WORKER_TIMEOUT_S,
 ) -> dict:
     """Run (or resume, or extend to more tests) an experiment into the folder ``output``; returns the
     summary statistics.
@@ -263,11 +266,12 @@ def run_experiment(
     ``imitation_weights`` = (kappa_human, lambda_robot) of ``plan.Method``, its defaults if None;
     ``candidates`` is ``plan.Method.candidates``. ``stop_after`` stops after that many newly finished
     tests (to test resuming). The tests (and a library built here) run on ``workers`` local processes,
-    or on the Dask cluster at ``scheduler`` (``engine.executor``); each finished test is appended as it
-    comes, and the files are the same either way (made from the records by index).
+    or on the Dask cluster at ``scheduler`` (``engine.executor``; its first worker waited for at most
+    ``scheduler_timeout`` seconds); each finished test is appended as it comes, and the files are the same either way (made from the records by index).
     """
     weights = _check_run(experiment, tests, demos, seed, imitation_weights, candidates)
     tasks = (human_task, robot_task, settings)
+    where = (workers, scheduler, scheduler_timeout)  # where the solves run (engine.executor)
     if os.path.exists(output) and not os.path.isdir(output):
         raise PinstsError(f"cannot write into {output}: it is a file")
     created = not os.path.isdir(output)
@@ -275,14 +279,14 @@ def run_experiment(
     with hold(folder_lock(output), output):
         try:
             library, situations = _prepare_folder(
-                output, experiment, tests, demos, seed, library, tasks, weights, workers, progress, scheduler
+                output, experiment, tests, demos, seed, library, tasks, weights, progress, where
             )
         except BaseException:
             if created and os.path.isdir(output) and not os.path.exists(journal_path(_demos_path(output))):
                 shutil.rmtree(output)  # nothing of this run is worth keeping yet: leave no empty folder
             raise
         job = (library, *tasks, weights)
-        _run_tests(output, experiment, situations, job, workers, scheduler, progress, stop_after)
+        _run_tests(output, experiment, situations, job, where, progress, stop_after)
         return _finish(output, experiment, tests)
 
 
@@ -331,9 +335,7 @@ def _find_library(output, experiment, demos, seed, library, signature) -> tuple[
     return library, shipped
 
 
-def _prepare_folder(
-    output, experiment, tests, demos, seed, library, tasks, weights, workers, progress, scheduler
-):
+def _prepare_folder(output, experiment, tests, demos, seed, library, tasks, weights, progress, where):
     """Check the folder against this run (``records.check_folder``), then give it its library (built
     here, or the shipped one copied) and its config; returns the library and the test situations."""
     signature = settings_signature(*tasks)
@@ -345,7 +347,18 @@ def _prepare_folder(
     old = _check_folder(output, config)
     demos_path = _demos_path(output)
     if library is None:
-        library = write_library(demos_path, experiment, demos, seed, workers, *tasks, progress, scheduler)
+        workers, scheduler, timeout = where
+        library = write_library(
+            demos_path,
+            experiment,
+            demos,
+            seed,
+            workers,
+            *tasks,
+            progress,
+            scheduler,
+            scheduler_timeout=timeout,
+        )
     elif shipped is not None and not os.path.exists(demos_path):
         write_atomic(demos_path, lambda tmp: shutil.copyfile(shipped, tmp), suffix=".npz")
     if old is None or old["tests"] != tests:  # a new folder, or one extended to more tests
@@ -353,9 +366,10 @@ def _prepare_folder(
     return library, situations
 
 
-def _run_tests(output, experiment, situations, job, workers, scheduler, progress, stop_after) -> None:
+def _run_tests(output, experiment, situations, job, where, progress, stop_after) -> None:
     """Run the tests of ``situations`` not yet in the folder's ``results.jsonl``, appending each record
-    as it finishes; ``job`` = (library, human_task, robot_task, settings, weights) of ``_run_test``."""
+    as it finishes; ``job`` = (library, human_task, robot_task, settings, weights) of ``_run_test``,
+    ``where`` = (workers, scheduler, scheduler_timeout) of ``engine.executor``."""
     results_path = os.path.join(output, "results.jsonl")
     _drop_torn_tail(results_path)
     done = {r["test"] for r in read_results(output)}
@@ -363,8 +377,9 @@ def _run_tests(output, experiment, situations, job, workers, scheduler, progress
     bar = _bar(len(situations), f"exp{experiment}", "test", progress, done=len(done))
     new = 0
     if todo and (stop_after is None or stop_after > 0):
+        workers, scheduler, timeout = where
         n_workers = min(workers or os.cpu_count() or 1, len(todo))  # never more processes than tests
-        with executor(n_workers, scheduler) as pool, open(results_path, "a") as out:
+        with executor(n_workers, scheduler, timeout) as pool, open(results_path, "a") as out:
             futures = [pool.submit(_run_test, (i, situations[i], *job)) for i in todo]
             for future in as_completed(futures):
                 out.write(json.dumps(future.result()) + "\n")
