@@ -16,6 +16,7 @@ import math
 import sys
 
 from .checks import check_writable
+from .engine import WORKER_TIMEOUT_S
 from .errors import PinstsError
 from .ilqr import Settings
 
@@ -139,7 +140,9 @@ def cmd_solve(args) -> dict:
     predictor, library_path = None, None
     if method.needs_demos or args.library:  # a --library given with std is checked all the same
         library_path = args.library or default_library(situation)
-        library = load_library(library_path, expect=settings_signature(human_task, robot_task, settings, scene))
+        library = load_library(
+            library_path, expect=settings_signature(human_task, robot_task, settings, scene)
+        )
         predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
     try:
@@ -220,22 +223,19 @@ def cmd_robots(args) -> dict:
 
 
 def cmd_demos(args) -> dict:
-    from .experiments import build_library, journal_path
-    from .memory import save_library
+    from .experiments.run import write_library
 
     check_writable(args.output)
-    journal = journal_path(args.output)
-    library = build_library(
+    library = write_library(
+        args.output,
         args.experiment,
         args.count,
         args.seed,
         args.workers,
         progress=not args.json,
         scheduler=args.scheduler,
-        journal=journal,
+        scheduler_timeout=args.scheduler_timeout,
     )
-    save_library(args.output, library)
-    os.remove(journal)  # the library is written: nothing left to resume
     summary = {
         "experiment": args.experiment,
         "count": len(library.demos),
@@ -251,7 +251,8 @@ def cmd_demos(args) -> dict:
 def cmd_experiment(args) -> dict:
     import time
 
-    from .experiments import run_experiment, run_seeds, seeds_markdown, table2_markdown
+    from .experiments.report import seeds_markdown, table2_markdown
+    from .experiments.run import run_experiment, run_seeds
     from .memory import load_library
     from .plan import Method
 
@@ -273,6 +274,7 @@ def cmd_experiment(args) -> dict:
         demos=args.demos,
         workers=args.workers,
         scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
         library=library,
         imitation_weights=(method.kappa_human, method.lambda_robot),
         candidates=method.candidates,
@@ -415,6 +417,13 @@ def _add_seed_and_workers(p: argparse.ArgumentParser, several: bool = False) -> 
         metavar="ADDRESS",
         help="run the solves on the workers of this Dask scheduler (e.g. tcp://10.0.0.5:8786; "
         "pip install 'pinsts[cluster]') instead of local processes; the files are the same",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=_positive_float,
+        default=WORKER_TIMEOUT_S,
+        metavar="SECONDS",
+        help="with --scheduler: how long its first worker is waited for; without one by then, exit (status 2)",
     )
 
 
@@ -629,8 +638,11 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "json", False):
         print(json.dumps(summary))
     if summary.get("ok") is False:  # a plan was written but does not hold (exit status 3)
-        print(f"pinsts {args.command}: the plan does not hold: {'; '.join(summary['reasons'])}; "
-              f"wrote {summary['output']} anyway (its meta says so)", file=sys.stderr)
+        print(
+            f"pinsts {args.command}: the plan does not hold: {'; '.join(summary['reasons'])}; "
+            f"wrote {summary['output']} anyway (its meta says so)",
+            file=sys.stderr,
+        )
         return 3
     return 0
 

@@ -152,6 +152,36 @@ def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.fixture(scope="module")
+def idle_scheduler():
+    """A Dask scheduler on 127.0.0.1 with no worker."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=0, processes=True, host="127.0.0.1", dashboard_address=":0"
+    ) as cluster:
+        yield cluster.scheduler_address
+
+
+@pytest.mark.parametrize("command", ["demos", "experiment"])
+def test_a_scheduler_without_workers_exits_after_the_timeout(idle_scheduler, tmp_path, command):
+    """--scheduler-timeout 2: one line saying the scheduler has no worker, exit status 2, after about
+    two seconds (not a wait for ever); `pinsts demos` leaves no file."""
+    import time
+
+    output = tmp_path / ("d.npz" if command == "demos" else "e")
+    args = ["--experiment", "1", "--scheduler", idle_scheduler, "--scheduler-timeout", "2"]
+    args += ["--count", "2"] if command == "demos" else ["--tests", "2", "--demos", "2"]
+    start = time.perf_counter()
+    run = run_cli(command, *args, "--output", str(output), timeout=120)
+    elapsed = time.perf_counter() - start
+    assert run.returncode == 2, run.stderr
+    (line,) = run.stderr.splitlines()
+    assert f"the Dask scheduler at {idle_scheduler} has no worker after 2 s" in line, line
+    assert 2 <= elapsed < 60, elapsed
+    if command == "demos":
+        assert list(tmp_path.iterdir()) == []
+
+
 def _fake_solve(args):
     """A stand-in standard solve (no iLQR): candidates whose ankle weight is 10 do not converge, the
     others give a demonstration that records their situation in its weights."""
@@ -168,7 +198,7 @@ def test_an_interrupted_library_build_keeps_its_journal_and_resumes_to_the_same_
     """A build stopped after 4 solves keeps them in its journal (a torn last line is dropped); the
     resumed build solves none of them again and gives the library of an uninterrupted build; a
     journal of other settings is refused, naming the setting."""
-    from pinsts import experiments
+    from pinsts.experiments import run as experiments
 
     monkeypatch.setattr(experiments, "_solve_demo", _fake_solve)
     whole = build_library(2, count=6, seed=4, workers=1)
