@@ -26,7 +26,6 @@ from ..errors import PinstsError
 from ..ilqr import Settings
 from ..memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from ..plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
-from ..scene import Scene
 from ..tasks.human import HumanTask
 from ..tasks.robot import RobotTask
 from .design import (
@@ -205,7 +204,7 @@ def _run_test(args) -> dict:
     )  # the chosen one (plan.choose_neighbour)
     # every robot method once more, on the robot problem that follows std's human solution
     base = plans["std"]
-    body = Scene().human(situation.mass, situation.height)
+    body = base.scene.human(situation.mass, situation.height)  # the plan's own body (the scene keeps it)
     record[SHARED] = {"std": record["methods"]["std"]["robot"]}
     for name in METHODS[1:]:
         p = plans[name]
