@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml setup.py pinsts/_core.cpp pinsts/_rollout.cpp pinsts/_p
 	command -v g++ >/dev/null || (apt-get update -qq && apt-get install -y -qq g++) || echo "no C++ compiler: pinsts will run on its Python path"
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet 'setuptools>=68' wheel 'pin==4.1.0' 'cmeel-eigen==3.4.1' 'numpy>=1.26'
-	$(BIN)/python -m pip install --quiet --no-build-isolation -e '.[dev,cluster]'
+	$(BIN)/python -m pip install --quiet --no-build-isolation -e '.[dev,cluster,refine]'
 	touch $(STAMP)
 
 # a 75 kg, 1.75 m person with a weak knee (R = 10, 300, 30), planned with warm start + imitation (the shipped

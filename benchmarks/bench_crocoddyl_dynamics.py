@@ -26,10 +26,10 @@ import time
 
 import crocoddyl
 import numpy as np
-from croco_models import free_fwd_dynamics, shooting_problem
 
 from pinsts.dynamics import rollout, trajectory_derivatives
 from pinsts.models import coupled_plant, human, human_plant, robot
+from pinsts.refine.models import free_fwd_dynamics, shooting_problem
 
 
 def _block_time(fn, calls: int) -> float:

@@ -41,7 +41,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from croco_human import croco_problem, pinsts_cost, solve_fddp
 
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
@@ -49,6 +48,7 @@ from pinsts.memory import SHIPPED, Demonstration, Library, load_library, setting
 from pinsts.models import human
 from pinsts.plan import joint_angle_weights, plan
 from pinsts.primitives import basis
+from pinsts.refine.human import croco_problem, pinsts_cost, solve_fddp
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, human_problem, solve_human
 from pinsts.tasks.robot import RobotTask

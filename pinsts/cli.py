@@ -117,6 +117,7 @@ def cmd_solve(args) -> dict:
     from .ilqr import Settings
     from .memory import default_library, load_library, settings_signature
     from .plan import Method, plan
+    from .refine import require as require_refine
     from .robots import DEFAULT_ROBOT, REGISTRY, check_robot
     from .scene import Scene
     from .solution import save
@@ -125,7 +126,9 @@ def cmd_solve(args) -> dict:
 
     check_robot(args.robot)
     situation = Situation(args.mass, args.height, args.weights)
-    method = Method(args.method, **_imitation_weights(args))
+    if args.refine:
+        require_refine()  # one line on what to install, before any solve
+    method = Method(args.method, refine=args.refine, **_imitation_weights(args))
     if args.robot != DEFAULT_ROBOT and method.needs_demos:
         raise PinstsError(
             f"method {method.name!r} needs demonstrations of the {args.robot} robot; the libraries hold the "
@@ -173,6 +176,10 @@ def cmd_solve(args) -> dict:
     summary["assistant"] = {"name": args.robot, "base_distance": distance}
     if not args.json:
         print(f"robot: {args.robot}, {distance:g} m in front of the person")
+        prim = summary["refined_from"]
+        if prim is not None:
+            print(f"human primitives: {prim['iterations']} iterations, {prim['time_s']:.2f} s, cost {prim['cost']:.4g}; "
+                  "refined over full-rate controls (FDDP):")
         for name in ("human", "robot"):
             r = summary[name]
             state = "converged" if r["converged"] else f"NOT converged ({r['status']})"
@@ -544,6 +551,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=_workers,
         default=Settings.max_iter,
         help=f"iteration cap of each problem (default {Settings.max_iter}); a plan that reaches it does not hold",
+    )
+    p.add_argument(
+        "--refine",
+        action="store_true",
+        help="re-solve the human prediction over full-rate controls (Crocoddyl's FDDP on the same cost, from "
+        "the primitives' solution; needs pip install 'pinsts[refine]'); the robot follows the refined prediction",
     )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
 

@@ -170,6 +170,9 @@ class ILQRResult:
     cost : final emulation cost c (extra terms excluded)
     costs : (iterations + 1,) emulation cost at the start and after every iteration
     total_cost : final cost including the extra terms
+    open_loop : (T, nu) the open-loop controls of the solution where they are not the primitives' (a
+        refined solve, ``pinsts.refine``: full-rate controls; ``w`` is then the primitives' solution it
+        started from); None: ``OCP.weights_to_controls(w)``
     """
 
     w: np.ndarray
@@ -182,6 +185,11 @@ class ILQRResult:
     cost: float
     costs: np.ndarray
     total_cost: float
+    open_loop: np.ndarray | None = None
+
+    def open_loop_controls(self, ocp: OCP) -> np.ndarray:
+        """The open-loop controls (T, nu) of this solution of ``ocp``: ``open_loop``, or those of ``w``."""
+        return ocp.weights_to_controls(self.w) if self.open_loop is None else self.open_loop
 
     def summary(self) -> dict:
         """JSON-able: iterations, converged, status, time_s and the final emulation cost."""

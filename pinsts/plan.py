@@ -30,6 +30,7 @@ from .models import Agent
 from .neighbour import Neighbour
 from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
 from .primitives import basis, controls, project
+from .refine import refine_human
 from .scene import Scene
 from .situation import Situation
 from .solution import Solution
@@ -83,6 +84,10 @@ class Method:
     the neighbour (``warm``, ``combined``): ``imitation`` starts cold, where the models do not tell the
     neighbours apart (its mean rose 20.3 -> 26.7 iterations). ``screen=None`` keeps the cheapest start's
     order.
+
+    ``refine``: the human prediction re-solved over full-rate controls after the primitives' solve
+    (``pinsts.refine``: Crocoddyl's FDDP on the same cost, warm-started with the primitives' solution);
+    the robot controller then follows the refined prediction. Off for the paper's methods (Table II).
     """
 
     name: str = "std"
@@ -93,6 +98,7 @@ class Method:
     patience: int | None = PATIENCE
     attempts: int = ATTEMPTS
     screen: int | None = SCREEN
+    refine: bool = False
 
     def __post_init__(self):
         if self.name not in METHODS:
@@ -108,6 +114,8 @@ class Method:
             raise PinstsError(f"attempts must be a whole number of at least 1, got {self.attempts!r}")
         if self.screen is not None and (not isinstance(self.screen, int) or self.screen < 1):
             raise PinstsError(f"screen must be a whole number of at least 1 or None, got {self.screen!r}")
+        if not isinstance(self.refine, bool):
+            raise PinstsError(f"refine must be True or False, got {self.refine!r}")
 
     def human_lambda(self, demo_cost: float) -> float:
         """lambda_H [1/(rad^2 s)] for a neighbour of emulation cost ``demo_cost``."""
@@ -141,6 +149,7 @@ class Plan:
     robot_task: RobotTask
     lambda_human: float | None = None  # the human's imitation weight used [1/(rad^2 s)], None without
     scene: Scene = Scene()
+    primitives: ILQRResult | None = None  # with ``Method(refine=True)``: the primitives' solve refined into ``human``
 
     @property
     def demo(self) -> Demonstration | None:
@@ -194,6 +203,7 @@ class Plan:
             },
             "final": None,
             "robot_effort": None,
+            "refined_from": None if self.primitives is None else self.primitives.summary(),
         }
         if self.robot is not None:
             U, plant, end = self.robot.U, self.robot_ocp.plant, outcome.summary()
@@ -223,6 +233,7 @@ class Plan:
             "human": summary["human"],
             "robot": summary["robot"],
             "human_costs": self.human.costs.tolist(),
+            "refined_from": summary["refined_from"],
             "robot_costs": None if self.robot is None or not finite(self.robot) else self.robot.costs.tolist(),
             "human_damping": self.human_ocp.plant.damping.tolist(),
             "scene": asdict(self.scene),
@@ -471,12 +482,17 @@ def plan(
         attempts = attempts[: method.attempts]
         k, hres = solve_with_patience(hocp, attempts, settings, method.patience, cb)
         neighbour, lambda_human = attempts[k].neighbour, attempts[k].lambda_human
+    primitives = None
+    if method.refine:  # the full-rate optimum of the same problem, from the primitives' solution
+        primitives, hres = hres, refine_human(hocp, hres)
 
     rocp = rres = None
     if with_robot:
         cb = None if callback is None else (lambda i, s: callback("robot", i, s))
         rocp, rres = plan_robot(h, hocp, hres, method, neighbour, human_task, robot_task, settings, cb, scene)
-    return Plan(situation, method, hocp, hres, rocp, rres, neighbour, human_task, robot_task, lambda_human, scene)
+    return Plan(
+        situation, method, hocp, hres, rocp, rres, neighbour, human_task, robot_task, lambda_human, scene, primitives
+    )
 
 
 def plan_robot(

@@ -9,19 +9,14 @@ FDDP and pinsts minimise the same function over the same dynamics.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from helpers import numdiff
 
 crocoddyl = pytest.importorskip("crocoddyl")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from croco_human import applied_to_croco, croco_cost, croco_problem, pinsts_cost, term_costs
-
 from pinsts.ilqr import Settings, Solver, solve
+from pinsts.refine.human import applied_to_croco, croco_cost, croco_problem, pinsts_cost, term_costs
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, cold_start, human_problem
 

@@ -7,24 +7,11 @@ pinsts' states, and its ``Fx, Fu`` pinsts' ``A, B``.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 import pytest
 
 crocoddyl = pytest.importorskip("crocoddyl")
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from croco_models import (
-    ActuationModelForce,
-    com_bounds_for_crocoddyl,
-    croco_derivatives,
-    croco_rollout,
-    free_fwd_dynamics,
-    shooting_problem,
-)
 
 from pinsts.dynamics import (
     center_of_mass,
@@ -32,6 +19,14 @@ from pinsts.dynamics import (
     trajectory_derivatives,
 )
 from pinsts.models import coupled_plant, human, human_plant, robot
+from pinsts.refine.models import (
+    ActuationModelForce,
+    com_bounds_for_crocoddyl,
+    croco_derivatives,
+    croco_rollout,
+    free_fwd_dynamics,
+    shooting_problem,
+)
 
 T = 50
 DT = 0.02

@@ -243,7 +243,7 @@ def robot_problem(
     # fixed part of the controls: the human's primitive torques (its g(q) is in the control law) and
     # the planned force F*, which the robot's force primitives correct: F' = F* + Psi w_F
     u0 = np.zeros((T, nu))
-    u0[:, :nh] = human_ocp.weights_to_controls(human_result.w)[:, :nh]
+    u0[:, :nh] = human_result.open_loop_controls(human_ocp)[:, :nh]
     u0[:, nv:] = F_star
     if task.motion_feedforward:  # the torques that carry the end-effector along the planned hand path
         u0[:, nh : nh + nr] = feedforward_torques(r, Q_R, dt)

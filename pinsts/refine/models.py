@@ -1,7 +1,8 @@
-"""The pinsts plant expressed in Crocoddyl (issue 7), for cross-checks and the FDDP benchmark.
+"""The pinsts plant expressed in Crocoddyl: the refinement's dynamics, the cross-checks and the FDDP
+benchmark.
 
-Crocoddyl is a development dependency only: this module lives in ``benchmarks/`` and nothing under
-``pinsts/`` imports it.
+Crocoddyl is an optional dependency (``pinsts[refine]``): only ``pinsts.refine`` imports this module,
+when a refinement runs.
 
 Dynamics, the same as ``pinsts.dynamics`` (docs/design.md, Conventions)
 ----------------------------------------------------------
@@ -45,44 +46,12 @@ for the ``calcDiff`` that follows at the same x. The Python callbacks dominate C
 this plant (``bench_crocoddyl_dynamics.py``: about 4x the same problem with the C++
 ``ActuationModelFull``).
 
-How FDDP will be set up for the human problem (phase 2 of issue 7)
-------------------------------------------------------------------
-Same plant (``human_plant``), ``dt``, ``T`` and cold/warm start as pinsts; full-rate controls
-(``T`` control vectors, no primitives; the warm start is the neighbour's ``Psi w`` rolled out).
-Each pinsts residual term maps to a ``crocoddyl.CostModelResidual(state, activation, residual)``
-added to a ``CostModelSum`` with a weight:
-
-- Final shank, thigh, trunk vertical with zero velocity: terminal
-  ``ResidualModelState(state, x_stand, nu)`` (``x_stand``: ankle, knee, hip at their upright values,
-  all velocities zero) with ``ActivationModelWeightedQuad(w)``, ``w`` zero on the shoulder and elbow
-  angles (a subset of joints by weights). If the pinsts residual is on absolute segment angles
-  (shank = q_a, thigh = q_a + q_k, trunk = q_a + q_k + q_h, a linear map ``L q``), the zero set is
-  the same but the metric ``L^T W L`` is not diagonal, which ``ActivationModelWeightedQuad`` cannot
-  express: then a small Python ``ResidualModelAbstract`` returning ``[L q, v]`` (Jacobian ``[L, I]``).
-- Torque and force regularisation with per-joint ``R = (R_ankle, R_knee, R_hip)``: running
-  ``ResidualModelControl(state, nu)`` with ``ActivationModelWeightedQuad([R..., r_F, r_F])``
-  (the shoulder and elbow channels as pinsts treats them: held by large weights or fixed).
-- Final whole-body CoM over the foot support: terminal ``ResidualModelCoMPosition(state, c_ref, nu)``
-  with ``ActivationModelQuadraticBarrier(ActivationBounds(lb, ub))``, x bounds the support interval
-  minus ``c_ref``, y and z unbounded (large). Caution: Crocoddyl's CoM is Pinocchio's
-  ``centerOfMass``, which leaves out the fixed root link (``model.inertias[0]``, the foot);
-  ``pinsts.dynamics.center_of_mass`` includes it. The whole-body CoM is an affine function of the
-  moving one, ``c = (m_mov c_mov + m_root l_root) / m_tot``, so map the bounds through it and scale
-  the weight by ``(m_mov / m_tot)^2`` (``com_bounds_for_crocoddyl`` below).
-- Joint limits over the whole motion: running (and terminal) ``ResidualModelState(state, 0, nu)``
-  with ``ActivationModelQuadraticBarrier(ActivationBounds(x_lb, x_ub, beta=1.0))``, velocity bounds
-  +-large. The quadratic barrier is ``0.5 ||max(r - ub, 0)||^2 + 0.5 ||min(r - lb, 0)||^2``, i.e.
-  the hinge-squared penalty with a factor 0.5.
-- Weights: Crocoddyl's activations carry a factor 0.5 (``0.5 r^T W r``) and its running costs are
-  multiplied by ``dt``; a pinsts term ``w ||r||^2`` summed over steps becomes weight ``2 w / dt``
-  on a running node and ``2 w`` on the terminal node, so that the two solvers minimise the same
-  function and the final emulation costs compare directly.
-- Solver: ``crocoddyl.SolverFDDP(problem)``, ``solve(xs_init, us_init, maxiter, is_feasible)``
-  single-threaded. Its stopping rule (``SolverDDP::stoppingCriteria``, read in loco-3d/crocoddyl's
-  source): ``stop = |d1 + d2 / 2| < th_stop`` (default 1e-9) at a feasible iterate, the absolute cost
-  decrease the local model expects from a full step (older releases used ``sum_t ||Q_u,t||^2``), else
-  ``maxiter``; compare with pinsts at equal final cost, not equal tolerance. As built:
-  ``croco_human.py`` (the frame residuals there are Python: Crocoddyl's own read zeros with pin 4.1.0).
+The human problem in FDDP
+------------------------
+``pinsts.refine.human`` builds it on this plant, term by term from a pinsts ``OCP``: full-rate controls
+(``T`` control vectors, no primitives), each pinsts residual a ``crocoddyl.CostModelResidual`` with the
+weight that makes both solvers minimise the same function (``2 w / dt`` on a running node, ``2 w`` on
+the terminal one: Crocoddyl's activations carry a factor 1/2 and its running costs a ``dt``).
 """
 
 from __future__ import annotations
@@ -90,8 +59,8 @@ from __future__ import annotations
 import crocoddyl
 import numpy as np
 
-from pinsts.dynamics import Plant, effective_torque, force_jacobians, force_torque_derivative
-from pinsts.kinematics import PLANAR
+from ..dynamics import Plant, effective_torque, force_jacobians, force_torque_derivative
+from ..kinematics import PLANAR
 
 
 class ActuationDataForce(crocoddyl.ActuationDataAbstract):

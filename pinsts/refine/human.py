@@ -1,7 +1,8 @@
-"""The human assistance prediction problem (eq. 7) assembled in Crocoddyl, for the FDDP benchmark (issue 7).
+"""The human assistance prediction problem (eq. 7) assembled in Crocoddyl: the refinement's problem
+(``pinsts.refine``) and the FDDP benchmark's (``benchmarks/bench_vs_crocoddyl.py``).
 
-Crocoddyl is a development dependency only: this module lives in ``benchmarks/`` and nothing under
-``pinsts/`` imports it.
+Crocoddyl is an optional dependency (``pinsts[refine]``): only ``pinsts.refine`` imports this module,
+when a refinement runs.
 
 What is the same as pinsts
 --------------------------
@@ -69,11 +70,10 @@ from __future__ import annotations
 import crocoddyl
 import numpy as np
 import pinocchio as pin
-from croco_models import ActuationDataForce, ActuationModelForce, com_bounds_for_crocoddyl, free_fwd_dynamics
 
-from pinsts.dynamics import frame_jacobian, frame_position, point_velocity_derivative, step
-from pinsts.ilqr import OCP, Solver
-from pinsts.tasks.costs import (
+from ..dynamics import frame_jacobian, frame_position, point_velocity_derivative, step
+from ..ilqr import OCP, Solver
+from ..tasks.costs import (
     BoxPenalty,
     ComOverSupport,
     ControlRegularisation,
@@ -83,6 +83,7 @@ from pinsts.tasks.costs import (
     StateTarget,
     _knots,
 )
+from .models import ActuationDataForce, ActuationModelForce, com_bounds_for_crocoddyl, free_fwd_dynamics
 
 BIG = np.inf  # "unbounded" in ActivationBounds (kept as +-max double by Crocoddyl)
 
