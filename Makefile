@@ -34,9 +34,9 @@ test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -m ""
 
 # mutation testing (hours for the whole of pinsts/ here; not part of `make test`): one worker, low
-# priority. MUTATE selects functions by mutmut's mutant-name globs, e.g. MUTATE='pinsts.memory.*';
+# priority. MUTATE selects functions by mutmut's mutant-name globs, e.g. MUTATE='pinsts.library.*';
 # SAMPLE=N runs a seeded sample of N mutants per module instead of all (tools/mutation_score.py)
-MUTATE ?= pinsts.dynamics.* pinsts.ilqr.* pinsts.memory.* pinsts.experiments.*
+MUTATE ?= pinsts.dynamics.* pinsts.ilqr.* pinsts.demonstration.* pinsts.nearest.* pinsts.library.* pinsts.experiments.*
 GLOBS = $(foreach m,$(MUTATE),'$(m)')
 mutate: $(STAMP)
 	nice -n 15 $(BIN)/mutmut run --max-children 1 $(if $(SAMPLE),$$($(BIN)/python tools/mutation_score.py --names $(SAMPLE) $(GLOBS)),$(GLOBS))

@@ -18,7 +18,7 @@ import numpy as np
 
 from pinsts import core
 from pinsts.experiments import test_situations
-from pinsts.memory import SHIPPED, load_library
+from pinsts.library import SHIPPED, load_library
 from pinsts.plan import Method, plan
 
 PATHS = {"python": False, "compiled": True}

@@ -45,7 +45,8 @@ from croco_human import croco_problem, pinsts_cost, solve_fddp
 
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
-from pinsts.memory import SHIPPED, Demonstration, Library, load_library, settings_signature
+from pinsts.demonstration import Demonstration
+from pinsts.library import SHIPPED, Library, load_library, settings_signature
 from pinsts.models import human
 from pinsts.plan import joint_angle_weights, plan
 from pinsts.primitives import basis

@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 from pinsts.atomic import write_atomic, write_text  # noqa: E402
 from pinsts.engine import executor  # noqa: E402
 from pinsts.experiments import read_results, test_situations  # noqa: E402
-from pinsts.memory import load_library  # noqa: E402
+from pinsts.library import load_library  # noqa: E402
 from pinsts.plan import Method, plan  # noqa: E402
 from pinsts.predictors import BlendedNeighbours, KernelRidge, NearestNeighbour, demonstration_costs  # noqa: E402
 

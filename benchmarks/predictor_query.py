@@ -20,7 +20,8 @@ import numpy as np
 
 from pinsts.experiments import test_situations
 from pinsts.ilqr import Settings
-from pinsts.memory import Demonstration, Library, load_library, save_library, settings_signature
+from pinsts.demonstration import Demonstration
+from pinsts.library import Library, load_library, save_library, settings_signature
 from pinsts.predictors import BlendedNeighbours, KernelRidge, NearestNeighbour
 from pinsts.tasks.human import HumanTask
 from pinsts.tasks.robot import RobotTask

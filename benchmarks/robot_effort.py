@@ -21,7 +21,7 @@ import numpy as np  # noqa: E402
 from pinsts.anthropometry import JOINTS, ROBOT_EFFORT  # noqa: E402
 from pinsts.engine import executor  # noqa: E402
 from pinsts.experiments import test_situations  # noqa: E402
-from pinsts.memory import SHIPPED, load_library  # noqa: E402
+from pinsts.library import SHIPPED, load_library  # noqa: E402
 from pinsts.plan import plan  # noqa: E402
 from pinsts.tasks.human import Situation  # noqa: E402
 

@@ -18,7 +18,7 @@ import argparse
 
 import numpy as np
 
-from pinsts.memory import default_library, load_library
+from pinsts.library import default_library, load_library
 from pinsts.plan import Method, plan
 from pinsts.situation import Situation
 

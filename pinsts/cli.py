@@ -116,7 +116,7 @@ def cmd_solve(args) -> dict:
     import numpy as np
 
     from .ilqr import Settings
-    from .memory import default_library, load_library, settings_signature
+    from .library import default_library, load_library, settings_signature
     from .plan import Method, plan
     from .robots import DEFAULT_ROBOT, REGISTRY, check_robot
     from .scene import Scene
@@ -246,7 +246,7 @@ def cmd_robots(args) -> dict:
 
 def cmd_demos(args) -> dict:
     from .experiments import build_library, journal_path
-    from .memory import save_library
+    from .library import save_library
 
     check_writable(args.output)
     journal = journal_path(args.output)
@@ -277,7 +277,7 @@ def cmd_experiment(args) -> dict:
     import time
 
     from .experiments import run_experiment, run_seeds, seeds_markdown, table2_markdown
-    from .memory import load_library
+    from .library import load_library
     from .plan import Method
 
     if not args.output.strip():

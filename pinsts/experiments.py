@@ -26,20 +26,11 @@ import pinocchio
 from . import __version__
 from .atomic import write_atomic, write_text
 from .checks import check_fields, first_difference, is_int, is_number
+from .demonstration import DEMO_ARRAYS, Demonstration, situation_vector
 from .engine import executor
 from .errors import PinstsError
 from .ilqr import Settings
-from .memory import (
-    DEMO_ARRAYS,
-    SHIPPED,
-    Demonstration,
-    Library,
-    check_settings,
-    load_library,
-    save_library,
-    settings_signature,
-    situation_vector,
-)
+from .library import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from .plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
 from .scene import Scene
 from .situation import Situation

@@ -6,7 +6,8 @@ weights retargeted along the demonstration's own motion), the human's imitation 
 ``lambda_H = kappa_human * c_d``, with c_d the demonstration's emulation cost on its own problem) and
 the robot's imitation target (``tasks.robot.imitation_target``: the demonstration's human motion). All
 three come from one rollout of the demonstration's weights on its own body and problem (eq. 7), built
-on first use and kept.
+on first use and kept. ``Neighbours`` keeps one ``Neighbour`` per demonstration, task and scene, so
+that many plans replay each demonstration once.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from functools import cached_property
 
 import numpy as np
 
+from .demonstration import Demonstration
 from .ilqr import OCP, Solver
-from .memory import Demonstration
 from .models import Agent
 from .scene import Scene
 from .tasks.human import HumanTask, human_problem, inertial_torques, retarget, same_body
@@ -101,3 +102,25 @@ class Neighbour:
         if same_body(self.demo.situation, agent):
             return w
         return retarget(ocp, w, self.body, self.Q, self.F, agent, self.torques)
+
+
+class Neighbours:
+    """The ``Neighbour`` of each demonstration seen so far, one per (demonstration, human task,
+    scene): what every plan learning from the same demonstrations shares (each one replayed once).
+
+    A demonstration is keyed by its identity (demonstrations compare by identity, ``eq=False``); the
+    kept ``Neighbour`` holds it, so that no other demonstration takes its ``id`` while it is kept.
+    """
+
+    def __init__(self):
+        self._kept: dict = {}
+
+    def get(self, demo: Demonstration, human_task: HumanTask, scene: Scene) -> Neighbour:
+        """``demo`` on ``human_task`` and ``scene``: made on the first request, then the same one."""
+        key = (id(demo), human_task, scene)
+        if key not in self._kept:
+            self._kept[key] = Neighbour(demo, human_task, scene)
+        return self._kept[key]
+
+    def __len__(self) -> int:
+        return len(self._kept)

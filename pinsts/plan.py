@@ -22,10 +22,11 @@ import pinocchio
 
 from . import __version__
 from .cost import Cost
+from .demonstration import Demonstration
 from .errors import PinstsError
 from .ilqr import OCP, ILQRResult, Settings, Solver, solve
-from .memory import Demonstration, NearestNeighbour
 from .models import Agent
+from .nearest import NearestNeighbour
 from .neighbour import Neighbour
 from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
 from .primitives import basis, controls, project

@@ -1,5 +1,5 @@
 """Predictors beyond the paper's 1-NN (its discussion: "other regressors"), scikit-learn style like
-``memory.NearestNeighbour``: ``fit(situations, demos)`` returns ``self``, learned attributes end in
+``nearest.NearestNeighbour``: ``fit(situations, demos)`` returns ``self``, learned attributes end in
 ``_``, ``predict(situation)`` returns a ``Demonstration``.
 
 The situation's features are those of ``NearestNeighbour`` (``metric``: 'log' or 'normalised'). A
@@ -27,8 +27,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .demonstration import DEMO_ARRAYS, Demonstration, situation_vector
 from .errors import PinstsError
-from .memory import DEMO_ARRAYS, Demonstration, Library, NearestNeighbour, situation_vector
+from .library import Library
+from .nearest import NearestNeighbour
 from .neighbour import Neighbour
 from .scene import Scene
 from .situation import Situation

@@ -19,7 +19,7 @@ from pinsts.cli import main
 from pinsts.experiments import RECORD_TYPES, _config
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import SHIPPED, settings_signature
+from pinsts.library import SHIPPED, settings_signature
 from pinsts.plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT
 from pinsts.solution import Solution, save
 from pinsts.tasks.human import HumanTask

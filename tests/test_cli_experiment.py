@@ -36,7 +36,7 @@ def test_bad_input_is_one_line(tmp_path, label):
 def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
     import json
 
-    from pinsts.memory import SHIPPED
+    from pinsts.library import SHIPPED
 
     out = tmp_path / "e"
     args = ["experiment", "--experiment", "1", "--tests", "1", "--library", SHIPPED[1], "--kappa", "0.2"]

@@ -107,7 +107,7 @@ def test_solve_json_summary_reports_both_problems(runs):
 
 
 def test_kappa_sets_the_human_imitation_weight_relative_to_the_neighbours_cost(runs):
-    from pinsts.memory import default_library, load_library
+    from pinsts.library import default_library, load_library
     from pinsts.plan import LAMBDA_ROBOT, demonstration_cost
     from pinsts.tasks.human import Situation
 

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from helpers import run_cli
 
+from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
 from pinsts.experiments import build_library, journal_path, read_results, run_experiment
 from pinsts.ilqr import Settings
-from pinsts.memory import Demonstration, Library, load_library, save_library, settings_signature
+from pinsts.library import Library, load_library, save_library, settings_signature
 from pinsts.situation import Situation
 from pinsts.tasks.human import HumanTask
 from pinsts.tasks.robot import RobotTask

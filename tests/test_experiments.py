@@ -10,6 +10,7 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 
+from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
 from pinsts.experiments import (
     HEIGHT_LEVELS,
@@ -25,7 +26,8 @@ from pinsts.experiments import (
 )
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import Demonstration, Library, NearestNeighbour, load_library, save_library, settings_signature
+from pinsts.library import Library, load_library, save_library, settings_signature
+from pinsts.nearest import NearestNeighbour
 from pinsts.plan import demonstration, plan
 from pinsts.tasks.human import HumanTask, Situation
 from pinsts.tasks.robot import RobotTask
@@ -184,7 +186,7 @@ def test_the_human_imitation_weight_is_kappa_times_the_neighbours_cost():
 
 def test_workers_never_exceed_the_tests_and_the_shipped_library_is_reused(tmp_path, monkeypatch):
     import pinsts.experiments as ex
-    from pinsts.memory import SHIPPED
+    from pinsts.library import SHIPPED
 
     asked = []
     real_executor = ex.executor
@@ -336,7 +338,7 @@ def test_build_library_replaces_candidates_that_do_not_converge(monkeypatch):
     build is refused."""
     from pinsts import experiments
     from pinsts.experiments import build_library
-    from pinsts.memory import settings_signature
+    from pinsts.library import settings_signature
     from pinsts.tasks.human import HumanTask
     from pinsts.tasks.robot import RobotTask
 

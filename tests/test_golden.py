@@ -19,7 +19,7 @@ from pinsts import core
 from pinsts.experiments import _run_test
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings, solve
-from pinsts.memory import SHIPPED, load_library, settings_signature
+from pinsts.library import SHIPPED, load_library, settings_signature
 from pinsts.models import human, robot
 from pinsts.plan import plan
 from pinsts.tasks import human as human_task

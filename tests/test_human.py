@@ -120,8 +120,8 @@ def test_warm_start_is_retargeted_to_another_body():
     """A demonstration's torques on another body: copied, its motion is lost (a light arm spins);
     retargeted (``warm_start``), the rollout stays near the demonstration's motion (along the projected
     angles of eq. 12 instead of the replayed motion it strayed by 10 deg)."""
+    from pinsts.demonstration import Demonstration
     from pinsts.ilqr import Solver
-    from pinsts.memory import Demonstration
     from pinsts.plan import joint_angle_weights
     from pinsts.primitives import basis
     from pinsts.tasks.human import HumanTask, human_problem, warm_start

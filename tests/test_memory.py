@@ -1,4 +1,5 @@
-"""Demonstrations, the 1-NN predictor (both distances of Section IV) and library files."""
+"""Demonstrations (``pinsts.demonstration``), the 1-NN predictor (``pinsts.nearest``: both distances of
+Section IV) and library files (``pinsts.library``)."""
 
 from __future__ import annotations
 
@@ -8,15 +9,10 @@ import zipfile
 import numpy as np
 import pytest
 
+from pinsts.demonstration import Demonstration, situation_vector
 from pinsts.errors import PinstsError
-from pinsts.memory import (
-    Demonstration,
-    Library,
-    NearestNeighbour,
-    load_library,
-    save_library,
-    situation_vector,
-)
+from pinsts.library import Library, load_library, save_library
+from pinsts.nearest import NearestNeighbour
 from pinsts.tasks.human import HumanTask, Situation
 
 
@@ -37,7 +33,7 @@ def _demos(rng, n=12):
 def _meta(**changes) -> dict:
     """A complete library meta: the default settings' signature and the fields build_library writes."""
     from pinsts.ilqr import Settings
-    from pinsts.memory import settings_signature
+    from pinsts.library import settings_signature
     from pinsts.tasks.robot import RobotTask
 
     signature = settings_signature(HumanTask(), RobotTask(), Settings())
@@ -113,7 +109,7 @@ def test_predictor_defaults_array_input_and_constant_features(rng):
 
 
 def test_default_library_is_experiment_1_for_the_reference_subject_only():
-    from pinsts.memory import SHIPPED, default_library
+    from pinsts.library import SHIPPED, default_library
 
     assert default_library(Situation(80.0, 1.8, (1.0, 10.0, 100.0))) == SHIPPED[1]
     assert default_library(Situation(80.0 + 1e-12, 1.8 - 1e-12, (1.0, 1.0, 1.0))) == SHIPPED[1]
@@ -172,7 +168,7 @@ def test_shipped_libraries_match_the_default_settings(experiment):
     """`pinsts solve` and `make demo` load these with the default settings' signature: a change of any
     default (task or solver) must come with rebuilt libraries (`pinsts demos --experiment E`)."""
     from pinsts.ilqr import Settings
-    from pinsts.memory import SHIPPED, settings_signature
+    from pinsts.library import SHIPPED, settings_signature
     from pinsts.tasks.human import HumanTask
     from pinsts.tasks.robot import RobotTask
 
@@ -183,7 +179,7 @@ def test_shipped_libraries_match_the_default_settings(experiment):
     assert library.metric == ("log" if experiment == 1 else "normalised")
 
 
-def test_memory_does_not_import_the_tasks():
+def test_demonstrations_do_not_import_the_tasks():
     """Demonstrations name situations (``pinsts.situation``) without building any problem (issue 18)."""
     import os
     import subprocess
@@ -193,7 +189,7 @@ def test_memory_does_not_import_the_tasks():
     root = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     code = (
-        "import sys, pinsts.memory, pinsts.solution; "
+        "import sys, pinsts.demonstration, pinsts.solution; "
         "loaded = sorted(m for m in sys.modules if m.startswith(('pinsts.tasks', 'pinsts.plan'))); "
         "assert not loaded, loaded"
     )

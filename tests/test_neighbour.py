@@ -6,10 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings, Solver
-from pinsts.memory import Demonstration, NearestNeighbour
 from pinsts.models import human
+from pinsts.nearest import NearestNeighbour
+from pinsts.neighbour import Neighbour, Neighbours
 from pinsts.plan import Method, choose_neighbour, neighbour_candidates, plan
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, human_problem
@@ -106,6 +108,29 @@ def test_a_neighbour_that_does_not_help_in_time_is_given_up_and_every_iteration_
     assert k == 0 and kept.iterations == alone.iterations
 
 
+def test_neighbours_keeps_one_neighbour_per_demonstration_task_and_scene(demos):
+    """``Neighbours.get``: the same ``Neighbour`` for the same demonstration (by identity), task and
+    scene, another for another of any of them; the 1-NN's ``neighbour`` keeps its own demonstrations'
+    there and makes a fresh one for a demonstration that is not its own (a prediction)."""
+    kept = Neighbours()
+    a = kept.get(demos[0], HumanTask(), Scene())
+    assert isinstance(a, Neighbour) and a.demo is demos[0]
+    assert kept.get(demos[0], HumanTask(), Scene()) is a and len(kept) == 1
+    copy = Demonstration(demos[0].situation, demos[0].human_w, demos[0].robot_w, demos[0].human_qw, demos[0].robot_qw)
+    others = [
+        kept.get(copy, HumanTask(), Scene()),
+        kept.get(demos[0], HumanTask(n_basis=6), Scene()),
+        kept.get(demos[0], HumanTask(), Scene(human_damping=1.0)),
+    ]
+    assert all(o is not a for o in others) and len(kept) == 4
+    predictor = NearestNeighbour().fit([d.situation for d in demos], demos)
+    b = predictor.neighbour(demos[1], HumanTask(), Scene())
+    assert predictor.neighbour(demos[1], HumanTask(), Scene()) is b and len(predictor._neighbours) == 1
+    fresh = predictor.neighbour(copy, HumanTask(), Scene())
+    assert fresh.demo is copy and predictor.neighbour(copy, HumanTask(), Scene()) is not fresh
+    assert len(predictor._neighbours) == 1
+
+
 def test_a_plan_builds_each_neighbour_once(monkeypatch):
     """One combined plan (Experiment 2: other bodies, so every warm start is retargeted along its
     neighbour's replayed motion) and the shared robot problem of the experiments: each candidate is
@@ -114,7 +139,7 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     import pinsts.neighbour as neighbour_module
     import pinsts.plan as plan_module
     import pinsts.tasks.human as human_module
-    from pinsts.memory import SHIPPED, load_library
+    from pinsts.library import SHIPPED, load_library
 
     counts = {"neighbours": [], "bodies": [], "problems": [], "rollouts": []}
 

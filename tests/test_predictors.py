@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pinsts.demonstration import DEMO_ARRAYS, Demonstration
 from pinsts.errors import PinstsError
 from pinsts.experiments import test_situations as draw_tests
 from pinsts.ilqr import Settings
-from pinsts.memory import DEMO_ARRAYS, SHIPPED, Demonstration, Library, NearestNeighbour, load_library
+from pinsts.library import SHIPPED, Library, load_library
+from pinsts.nearest import NearestNeighbour
 from pinsts.plan import Method, plan
 from pinsts.predictors import BlendedNeighbours, KernelRidge, make
 from pinsts.situation import Situation

@@ -122,7 +122,7 @@ def test_every_joint_has_the_damping_the_dynamics_use():
 
 def test_the_demo_plan_respects_the_robot_effort_limits():
     """`make demo`'s plan (75 kg, 1.75 m, R = 10, 300, 30, combined) within the robot URDF's limits."""
-    from pinsts.memory import default_library, load_library
+    from pinsts.library import default_library, load_library
     from pinsts.models import robot
     from pinsts.plan import plan
     from pinsts.tasks.human import Situation

@@ -31,9 +31,9 @@ STATUS = {0: "survived", 5: "no tests", 33: "no tests", None: "not checked"}
 EQUIVALENT: dict[str, str] = {
     "pinsts.dynamics.x_center_of_mass__mutmut_14": "jacobianCenterOfMass without q reuses the kinematics "
     "centerOfMass(q) has just computed",
-    "pinsts.memory.xǁNearestNeighbourǁ_features__mutmut_6": "S[:, 2:6] of a 5-column S is S[:, 2:5]",
-    "pinsts.memory.xǁNearestNeighbourǁfit__mutmut_3": "dtype=None: situation rows are floats already",
-    "pinsts.memory.xǁNearestNeighbourǁfit__mutmut_20": "centring the 'log' features too: a translation "
+    "pinsts.nearest.xǁNearestNeighbourǁ_features__mutmut_6": "S[:, 2:6] of a 5-column S is S[:, 2:5]",
+    "pinsts.nearest.xǁNearestNeighbourǁfit__mutmut_3": "dtype=None: situation rows are floats already",
+    "pinsts.nearest.xǁNearestNeighbourǁfit__mutmut_20": "centring the 'log' features too: a translation "
     "leaves Euclidean distances unchanged",
     "pinsts.experiments.x_run_experiment__mutmut_151": "the progress bar's unit label (stderr, only with "
     "--progress)",

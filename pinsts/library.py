@@ -1,19 +1,9 @@
-"""Demonstrations and what they predict (paper Sections III-C, III-D, IV; docs/design.md).
-
-A demonstration is a solved standard problem (no imitation term): the situation ``(m, h, R)``, the CP
-weights of both problems, and each agent's joint-angle trajectory projected on that agent's basis
-(eq. 12: ``w_x = Psi^+ x_theta``; the basis is sampled at the T+1 knots of the states).
-
-A predictor maps a situation to a demonstration, scikit-learn style: ``fit(situations, demos)``
-returns ``self``, learned attributes end in ``_``, ``predict(situation)`` returns the demonstration.
-``NearestNeighbour`` is the paper's 1-NN with its two distances:
-
-- ``metric='log'`` (Experiment 1): Euclidean distance of ``log10 R``;
-- ``metric='normalised'`` (Experiment 2): ``(log10 R, m, h)`` normalised by the demonstrations'
-  mean and standard deviation, then Euclidean.
+"""Library files (paper Section IV; docs/file-formats.md): demonstrations with the settings they were
+made with.
 
 A library file is one ``.npz`` (format ``pinsts-demos``, versioned) holding the demonstrations and,
-in a JSON ``meta``, the settings and library versions it was made with.
+in a JSON ``meta``, the settings and library versions it was made with. ``Library.predictor()`` is
+the paper's 1-NN (``nearest``) on its demonstrations with its metric.
 """
 
 from __future__ import annotations
@@ -26,114 +16,15 @@ import numpy as np
 
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, first_difference, is_int, read_npz
+from .demonstration import DEMO_ARRAYS, Demonstration, situation_vector
 from .errors import PinstsError
+from .nearest import NearestNeighbour
 from .robots import DEFAULT_ROBOT
 from .scene import Scene
 from .situation import Situation
 
 FORMAT = "pinsts-demos"
 VERSION = 1
-
-
-@dataclass(frozen=True, eq=False)
-class Demonstration:
-    """One solved situation.
-
-    Attributes
-    ----------
-    situation : the subject and its disability weights
-    human_w : (nw_H,) CP weights of the human assistance prediction
-    robot_w : (nw_R,) CP weights of the robot controller
-    human_qw : (n_basis_H * 5,) human joint angles projected on the human basis (eq. 12)
-    robot_qw : (n_basis_R * 5,) robot joint angles projected on the robot basis (eq. 12)
-    cost : c_d, the emulation cost of its human motion when known without a replay (a predicted
-        demonstration: the predictor's estimate of the cost of a solved motion, ``pinsts.predictors``;
-        not stored in library files); None: ``Neighbour.cost`` replays the weights
-    """
-
-    situation: Situation
-    human_w: np.ndarray
-    robot_w: np.ndarray
-    human_qw: np.ndarray
-    robot_qw: np.ndarray
-    cost: float | None = None
-
-
-DEMO_ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")  # what a demonstration holds besides its situation
-
-
-def situation_vector(s: Situation) -> np.ndarray:
-    """(5,) [mass, height, R_ankle, R_knee, R_hip]."""
-    return np.array([s.mass, s.height, *s.weights])
-
-
-class NearestNeighbour:
-    """The paper's 1-nearest-neighbour predictor (k = 1).
-
-    Parameters
-    ----------
-    metric : 'log' (Experiment 1) or 'normalised' (Experiment 2)
-    """
-
-    def __init__(self, metric: str = "log"):
-        if metric not in ("log", "normalised"):
-            raise PinstsError(f"metric must be 'log' or 'normalised', got {metric!r}")
-        self.metric = metric
-
-    def _features(self, S: np.ndarray) -> np.ndarray:
-        S = np.atleast_2d(S)
-        logR = np.log10(S[:, 2:5])
-        return logR if self.metric == "log" else np.hstack([logR, S[:, 0:2]])
-
-    def fit(self, situations, demos) -> NearestNeighbour:
-        """situations: sequence of Situation (or (N, 5) array); demos: matching Demonstrations."""
-        S = np.array(
-            [situation_vector(s) if isinstance(s, Situation) else s for s in situations], dtype=float
-        )
-        if len(S) == 0 or len(S) != len(demos):
-            raise PinstsError("a predictor needs at least one demonstration, one per situation")
-        F = self._features(S)
-        self.mean_ = F.mean(axis=0) if self.metric == "normalised" else np.zeros(F.shape[1])
-        std = F.std(axis=0) if self.metric == "normalised" else np.ones(F.shape[1])
-        self.scale_ = np.where(std > 0, std, 1.0)
-        self.features_ = (F - self.mean_) / self.scale_
-        self.demos_ = list(demos)
-        return self
-
-    def distances(self, situation: Situation) -> np.ndarray:
-        """(N,) distance of the situation to every demonstration."""
-        f = (self._features(situation_vector(situation)) - self.mean_) / self.scale_
-        return np.linalg.norm(self.features_ - f, axis=1)
-
-    def predict_index(self, situation: Situation) -> int:
-        return int(np.argmin(self.distances(situation)))
-
-    def predict(self, situation: Situation) -> Demonstration:
-        """The nearest demonstration."""
-        return self.demos_[self.predict_index(situation)]
-
-    def candidates(self, situation: Situation, k: int | None = None) -> list[Demonstration]:
-        """The ``k`` nearest demonstrations, nearest first (all of them for ``k=None``)."""
-        order = np.argsort(self.distances(situation), kind="stable")
-        return [self.demos_[i] for i in order[:k]]
-
-    def __getstate__(self) -> dict:
-        """Pickled (e.g. to a Dask worker) without the neighbours it keeps: they are remade on use."""
-        return {k: v for k, v in self.__dict__.items() if k != "_neighbours"}
-
-    def neighbour(self, demo: Demonstration, task, scene):
-        """``demo`` seen through the human ``task`` on ``scene`` (``neighbour.Neighbour``: its replay,
-        c_d and its body's inertial torques, the same for every plan), kept by the predictor for its
-        own demonstrations: a plan for a new situation does not replay the library again."""
-        from .neighbour import Neighbour  # (it imports this module)
-
-        if not any(demo is d for d in self.demos_):  # a prediction of the plan's own: not kept
-            return Neighbour(demo, task, scene)
-        kept = self.__dict__.setdefault("_neighbours", {})
-        key = (id(demo), task, scene)
-        if key not in kept:
-            kept[key] = Neighbour(demo, task, scene)
-        return kept[key]
 
 
 @dataclass(frozen=True, eq=False)
