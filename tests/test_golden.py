@@ -28,8 +28,9 @@ from pinsts.tasks.human import HumanTask, Situation
 from pinsts.tasks.robot import RobotTask
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
-# the compiled core's recursion the committed experiment records were made with (pinsts.core.kernels())
-RECORDS_KERNELS = "avx2-fma"
+# what a committed record's costs are held to on every path and CPU (test_an_experiment_record_is_reproduced)
+START_RTOL = 1e-9  # the first cost of each solve: its start's one rollout
+FINAL_RTOL = 1e-4  # the final cost: 10 x the solver's stopping tolerance (Settings().tol = 1e-5)
 
 # README, "Time per iteration" table (bench_ilqr.py, method std, cold start, 80 kg, 1.8 m)
 BENCH_ILQR = {(1.0, 1.0, 1.0): (17, 5), (1.0, 1000.0, 10.0): (28, 8)}
@@ -75,14 +76,33 @@ def _cheapest_record(folder: Path) -> dict:
 @pytest.mark.parametrize("experiment", [1, 2])
 def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     """One test of the committed experiment, rerun with its own library and weights: the same
-    situation, neighbour, statuses, iteration counts and cost curves (timings aside). The records were
-    made on the compiled core with the AVX2/FMA kernels (``RECORDS_KERNELS``), which reproduces them to
-    1e-9; the Python path, or the core's own recursion on a CPU without them, whose rounding differs, to
-    the same iteration counts and final costs to 1e-6."""
+    situation, neighbour, statuses and iteration counts, and the same costs at the start and the end
+    (timings aside), alike on every path (the Python path, the compiled core with or without its
+    AVX2/FMA kernels) and every CPU.
+
+    What is held to what: the records were written on one machine; another CPU, or another path,
+    rounds differently (the kernels' fused multiply-adds, the order of a sum), and the difference
+    grows along a solve (measured: the whole cost history of a record reproduced to 1e-9 on the CPU
+    that wrote it, 1e-8 relative apart from iteration 9 on another). So:
+
+    - statuses and iteration counts exactly: a rounding difference that changed a step's acceptance
+      or the stopping decision is a change of the solver's behaviour;
+    - the first cost of each history (``START_RTOL`` = 1e-9): the start's one rollout and cost, no
+      iteration to amplify rounding (on the other CPU above the histories agreed to 1e-9 up to
+      iteration 9; here, over the 8 cheapest tests of each experiment's seed 0, the Python path is
+      2.4e-10 relative from the records at worst, the core's own recursion 3.7e-10);
+    - the final cost (``FINAL_RTOL`` = 1e-4): the solver stops when the predicted relative decrease is
+      at most ``Settings().tol`` = 1e-5, so two converged solves of one problem, one a rounding away
+      from the other, are only known to agree to about ``tol`` relative. Measured on another machine:
+      a median 3e-13 relative, 3.5e-9 at worst but for one 4-iteration robot ``imitation`` solve at
+      1.9e-5, inside ``tol``; 10 x ``tol`` leaves room for that and fails a real change of optimum.
+
+    The bit-for-bit check is ``tools/fingerprint.py``, run by hand on one machine."""
     monkeypatch.setenv(core.ENV, path)
     folder = RESULTS / f"exp{experiment}" / "seed0"
     config = json.loads((folder / "config.json").read_text())
     tasks = (HumanTask(), RobotTask(), Settings())
+    assert FINAL_RTOL == 10 * tasks[2].tol
     library = load_library(folder / "demos.npz", expect=settings_signature(*tasks))
     assert {k: config[k] for k in ("scene", "human_task", "robot_task", "solver")} == json.loads(
         json.dumps(settings_signature(*tasks))
@@ -97,9 +117,8 @@ def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     solves = [(m, p, record["methods"][m][p], want) for m, ps in golden["methods"].items() for p, want in ps.items()]
     solves += [(m, "shared_robot", record["shared_robot"][m], want) for m, want in golden["shared_robot"].items()]
     for method, problem, got, want in solves:
-        label = (experiment, index, method, problem)
+        label = str((experiment, index, method, problem))
         assert (got["status"], got["iterations"]) == (want["status"], want["iterations"]), label
-        if path == "compiled" and core.kernels() == RECORDS_KERNELS:
-            np.testing.assert_allclose(got["costs"], want["costs"], rtol=1e-9, err_msg=str(label))
-        else:
-            np.testing.assert_allclose(got["costs"][-1], want["costs"][-1], rtol=1e-6, err_msg=str(label))
+        assert len(got["costs"]) == len(want["costs"]), label
+        np.testing.assert_allclose(got["costs"][0], want["costs"][0], rtol=START_RTOL, err_msg=label)
+        np.testing.assert_allclose(got["costs"][-1], want["costs"][-1], rtol=FINAL_RTOL, err_msg=label)

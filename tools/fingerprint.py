@@ -6,6 +6,19 @@ iteration count and every cost in hexadecimal (``float.hex``: exact) and their S
 whose fingerprints are equal gave bit-identical iterations and costs.
 
     python tools/fingerprint.py OUT_DIR [--tests 10] [--seed 0]
+
+This is the project's one bit-for-bit check, and it is run by hand, on one machine: the test suite
+compares with committed records only what holds on any CPU (``tests/test_golden.py``: statuses and
+iteration counts exactly, costs to a tolerance), since another CPU or path rounds differently. To
+show that a change (say a restructuring) moves no number, fingerprint both commits on the same
+machine, path and environment (e.g. both with ``PINSTS_CORE=python``, or both on the compiled core):
+
+    git worktree add /tmp/before BASE_COMMIT      # (copy the built pinsts/*.so into it for the core)
+    PYTHONPATH=/tmp/before python tools/fingerprint.py /tmp/fp-before
+    PYTHONPATH=. python tools/fingerprint.py /tmp/fp-after
+    diff /tmp/fp-before/fingerprint.json /tmp/fp-after/fingerprint.json   # empty: bit-identical
+
+The printed SHA-256 lines are equal exactly when the two files are.
 """
 
 from __future__ import annotations
