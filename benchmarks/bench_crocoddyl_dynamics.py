@@ -1,6 +1,6 @@
 """Dynamics layer: Crocoddyl's ``problem.calc`` + ``problem.calcDiff`` against pinsts (issue 7, phase 1).
 
-Over a T-step trajectory of the same plant (the pinsts plant in Crocoddyl, ``croco_models``; empty
+Over a T-step trajectory of the same plant (the pinsts plant in Crocoddyl, ``pinsts.refine.models``; empty
 cost models, so only the dynamics and their derivatives are timed), measured side by side in one run
 (cases interleaved, each repetition timing a block of calls, the median kept):
 

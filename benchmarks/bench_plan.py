@@ -18,17 +18,19 @@ import numpy as np
 
 from pinsts import core
 from pinsts.experiments import test_situations
-from pinsts.memory import SHIPPED, load_library
+from pinsts.library import SHIPPED, load_library
+from pinsts.neighbour import Neighbours
 from pinsts.plan import Method, plan
 
-PATHS = ("python", "compiled")  # pinsts.backend's names, chosen through PINSTS_CORE
+PATHS = ("python", "compiled")
+NEIGHBOURS = Neighbours()  # the library's replays, made once for every plan (as a service would keep them)  # pinsts.backend's names, chosen through PINSTS_CORE
 
 
 def timed_plan(situation, predictor, backend: str) -> tuple[float, int]:
     """(wall time [s], iterations of both problems) of one combined plan on one backend."""
     os.environ[core.ENV] = backend
     start = time.perf_counter()
-    p = plan(situation, Method("combined"), predictor)
+    p = plan(situation, Method("combined"), predictor, neighbours=NEIGHBOURS)
     return time.perf_counter() - start, p.human.iterations + p.robot.iterations
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from pinsts.experiments import test_situations
 from pinsts.ilqr import Solver
-from pinsts.memory import SHIPPED, load_library
+from pinsts.library import SHIPPED, load_library
 from pinsts.outcome import assess
 from pinsts.plan import Method, plan
 from pinsts.refine import neighbour_start, primitives_start, refine_human

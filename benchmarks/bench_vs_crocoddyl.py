@@ -1,6 +1,6 @@
 """pinsts against Crocoddyl's FDDP on the human assistance prediction problem, measured in one run (issue 7).
 
-The same problem in both (``croco_human.py``: same model, integrator, T, dt, damping, control law and
+The same problem in both (``pinsts.refine.human``: same model, integrator, T, dt, damping, control law and
 cost, checked term by term by ``tests/test_crocoddyl_cost.py``). Per test situation (Experiment 1:
 80 kg, 1.8 m, R drawn log-uniformly in [1, 1e4], seeded) and method:
 
@@ -44,7 +44,8 @@ import numpy as np
 
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
-from pinsts.memory import SHIPPED, Demonstration, Library, load_library, settings_signature
+from pinsts.demonstration import Demonstration
+from pinsts.library import SHIPPED, Library, load_library, settings_signature
 from pinsts.models import human
 from pinsts.plan import joint_angle_weights, plan
 from pinsts.primitives import basis

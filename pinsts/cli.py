@@ -115,7 +115,7 @@ def _progress(enabled: bool):
 
 def cmd_solve(args) -> dict:
     from .ilqr import Settings
-    from .memory import default_library, load_library, settings_signature
+    from .library import default_library, load_library, settings_signature
     from .plan import Method, plan
     from .refine import require as require_refine
     from .robots import DEFAULT_ROBOT, REGISTRY, check_robot
@@ -260,7 +260,7 @@ def cmd_experiment(args) -> dict:
 
     from .experiments.report import seeds_markdown, table2_markdown
     from .experiments.run import run_experiment, run_seeds
-    from .memory import load_library
+    from .library import load_library
     from .plan import Method
 
     if not args.output.strip():

@@ -21,13 +21,14 @@ import numpy as np
 import pinocchio
 
 from . import __version__
-from .cost import Cost
-from .errors import PinstsError
 from .backend import Evaluation
+from .cost import Cost
+from .demonstration import Demonstration
+from .errors import PinstsError
 from .ilqr import OCP, ILQRResult, Settings, Solver, Start, solve
-from .memory import Demonstration, NearestNeighbour
 from .models import Agent
-from .neighbour import Neighbour
+from .nearest import NearestNeighbour
+from .neighbour import Neighbour, Neighbours
 from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
 from .primitives import basis, controls, project
 from .refine import refine_human
@@ -341,16 +342,16 @@ class Attempt:
 
 
 def _warm_starts(
-    ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(), predictor=None,
-    solver: Solver | None = None,
+    ocp: OCP, agent: Agent, candidates, human_task: HumanTask, scene: Scene = Scene(),
+    neighbours: Neighbours | None = None, solver: Solver | None = None,
 ) -> list[WarmStart]:
     """The ``WarmStart`` of each candidate demonstration (nearest first) on ``ocp``, cheapest first: one
-    rollout each, no iteration; ties keep the nearer one first. The neighbours are the plan's, each
-    replayed at most once, or the ``predictor``'s where it keeps them (``neighbour``: replayed once for
-    every plan). ``solver``: a ``Solver`` of ``ocp`` to roll them out with."""
+    rollout each, no iteration; ties keep the nearer one first. The neighbours are taken from
+    ``neighbours`` (each replayed once for every plan that shares it; a new one by default).
+    ``solver``: a ``Solver`` of ``ocp`` to roll them out with."""
     solver = Solver(ocp) if solver is None else solver
-    make = getattr(predictor, "neighbour", None) or Neighbour
-    neighbours = [make(d, human_task, scene) for d in candidates]
+    neighbours = Neighbours() if neighbours is None else neighbours
+    neighbours = [neighbours.get(d, human_task, scene) for d in candidates]
     starts = []
     for n in neighbours:
         w = n.warm_start(ocp, agent)
@@ -449,11 +450,15 @@ def plan(
     with_robot: bool = True,
     callback=None,
     scene: Scene = Scene(),
+    neighbours: Neighbours | None = None,
 ) -> Plan:
     """Solve eq. (7) and then eq. (8) for ``situation`` with ``method`` on ``scene``.
 
     ``predictor`` (fitted, e.g. ``Library.predictor()``) is needed by every method but ``std``.
     ``callback(problem, iteration, state)`` is called at every iteration ('human' or 'robot').
+    ``neighbours``: the demonstrations' replays the plan learns from (``neighbour.Neighbours``), kept
+    for the next plans that share it (an experiment's methods, a benchmark's situations); a new one by
+    default.
     """
     method = Method(method) if isinstance(method, str) else method
     neighbour = None
@@ -471,7 +476,7 @@ def plan(
     else:  # the cheapest warm starts first, each given `patience` iterations (Method)
         candidates = neighbour_candidates(predictor, situation, method.candidates)
         emulation = Solver(hocp)
-        starts = _warm_starts(hocp, h, candidates, human_task, scene, predictor, emulation)
+        starts = _warm_starts(hocp, h, candidates, human_task, scene, neighbours, emulation)
         cold_rolled = emulation.evaluate(cold)
         screened = method.screen is not None and method.warm
         if screened:

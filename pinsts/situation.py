@@ -1,6 +1,6 @@
 """Who stands up: the ``Situation`` a plan is made for, and the range it is planned in.
 
-Its own module (ours): the demonstrations (``memory``), the solution file (``solution``) and the
+Its own module (ours): the demonstrations (``demonstration``, ``library``), the solution file (``solution``) and the
 experiments name situations without building any problem (``tasks``).
 """
 

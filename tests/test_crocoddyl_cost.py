@@ -1,6 +1,6 @@
 """The human assistance prediction problem in Crocoddyl is pinsts' problem (issue 7).
 
-``benchmarks/croco_human.py`` translates a pinsts ``OCP`` term by term (gravity feed-forward in the
+``pinsts/refine/human.py`` translates a pinsts ``OCP`` term by term (gravity feed-forward in the
 actuation, the effort on the applied torque, the hinge-squared penalties as quadratic barriers). For
 the same controls, Crocoddyl's ``problem.calc`` must give pinsts' cost, term by term, to 1e-8
 relative, and each node's gradient and dynamics Jacobians must match finite differences, so that

@@ -1,6 +1,6 @@
 """Crocoddyl reproduces pinsts' dynamics: an independent check of the plant and its integrator (issue 7).
 
-The pinsts plant is rebuilt in Crocoddyl (``benchmarks/croco_models.py``: the hand force through a
+The pinsts plant is rebuilt in Crocoddyl (``pinsts/refine/models.py``: the hand force through a
 custom actuation model ``tau - b v + J^T F``); Crocoddyl's rollout of pinsts controls must reproduce
 pinsts' states, and its ``Fx, Fu`` pinsts' ``A, B``.
 """
@@ -173,7 +173,7 @@ def test_crocoddyl_com_residual_maps_to_pinsts_whole_body_com(plants, rng):
 @pytest.mark.xfail(
     strict=True,
     reason="crocoddyl 3.2.1 + pin 4.1.0: DifferentialActionModelFreeFwdDynamics' default (ABA) path "
-    "drops gravity. When this passes, the armature workaround in croco_models.free_fwd_dynamics can go.",
+    "drops gravity. When this passes, the armature workaround in pinsts.refine.models.free_fwd_dynamics can go.",
 )
 def test_canary_crocoddyl_default_aba_path_includes_gravity(plants, rng):
     model = plants["human"].model

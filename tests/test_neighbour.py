@@ -6,10 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings, Solver
-from pinsts.memory import Demonstration, NearestNeighbour
 from pinsts.models import human
+from pinsts.nearest import NearestNeighbour
+from pinsts.neighbour import Neighbour, Neighbours
 from pinsts.plan import Method, choose_neighbour, neighbour_candidates, plan
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, human_problem
@@ -106,6 +108,24 @@ def test_a_neighbour_that_does_not_help_in_time_is_given_up_and_every_iteration_
     assert k == 0 and kept.iterations == alone.iterations
 
 
+def test_neighbours_keeps_one_neighbour_per_demonstration_task_and_scene(demos):
+    """``Neighbours.get``: the same ``Neighbour`` for the same demonstration (by identity), task and
+    scene, another for another of any of them; a predictor keeps none (the plans own the replays)."""
+    kept = Neighbours()
+    a = kept.get(demos[0], HumanTask(), Scene())
+    assert isinstance(a, Neighbour) and a.demo is demos[0]
+    assert kept.get(demos[0], HumanTask(), Scene()) is a and len(kept) == 1
+    copy = Demonstration(demos[0].situation, demos[0].human_w, demos[0].robot_w, demos[0].human_qw, demos[0].robot_qw)
+    others = [
+        kept.get(copy, HumanTask(), Scene()),
+        kept.get(demos[0], HumanTask(n_basis=6), Scene()),
+        kept.get(demos[0], HumanTask(), Scene(human_damping=1.0)),
+    ]
+    assert all(o is not a for o in others) and len(kept) == 4
+    predictor = NearestNeighbour().fit([d.situation for d in demos], demos)
+    assert not hasattr(predictor, "neighbour") and "_neighbours" not in predictor.__dict__
+
+
 def test_a_plan_builds_each_neighbour_once(monkeypatch):
     """One combined plan (Experiment 2: other bodies, so every warm start is retargeted along its
     neighbour's replayed motion) and the shared robot problem of the experiments: each candidate is
@@ -114,7 +134,7 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     import pinsts.neighbour as neighbour_module
     import pinsts.plan as plan_module
     import pinsts.tasks.human as human_module
-    from pinsts.memory import SHIPPED, load_library
+    from pinsts.library import SHIPPED, load_library
 
     counts = {"neighbours": [], "bodies": [], "problems": [], "rollouts": []}
 
@@ -134,7 +154,7 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
         raise AssertionError("the plan replayed or costed a demonstration outside its Neighbour")
 
     made = counting("neighbours", neighbour_module.Neighbour)
-    monkeypatch.setattr(plan_module, "Neighbour", made)  # made by the plan, or kept by the predictor:
+    monkeypatch.setattr(plan_module, "Neighbour", made)  # made by the plan's Neighbours:
     monkeypatch.setattr(neighbour_module, "Neighbour", made)
     scene_human = Scene.human
     monkeypatch.setattr(Scene, "human", lambda self, m, h: counts["bodies"].append(m) or scene_human(self, m, h))
@@ -147,7 +167,8 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
     quick = Settings(max_iter=2)
     predictor = library.predictor()
-    p = plan(situation, Method("combined", candidates=3), predictor, settings=quick)
+    kept = Neighbours()  # the replays, owned by the plans that share them
+    p = plan(situation, Method("combined", candidates=3), predictor, settings=quick, neighbours=kept)
     plan_module.plan_robot(  # the experiments' shared robot problem, from the same neighbour
         human(75.0, 1.75, damping=Scene().human_joint_damping), p.human_ocp, p.human, p.method, p.neighbour,
         p.human_task, p.robot_task, quick,
@@ -159,22 +180,27 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     assert len(counts["bodies"]) == 4 and counts["bodies"].count(75.0) == 1
     assert sorted(id(s) for s in counts["problems"]) == sorted(id(d.situation) for d in counts["neighbours"])
     assert len(counts["rollouts"]) == len(set(counts["rollouts"])) == 3  # one rollout per neighbour
-    # the predictor keeps its demonstrations' neighbours: the next plan, for another person, with the
-    # same candidates, replays none of them again, and learns from the same neighbour's motion
-    again = plan(Situation(76.0, 1.75, (10.0, 300.0, 30.0)), Method("combined", candidates=3), predictor, settings=quick)
+    # the next plan sharing the replays, for another person, with the same candidates, replays none of
+    # them again, and learns from the same neighbour's motion; a plan without them replays its own
+    again = plan(
+        Situation(76.0, 1.75, (10.0, 300.0, 30.0)), Method("combined", candidates=3), predictor, settings=quick,
+        neighbours=kept,
+    )
     assert len(counts["neighbours"]) == 3 and len(counts["rollouts"]) == 3 and len(counts["bodies"]) == 5
-    assert again.neighbour in [predictor.neighbour(d, p.human_task, Scene()) for d in counts["neighbours"]]
+    assert again.neighbour in [kept.get(d, p.human_task, Scene()) for d in counts["neighbours"]]
+    plan(Situation(76.0, 1.75, (10.0, 300.0, 30.0)), Method("combined", candidates=3), predictor, settings=quick)
+    assert len(counts["neighbours"]) == 6
     # the robot's planned motion along the neighbour's hand path, kept for the imitation target
     from pinsts.tasks.robot import robot_motion_along
 
-    kept = again.neighbour.robot_motion
-    assert kept is again.neighbour.robot_motion  # made once
-    assert np.array_equal(kept, robot_motion_along(Scene().robot(), again.neighbour.body, again.neighbour.Q))
-    # sent to another process (a Dask worker), the predictor leaves what it keeps behind
+    motion = again.neighbour.robot_motion
+    assert motion is again.neighbour.robot_motion  # made once
+    assert np.array_equal(motion, robot_motion_along(Scene().robot(), again.neighbour.body, again.neighbour.Q))
+    # sent to another process (a Dask worker), the predictor is its demonstrations and their features only
     import pickle
 
     copy = pickle.loads(pickle.dumps(predictor))
-    assert "_neighbours" not in copy.__dict__ and len(pickle.dumps(predictor)) < 100_000
+    assert len(pickle.dumps(predictor)) < 100_000
     assert copy.predict(situation).situation == predictor.predict(situation).situation
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from ..atomic import write_text
 from ..checks import check_fields, first_difference, is_int, is_number
 from ..errors import PinstsError
-from ..memory import DEMO_ARRAYS, Demonstration, situation_vector
+from ..demonstration import DEMO_ARRAYS, Demonstration, situation_vector
 from ..plan import METHODS
 from ..situation import Situation
 from .design import test_situations

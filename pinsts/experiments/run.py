@@ -24,7 +24,8 @@ from ..checks import first_difference, is_int
 from ..engine import WORKER_TIMEOUT_S, executor
 from ..errors import PinstsError
 from ..ilqr import Settings
-from ..memory import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
+from ..library import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
+from ..neighbour import Neighbours
 from ..plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
 from ..tasks.human import HumanTask
 from ..tasks.robot import RobotTask
@@ -187,6 +188,7 @@ def _record(r) -> dict:
 def _run_test(args) -> dict:
     index, situation, library, human_task, robot_task, settings, weights = args
     predictor = library.predictor()
+    neighbours = Neighbours()  # the four methods' plans replay each demonstration once between them
     record = {
         "test": index,
         "situation": {"mass": situation.mass, "height": situation.height, "weights": list(situation.weights)},
@@ -196,7 +198,7 @@ def _run_test(args) -> dict:
     plans = {}
     for name in METHODS:
         method = Method(name, kappa_human=weights[0], lambda_robot=weights[1], candidates=weights[2])
-        p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings)
+        p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings, neighbours=neighbours)
         record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
         record["ok"][name] = p.outcome.ok  # the plan holds (outcome.py)
     record["neighbour"] = library.demos.index(
@@ -216,7 +218,7 @@ def _run_test(args) -> dict:
 
 
 def _check_library(library: Library, experiment: int, signature: dict, name: str) -> None:
-    """The one rule for libraries (``memory.check_settings``), and a library of this experiment."""
+    """The one rule for libraries (``library.check_settings``), and a library of this experiment."""
     check_settings(library, signature, name)
     if library.meta.get("experiment") not in (None, experiment):
         raise PinstsError(

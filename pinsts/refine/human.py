@@ -10,7 +10,7 @@ The problem is translated term by term from a pinsts ``OCP`` (``pinsts.tasks.hum
 so that its parameters (weights, bounds, knots) can never drift from ours:
 
 - plant: the same Pinocchio model (from our URDF), damping, ``dt``, ``T`` and semi-implicit Euler
-  (``croco_models``: the hand force through the custom actuation, loco-3d/crocoddyl issue 1416);
+  (``pinsts.refine.models``: the hand force through the custom actuation, loco-3d/crocoddyl issue 1416);
 - control law: pinsts applies ``tau_t = g(q_t) + (Psi w)_t`` (``ControlLaw.gravity``). Crocoddyl's control is
   that CP part at full rate: ``u = [u_tau (nv), F (2)]`` with the gravity feed-forward inside the
   actuation, ``ActuationModelGravityForce``::
@@ -51,7 +51,7 @@ infinite).
 Crocoddyl's own frame residuals cannot be used: with crocoddyl 3.2.1 and pin 4.1.0 (cmeel wheels),
 ``ResidualModelFrameTranslation`` reads ``oMf`` as zeros after the node's calc and may crash the
 interpreter (the same mismatch between the Pinocchio compiled into libcrocoddyl and the pin wheel as
-the ABA path's missing gravity, ``croco_models.free_fwd_dynamics``). The hand's kinematics therefore go
+the ABA path's missing gravity, ``models.free_fwd_dynamics``). The hand's kinematics therefore go
 through small Python residuals with their own ``pin.Data``. ``ResidualModelState`` and
 ``ResidualModelCoMPosition`` are right (checked by the cost test and by finite differences).
 
