@@ -6,9 +6,9 @@ side in one run:
 - ``primitives``: pinsts ``combined`` with the shipped library (``plan(..., with_robot=False)``);
 - ``refined``: that solution refined over full-rate controls by FDDP (``pinsts.refine``), the
   primitives' solve included in its time;
-- ``neighbour``: FDDP from the neighbour's own refined solution (its demonstration's std solve refined
-  once, here, as a library with refined solutions would store it), retargeted to this body along its
-  motion (``pinsts.refine.retarget_controls``), the primitives' solve included (it chooses the neighbour);
+- ``neighbour``: FDDP from the neighbour's own refined solution (stored in the shipped library,
+  ``pinsts demos --refine``), retargeted to this body along its motion (``pinsts.refine.neighbour_start``),
+  the primitives' solve included (it chooses the neighbour): what ``Method(refine=True)`` does;
 - ``cold``: FDDP from the cold start (u = 0: the posture held by g(q)).
 
 Per situation: each run's final cost over FDDP-cold's, and its time to first get within 1% of
@@ -33,14 +33,12 @@ import time
 import numpy as np
 
 from pinsts.experiments import test_situations
-from pinsts.ilqr import Solver
-from pinsts.library import SHIPPED, load_library
+from pinsts.library import SHIPPED, check_refined, load_library
 from pinsts.outcome import assess
 from pinsts.plan import Method, plan
-from pinsts.refine import neighbour_start, primitives_start, refine_human
+from pinsts.refine import neighbour_start, primitives_start
 from pinsts.refine.human import croco_problem, solve_fddp
 from pinsts.scene import Scene
-from pinsts.tasks.human import human_problem
 
 RUNS = ("primitives", "refined", "neighbour")
 
@@ -51,17 +49,7 @@ def time_to(times, costs, target: float) -> float:
     return float(np.asarray(times)[hit[0]]) if hit.size else np.inf
 
 
-def refined_demos(library) -> dict[int, np.ndarray]:
-    """{id(demo): its std solution refined (Crocoddyl's full-rate controls (T, nu))} for every demonstration
-    (what a library with refined solutions stores)."""
-    out = {}
-    for demo in library.demos:
-        ocp = human_problem(demo.situation)
-        out[id(demo)] = refine_human(ocp, Solver(ocp).evaluate(demo.human_w)).open_loop
-    return out
-
-
-def situation_row(situation, predictor, refined: dict) -> dict:
+def situation_row(situation, predictor) -> dict:
     """One situation: FDDP cold, the primitives, both refinements, and the refined plan's outcome."""
     t0 = time.perf_counter()
     p = plan(situation, Method("combined"), predictor, with_robot=False)
@@ -80,7 +68,7 @@ def situation_row(situation, predictor, refined: dict) -> dict:
     agent = Scene().human(situation.mass, situation.height)
     starts = {
         "refined": primitives_start(ocp, p.human),
-        "neighbour": neighbour_start(ocp, p.neighbour, refined[id(p.demo)], agent),
+        "neighbour": neighbour_start(ocp, p.neighbour, p.demo.human_u, agent),
     }
     for name, u0 in starts.items():
         _, trace, ok, wall = solve_fddp(problem, u0)
@@ -146,9 +134,9 @@ def main(argv=None) -> dict:
     out = {}
     for e in (int(x) for x in a.experiments.split(",")):
         library = load_library(SHIPPED[e])
-        refined = refined_demos(library)
+        check_refined(library, SHIPPED[e])
         predictor = library.predictor()
-        rows = [situation_row(s, predictor, refined) for s in test_situations(e, 100, 0)[: a.tests]]
+        rows = [situation_row(s, predictor) for s in test_situations(e, 100, 0)[: a.tests]]
         report(e, rows)
         out[e] = rows
     if a.json:

@@ -7,7 +7,10 @@ cost, checked term by term by ``tests/test_crocoddyl_cost.py``). Per test situat
 - pinsts ``std`` (cold start: zero CP weights, i.e. hold the posture by g(q)), ``warm`` (the nearest
   demonstration's CP weights), ``imitation`` and ``combined`` (``pinsts.plan.plan(..., with_robot=False)``);
 - Crocoddyl FDDP ``cold`` (u = 0: the same motion as pinsts' cold start) and ``warm`` (the neighbour's
-  controls at full rate, ``u = Psi w``, and their rollout as states).
+  controls at full rate, ``u = Psi w``, and their rollout as states);
+- pinsts ``refined``: ``combined``, then FDDP from the start ``Method(refine=True)`` takes (the
+  neighbour's refined solution retargeted where the library holds one, else the primitives' solution),
+  its time counted from the plan's start (``pinsts.refine``).
 
 The demonstrations are the shipped Experiment 1 library when it exists and matches the settings,
 else a library built here (solved std problems, R_j drawn from {1, 10, 100, 1000, 10000}).
@@ -42,19 +45,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
-from pinsts.demonstration import Demonstration
 from pinsts.library import SHIPPED, Library, load_library, settings_signature
-from pinsts.models import human
-from pinsts.plan import joint_angle_weights, plan
+from pinsts.plan import joint_angle_weights, plan, refinement_start
 from pinsts.primitives import basis
+from pinsts.refine import primitives_start
 from pinsts.refine.human import croco_problem, pinsts_cost, solve_fddp
 from pinsts.scene import Scene
 from pinsts.tasks.human import HumanTask, Situation, human_problem, solve_human
 from pinsts.tasks.robot import RobotTask
 
 PINSTS_METHODS = ("std", "warm", "imitation", "combined")
+REFINED = "refined"  # combined, then refined over full-rate controls (pinsts.refine, Method(refine=True))
 CROCO_METHODS = ("cold", "warm")
 GRID = (1.0, 10.0, 100.0, 1000.0, 10000.0)
 
@@ -108,6 +112,23 @@ def run_pinsts(situation: Situation, method: str, predictor, task: HumanTask) ->
     start = end - r.time_s  # plan returns right after the solve; its time_s excludes the model build
     times = np.concatenate([[0.0], np.array(stamps) - start])
     return Run(r.iterations, r.status, r.time_s, r.cost, times, np.array(r.costs))
+
+
+def run_refined(situation: Situation, predictor, task: HumanTask, problem) -> Run:
+    """pinsts ``combined``, then its refinement by FDDP on ``problem`` (the situation's human problem in
+    Crocoddyl, built beforehand) from the start ``Method(refine=True)`` takes (``plan.refinement_start``:
+    the neighbour's refined solution retargeted, else the primitives' solution); times from the plan's
+    start, the primitives' solve included."""
+    t0 = time.perf_counter()
+    p = plan(situation, "combined", predictor, human_task=task, with_robot=False)
+    u0 = refinement_start(p.human_ocp, p.neighbour, Scene().human(situation.mass, situation.height))
+    u0 = primitives_start(p.human_ocp, p.human) if u0 is None else u0
+    t_primitives = time.perf_counter() - t0
+    _, trace, converged, wall = solve_fddp(problem, u0)
+    times = np.concatenate([[0.0], t_primitives + np.array(trace.times)])
+    costs = np.concatenate([[p.human.costs[0]], trace.costs])
+    status = "converged" if converged else "stopped"
+    return Run(len(trace.costs) - 1, status, t_primitives + wall, float(trace.costs[-1]), times, costs)
 
 
 def run_croco(problem, u0: np.ndarray, maxiter: int) -> Run:
@@ -182,6 +203,7 @@ def main(argv=None) -> dict:
         for _ in range(reps):  # interleaved: every case once per repetition
             for m in PINSTS_METHODS:
                 runs.setdefault(("pinsts", m), []).append(run_pinsts(s, m, predictor, task))
+            runs.setdefault(("pinsts", REFINED), []).append(run_refined(s, predictor, task, problem))
             for m in CROCO_METHODS:
                 runs.setdefault(("crocoddyl", m), []).append(run_croco(problem, starts[m], a.maxiter))
         # Crocoddyl's final controls, costed by pinsts (the same function: a check)
@@ -205,7 +227,7 @@ def main(argv=None) -> dict:
             "| solver | method | iterations | status | wall time [s] | final cost | croco/pinsts time | croco/pinsts cost |"
         )
         print("|---|---|---:|---|---:|---:|---:|---:|")
-        counterpart = {"std": "cold", "warm": "warm", "imitation": "cold", "combined": "cold"}
+        counterpart = {"std": "cold", "warm": "warm", "imitation": "cold", "combined": "cold", REFINED: "cold"}
         for (solver, m), r in med.items():
             ratio_t = ratio_c = ""
             if solver == "pinsts":
@@ -221,7 +243,7 @@ def main(argv=None) -> dict:
         )
         print("|---|---|---:|---:|---:|---:|")
         eq = {}
-        for m in PINSTS_METHODS:
+        for m in PINSTS_METHODS + (REFINED,):
             for cm in CROCO_METHODS:
                 target, tp, tc = equal_cost(runs[("pinsts", m)], runs[("crocoddyl", cm)])
                 eq[f"{m}/{cm}"] = {"cost": target, "pinsts_s": tp, "croco_s": tc}
@@ -264,7 +286,7 @@ def main(argv=None) -> dict:
             "| pinsts method | vs Crocoddyl | croco/pinsts time at own stops | pinsts/croco time at equal cost |"
         )
         print("|---|---|---:|---:|")
-        for m in PINSTS_METHODS:
+        for m in PINSTS_METHODS + (REFINED,):
             for cm in CROCO_METHODS:
                 own = [
                     r["runs"][f"crocoddyl/{cm}"]["time_s"] / r["runs"][f"pinsts/{m}"]["time_s"]

@@ -115,7 +115,7 @@ def _progress(enabled: bool):
 
 def cmd_solve(args) -> dict:
     from .ilqr import Settings
-    from .library import default_library, load_library, settings_signature
+    from .library import check_refined, default_library, load_library, settings_signature
     from .plan import Method, plan
     from .refine import require as require_refine
     from .robots import DEFAULT_ROBOT, REGISTRY, check_robot
@@ -146,6 +146,8 @@ def cmd_solve(args) -> dict:
         library = load_library(
             library_path, expect=settings_signature(human_task, robot_task, settings, scene)
         )
+        if method.refine and method.needs_demos:  # the refinement starts from the neighbour's refined solution
+            check_refined(library, library_path)
         predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
     try:
@@ -231,8 +233,12 @@ def cmd_robots(args) -> dict:
 
 def cmd_demos(args) -> dict:
     from .experiments.run import write_library
+    from .refine import RefineSettings
+    from .refine import require as require_refine
 
     check_writable(args.output)
+    if args.refine:
+        require_refine()  # one line on what to install, before any solve
     library = write_library(
         args.output,
         args.experiment,
@@ -242,8 +248,10 @@ def cmd_demos(args) -> dict:
         progress=not args.json,
         scheduler=args.scheduler,
         scheduler_timeout=args.scheduler_timeout,
+        refine=RefineSettings() if args.refine else None,
     )
     summary = {
+        "refined": library.refined,
         "experiment": args.experiment,
         "count": len(library.demos),
         "seed": args.seed,
@@ -565,6 +573,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = _command(sub, "demos", cmd_demos)
     p.add_argument("--experiment", type=int, choices=[1, 2], required=True)
     p.add_argument("--count", type=_workers, default=15, help="number of demonstrations (default 15)")
+    p.add_argument(
+        "--refine",
+        action="store_true",
+        help="also store each demonstration's human solution refined over full-rate controls (the warm start "
+        "of solve --refine; needs pip install 'pinsts[refine]')",
+    )
     _add_seed_and_workers(p)
     p.add_argument("--output", required=True, help="library file to write (.npz)")
 

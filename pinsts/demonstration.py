@@ -31,6 +31,9 @@ class Demonstration:
     cost : c_d, the emulation cost of its human motion when known without a replay (a predicted
         demonstration: the predictor's estimate of the cost of a solved motion, ``pinsts.predictors``;
         not stored in library files); None: ``Neighbour.cost`` replays the weights
+    human_u : (T, 7) its human solution refined over full-rate controls (``pinsts.refine``: Crocoddyl's
+        controls, the torques beyond the gravity feed-forward and the force), the warm start of a
+        refinement that learns from it; None where the library was made without refinement
     """
 
     situation: Situation
@@ -39,9 +42,11 @@ class Demonstration:
     human_qw: np.ndarray
     robot_qw: np.ndarray
     cost: float | None = None
+    human_u: np.ndarray | None = None
 
 
 DEMO_ARRAYS = ("human_w", "robot_w", "human_qw", "robot_qw")  # what a demonstration holds besides its situation
+REFINED_ARRAYS = ("human_u",)  # and what a library made with refinement holds too
 
 
 def situation_vector(s: Situation) -> np.ndarray:

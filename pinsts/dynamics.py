@@ -35,7 +35,6 @@ import pinocchio as pin
 from .kinematics import PLANAR, WORLD, Kinematics, Workspace
 
 
-
 @dataclass(frozen=True)
 class Layout:
     """Named slices of a plant's state ``x = [q_H, q_R, v_H, v_R]`` [rad, rad/s] and controls

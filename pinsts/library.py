@@ -16,7 +16,7 @@ import numpy as np
 
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, first_difference, is_int, read_npz
-from .demonstration import DEMO_ARRAYS, Demonstration, situation_vector
+from .demonstration import DEMO_ARRAYS, REFINED_ARRAYS, Demonstration, situation_vector
 from .errors import PinstsError
 from .nearest import NearestNeighbour
 from .robots import DEFAULT_ROBOT
@@ -24,7 +24,7 @@ from .scene import Scene
 from .situation import Situation
 
 FORMAT = "pinsts-demos"
-VERSION = 1
+VERSION = 2  # 2: the refined human solutions (``human_u``) where ``meta["refine"]`` says so; 1 reads too
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +37,11 @@ class Library:
     @property
     def metric(self) -> str:
         return self.meta.get("metric", "log")
+
+    @property
+    def refined(self) -> bool:
+        """Whether its demonstrations hold their refined human solutions (``Demonstration.human_u``)."""
+        return self.meta.get("refine") is not None
 
     def predictor(self) -> NearestNeighbour:
         return NearestNeighbour(self.metric).fit([d.situation for d in self.demos], self.demos)
@@ -68,11 +73,15 @@ def save_library(path, library: Library) -> str:
     """Write a library atomically (its meta's ``count`` is the number of demonstrations). Returns the
     path. A meta that ``load_library`` would refuse is refused here, before anything is written."""
     d = library.demos
-    meta = {"format": FORMAT, "version": VERSION, **library.meta, "count": len(d)}
+    meta = {**library.meta, "format": FORMAT, "version": VERSION, "count": len(d)}
     check_fields("the library to write", "meta", meta, META_TYPES)
+    _check_refine(meta, "the library to write")
+    names = DEMO_ARRAYS + (REFINED_ARRAYS if library.refined else ())
+    if library.refined and any(x.human_u is None for x in d):
+        raise PinstsError("the library to write says it is refined, but a demonstration has no refined solution")
     arrays = {
         "situations": np.array([situation_vector(x.situation) for x in d]),
-        **{name: np.array([getattr(x, name) for x in d]) for name in DEMO_ARRAYS},
+        **{name: np.array([getattr(x, name) for x in d]) for name in names},
         "meta": np.array(json.dumps(meta)),
     }
     return write_atomic(path, lambda tmp: np.savez_compressed(tmp, **arrays), suffix=".npz")
@@ -85,13 +94,33 @@ def library_shapes(meta: dict) -> dict:
     """The shape (None: the demonstration count) of every array of a library made with ``meta``'s task
     settings: the CP weights and the projected joint angles of its problems."""
     nh, nr = meta["human_task"]["n_basis"], meta["robot_task"]["n_basis"]
-    return {
+    shapes = {
         "situations": (None, 5),
         "human_w": (None, nh * CHANNELS),
         "robot_w": (None, nr * CHANNELS),
         "human_qw": (None, nh * 5),
         "robot_qw": (None, nr * 5),
     }
+    if meta.get("refine") is not None:  # the refined solutions: full-rate controls of T steps (the scene's,
+        shapes["human_u"] = (None, None, CHANNELS)  # which check_settings holds to the problem's)
+    return shapes
+
+
+def _check_refine(meta: dict, path) -> None:
+    """``meta["refine"]`` (optional): None, or the refinement's settings (``refine.RefineSettings``)."""
+    refine = meta.get("refine")
+    if refine is not None and not isinstance(refine, dict):
+        raise PinstsError(f"{path}: meta field refine must be null or the refinement's settings, got {refine!r:.60}")
+
+
+def check_refined(library: Library, path: str = "the library") -> None:
+    """A refinement that learns from ``library`` needs its refined solutions: a one-line refusal,
+    naming what differs, for a library made without them."""
+    if not library.refined:
+        raise PinstsError(
+            f"{path} holds no refined solutions (made without refinement, library format version "
+            f"{library.meta.get('version', 1)}); rebuild it with `pinsts demos --refine`, or plan with --method std"
+        )
 
 
 def _task_settings(value) -> bool:
@@ -135,20 +164,22 @@ def load_library(path, expect: dict | None = None) -> Library:
     data, meta = read_npz(path, "demonstration library")
     check_format(path, meta, FORMAT, VERSION, "demonstration library")
     check_fields(path, "meta", meta, META_TYPES)
+    _check_refine(meta, path)
+    library = Library((), meta)
+    if expect is not None:  # first: a library of other settings has arrays of other shapes too
+        check_settings(library, expect, path)
     shapes = library_shapes(meta)
     missing = [k for k in shapes if k not in data]
     if missing:
         raise PinstsError(f"{path} is incomplete: missing {', '.join(missing)}")
     for name, shape in shapes.items():
         check_array(path, name, data[name], (meta["count"], *shape[1:]))
-    library = Library((), meta)
-    if expect is not None:
-        check_settings(library, expect, path)
+    names = DEMO_ARRAYS + (REFINED_ARRAYS if library.refined else ())
     try:
         demos = tuple(
             Demonstration(
                 situation=Situation(float(s[0]), float(s[1]), tuple(float(r) for r in s[2:])),
-                **{name: data[name][i].astype(float) for name in DEMO_ARRAYS},
+                **{name: data[name][i].astype(float) for name in names},
             )
             for i, s in enumerate(data["situations"])
         )

@@ -31,7 +31,7 @@ from .nearest import NearestNeighbour
 from .neighbour import Neighbour, Neighbours
 from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
 from .primitives import basis, controls, project
-from .refine import refine_human
+from .refine import neighbour_start, refine_human
 from .scene import Scene
 from .situation import Situation
 from .solution import Solution
@@ -87,8 +87,10 @@ class Method:
     order.
 
     ``refine``: the human prediction re-solved over full-rate controls after the primitives' solve
-    (``pinsts.refine``: Crocoddyl's FDDP on the same cost, warm-started with the primitives' solution);
-    the robot controller then follows the refined prediction. Off for the paper's methods (Table II).
+    (``pinsts.refine``: Crocoddyl's FDDP on the same cost), warm-started with the neighbour's refined
+    solution retargeted to this body where the method learns from a neighbour (its library made with
+    ``pinsts demos --refine``), else with the primitives' solution; the robot controller then follows the
+    refined prediction. Off for the paper's methods (Table II).
     """
 
     name: str = "std"
@@ -440,6 +442,25 @@ def _screened(hocp: OCP, attempts: list[Attempt], starts: list[WarmStart], cold:
     return [screened[i] for i in order]
 
 
+def refinement_start(hocp: OCP, neighbour: Neighbour | None, h: Agent) -> np.ndarray | None:
+    """The refinement's warm start (``Method.refine``): the neighbour's refined solution retargeted to
+    this body (``refine.neighbour_start``) where the plan learns from one, else None (the primitives'
+    solution). A neighbour without a refined solution is refused in one line."""
+    if neighbour is None:
+        return None
+    if neighbour.demo.human_u is None:
+        raise PinstsError(
+            "the neighbour has no refined solution: refining a plan that learns from demonstrations needs a "
+            "library made with `pinsts demos --refine`, or plan with --method std"
+        )
+    if neighbour.demo.human_u.shape != (hocp.T, hocp.plant.nu):
+        raise PinstsError(
+            f"the neighbour's refined solution has {neighbour.demo.human_u.shape[0]} steps, this problem "
+            f"{hocp.T}: the library was made with another horizon"
+        )
+    return neighbour_start(hocp, neighbour, neighbour.demo.human_u, h)
+
+
 def plan(
     situation: Situation,
     method: Method | str = "std",
@@ -488,8 +509,8 @@ def plan(
         k, hres = solve_with_patience(hocp, attempts, settings, method.patience, cb)
         neighbour, lambda_human = attempts[k].neighbour, attempts[k].lambda_human
     primitives = None
-    if method.refine:  # the full-rate optimum of the same problem, from the primitives' solution
-        primitives, hres = hres, refine_human(hocp, hres)
+    if method.refine:  # the full-rate optimum of the same problem, from the neighbour's or the primitives'
+        primitives, hres = hres, refine_human(hocp, hres, refinement_start(hocp, neighbour, h))
 
     rocp = rres = None
     if with_robot:

@@ -126,7 +126,7 @@ def test_library_round_trip(tmp_path, rng):
         assert d1.situation == d0.situation
         for name in ("human_w", "robot_w", "human_qw", "robot_qw"):
             assert np.array_equal(getattr(d1, name), getattr(d0, name)), name
-    expected = {"format": "pinsts-demos", "version": 1, **_meta(), "count": 5}
+    expected = {"format": "pinsts-demos", "version": 2, **_meta(), "count": 5}
     assert back.meta == json.loads(json.dumps(expected))  # the settings as JSON keeps them
 
 

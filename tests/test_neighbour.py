@@ -200,7 +200,8 @@ def test_a_plan_builds_each_neighbour_once(monkeypatch):
     import pickle
 
     copy = pickle.loads(pickle.dumps(predictor))
-    assert len(pickle.dumps(predictor)) < 100_000
+    arrays = sum(getattr(d, k).nbytes for d in predictor.demos_ for k in ("human_w", "robot_w", "human_qw", "robot_qw", "human_u"))
+    assert len(pickle.dumps(predictor)) < arrays + 30_000  # its demonstrations' arrays, no replay (each is ~0.5 MB)
     assert copy.predict(situation).situation == predictor.predict(situation).situation
 
 

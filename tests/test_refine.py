@@ -72,8 +72,9 @@ def test_a_cap_is_reported_as_such():
 
 
 def test_a_refined_plan_holds_and_its_robot_follows_the_refined_prediction(tmp_path):
-    """``pinsts solve --refine``: the plan holds (exit 0), the robot problem's human torques are the
-    refined open-loop torques, and the solution file says what was refined from what."""
+    """``pinsts solve --refine``: the plan holds (exit 0; combined: from the shipped library's refined
+    neighbour), the robot problem's human torques are the refined open-loop torques, and the solution file
+    says what was refined from what."""
     from pinsts.cli import main
     from pinsts.solution import load
 
@@ -86,7 +87,8 @@ def test_a_refined_plan_holds_and_its_robot_follows_the_refined_prediction(tmp_p
     solution = load(str(out))
     meta = solution.meta
     assert meta["ok"] and meta["refined_from"]["converged"] and meta["refined_from"]["cost"] > meta["human"]["cost"]
-    assert meta["human_costs"][0] == pytest.approx(meta["refined_from"]["cost"], rel=1e-8)
+    assert meta["human_costs"][-1] == pytest.approx(meta["human"]["cost"], rel=1e-8)
+    assert p.human.costs[0] == pytest.approx(p.primitives.cost, rel=1e-8)  # std: from the primitives' solution
 
 
 def test_refine_without_crocoddyl_is_one_line_and_writes_nothing(tmp_path):
@@ -114,3 +116,36 @@ def test_the_paper_methods_do_not_refine():
     summary = plan(SITUATION, "std", with_robot=False).summary()
     assert summary["refined_from"] is None
     json.dumps(summary)
+
+
+def test_a_refined_library_round_trips_and_an_unrefined_one_is_refused(tmp_path):
+    """``pinsts demos --refine``: each demonstration keeps its human solution refined (the neighbour's
+    warm start of a refinement); the file round-trips it (format version 2), and a library made without
+    refinement (version 1, the committed records') is refused for a refinement that learns from it, in
+    one line naming the file, with nothing written."""
+    from pathlib import Path
+
+    from pinsts.cli import main
+    from pinsts.errors import PinstsError
+    from pinsts.experiments.run import build_library
+    from pinsts.library import check_refined, load_library, save_library
+
+    library = build_library(1, count=2, workers=1, refine=RefineSettings())
+    assert library.refined and all(d.human_u.shape == (100, 7) for d in library.demos)
+    back = load_library(save_library(tmp_path / "refined.npz", library))
+    assert back.refined and back.meta["version"] == 2 and back.meta["refine"] == {"max_iter": 500, "th_stop": 1e-9}
+    for a, b in zip(back.demos, library.demos):
+        np.testing.assert_array_equal(a.human_u, b.human_u)
+    # the stored controls are the refinement of the demonstration's own std solution
+    demo = back.demos[0]
+    ocp = human_problem(demo.situation)
+    primitives = Solver(ocp).evaluate(demo.human_w)
+    X, U = rollout(ocp.plant, ocp.law, ocp.plant.create_data(), ocp.x0, demo.human_u)
+    assert Solver(ocp).evaluate_rollout(demo.human_w, X, U).cost < primitives.cost
+    old = Path(__file__).resolve().parent.parent / "results" / "exp1" / "seed0" / "demos.npz"
+    with pytest.raises(PinstsError, match="holds no refined solutions"):
+        check_refined(load_library(old), str(old))
+    out = tmp_path / "never.npz"
+    code = main(["solve", "--mass", "80", "--height", "1.8", "--weights", "10,10,10", "--method", "combined",
+                 "--refine", "--library", str(old), "--output", str(out)])
+    assert code == 2 and not out.exists()

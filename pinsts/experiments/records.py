@@ -16,8 +16,8 @@ import numpy as np
 
 from ..atomic import write_text
 from ..checks import check_fields, first_difference, is_int, is_number
+from ..demonstration import DEMO_ARRAYS, REFINED_ARRAYS, Demonstration, situation_vector
 from ..errors import PinstsError
-from ..demonstration import DEMO_ARRAYS, Demonstration, situation_vector
 from ..plan import METHODS
 from ..situation import Situation
 from .design import test_situations
@@ -43,7 +43,8 @@ def _journal_line(index: int, situation: Situation, demo) -> str:
     """One solved candidate as a JSON line: its index in the candidate stream, its situation, and the
     demonstration's arrays (None: it did not converge). JSON floats are exact (shortest repr)."""
     record = {"candidate": index, "situation": situation_vector(situation).tolist()}
-    record["demo"] = None if demo is None else {k: getattr(demo, k).tolist() for k in DEMO_ARRAYS}
+    names = DEMO_ARRAYS + (() if demo is None or demo.human_u is None else REFINED_ARRAYS)
+    record["demo"] = None if demo is None else {k: getattr(demo, k).tolist() for k in names}
     return json.dumps(record) + "\n"
 
 
@@ -77,8 +78,9 @@ def read_journal(path: str, header: dict, candidates: list[Situation]) -> dict:
             ok = ok and np.array_equal(r["situation"], situation_vector(candidates[i]))
             demo = r["demo"]
             if ok and demo is not None:
-                demo = Demonstration(candidates[i], *(np.array(demo[k], dtype=float) for k in DEMO_ARRAYS))
-                ok = all(np.all(np.isfinite(getattr(demo, k))) for k in DEMO_ARRAYS)
+                names = DEMO_ARRAYS + (REFINED_ARRAYS if header.get("refine") is not None else ())
+                demo = Demonstration(candidates[i], **{k: np.array(demo[k], dtype=float) for k in names})
+                ok = all(np.all(np.isfinite(getattr(demo, k))) for k in names)
         except (json.JSONDecodeError, RecursionError, KeyError, TypeError, ValueError):
             ok = False
         if not ok:

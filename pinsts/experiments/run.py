@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 from concurrent.futures import as_completed
+from dataclasses import asdict, replace
 
 import numpy as np
 import pinocchio
@@ -23,11 +24,12 @@ from ..atomic import write_atomic, write_text
 from ..checks import first_difference, is_int
 from ..engine import WORKER_TIMEOUT_S, executor
 from ..errors import PinstsError
-from ..ilqr import Settings
+from ..ilqr import Settings, Solver
 from ..library import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from ..neighbour import Neighbours
 from ..plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
-from ..tasks.human import HumanTask
+from ..refine import RefineSettings, refine_human
+from ..tasks.human import HumanTask, human_problem
 from ..tasks.robot import RobotTask
 from .design import (
     _check_demo_count,
@@ -54,9 +56,20 @@ from .report import seed_statistics, seeds_markdown, statistics, write_outputs
 
 
 def _solve_demo(args):
-    situation, human_task, robot_task, settings = args
+    """One candidate's std plan as a demonstration (None: it did not converge), with its human solution
+    refined where ``refine`` (``refine.RefineSettings``) is given (the robot's stays the unrefined plan's:
+    the paper's methods learn from the same demonstrations either way)."""
+    situation, human_task, robot_task, settings, refine = args
     p = plan(situation, "std", None, human_task, robot_task, settings)
-    return (demonstration(p) if p.converged else None), p.summary()
+    if not p.converged:
+        return None, p.summary()
+    demo = demonstration(p)
+    if refine is not None:
+        refined = refine_human(p.human_ocp, p.human, settings=refine)
+        if not refined.converged:
+            return None, p.summary()
+        demo = replace(demo, human_u=refined.open_loop)
+    return demo, p.summary()
 
 
 def _window(candidates: list, solved: dict, count: int) -> tuple[list[int], bool]:
@@ -87,6 +100,7 @@ def build_library(
     journal: str | None = None,
     stop_after: int | None = None,
     scheduler_timeout: float = WORKER_TIMEOUT_S,
+    refine: RefineSettings | None = None,
 ) -> Library:
     """Solve the standard problems for ``count`` demonstration situations: on ``workers`` local
     processes, or on the Dask cluster at ``scheduler`` (``engine.executor``).
@@ -98,11 +112,14 @@ def build_library(
     not depend on where, in which order or in how many runs its candidates were solved.
     ``stop_after``: raise KeyboardInterrupt after that many newly solved candidates (to test resuming).
     ``scheduler_timeout``: how long the scheduler's first worker is waited for (``engine.executor``).
+    ``refine``: also refine each demonstration's human solution (``Demonstration.human_u``), with these
+    settings; a candidate whose refinement does not converge is replaced like one that did not converge.
     """
     _check_demo_count(experiment, count)
     _check_seed(seed)
     candidates = demo_situations(experiment, min(3 * count, distinct_situations(experiment)), seed)
-    header = _journal_header(experiment, seed, settings_signature(human_task, robot_task, settings))
+    refined = None if refine is None else asdict(refine)
+    header = _journal_header(experiment, seed, {**settings_signature(human_task, robot_task, settings), "refine": refined})
     solved = {}
     if journal is not None and os.path.exists(journal):
         _drop_torn_tail(journal)
@@ -123,7 +140,7 @@ def build_library(
                     out.write(json.dumps(header) + "\n")
             while not decided:
                 jobs = {
-                    pool.submit(_solve_demo, (candidates[i], human_task, robot_task, settings)): i
+                    pool.submit(_solve_demo, (candidates[i], human_task, robot_task, settings, refine)): i
                     for i in todo
                 }
                 for job in as_completed(jobs):  # each as it finishes; the library is put in order below
@@ -154,9 +171,34 @@ def build_library(
         "failed_candidates": sum(solved[i] is None for i in range(last)),
         "metric": "log" if experiment == 1 else "normalised",
         **settings_signature(human_task, robot_task, settings),
+        "refine": refined,
         "versions": {"pinsts": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__},
     }
     return Library(tuple(demos), meta)
+
+
+def _refine_demo(args):
+    """A demonstration's human solution refined (its full-rate controls), None if FDDP did not converge."""
+    demo, human_task, refine = args
+    ocp = human_problem(demo.situation, human_task)
+    refined = refine_human(ocp, Solver(ocp).evaluate(demo.human_w), settings=refine)
+    return refined.open_loop if refined.converged else None
+
+
+def refine_library(
+    library: Library, refine: RefineSettings = RefineSettings(), workers: int | None = None,
+    human_task: HumanTask = HumanTask(),
+) -> Library:
+    """``library`` with each demonstration's human solution refined (``Demonstration.human_u``, as
+    ``build_library(refine=...)`` stores it), its other arrays as they are: the paper's methods learn from
+    it exactly as before. Raises PinstsError if a refinement does not converge."""
+    jobs = [(demo, human_task, refine) for demo in library.demos]
+    with executor(min(workers or os.cpu_count() or 1, len(jobs))) as pool:
+        refined = list(pool.map(_refine_demo, jobs))
+    if any(u is None for u in refined):
+        raise PinstsError(f"the refinement of {sum(u is None for u in refined)} demonstrations did not converge")
+    demos = tuple(replace(demo, human_u=u) for demo, u in zip(library.demos, refined))
+    return Library(demos, {**library.meta, "refine": asdict(refine)})
 
 
 def write_library(output: str, experiment: int, count: int = 15, seed: int = 0, *args, **kwargs) -> Library:
