@@ -8,9 +8,8 @@ cost, checked term by term by ``tests/test_crocoddyl_cost.py``). Per test situat
   demonstration's CP weights), ``imitation`` and ``combined`` (``pinsts.plan.plan(..., with_robot=False)``);
 - Crocoddyl FDDP ``cold`` (u = 0: the same motion as pinsts' cold start) and ``warm`` (the neighbour's
   controls at full rate, ``u = Psi w``, and their rollout as states);
-- pinsts ``refined``: ``combined``, then FDDP from the start ``Method(refine=True)`` takes (the
-  neighbour's refined solution retargeted where the library holds one, else the primitives' solution),
-  its time counted from the plan's start (``pinsts.refine``).
+- pinsts ``refined``: ``combined``, then FDDP from its solution, as ``Method(refine=True)`` does
+  (``pinsts.refine``), its time counted from the plan's start.
 
 The demonstrations are the shipped Experiment 1 library when it exists and matches the settings,
 else a library built here (solved std problems, R_j drawn from {1, 10, 100, 1000, 10000}).
@@ -49,7 +48,7 @@ from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
 from pinsts.ilqr import Settings
 from pinsts.library import SHIPPED, Library, load_library, settings_signature
-from pinsts.plan import joint_angle_weights, plan, refinement_start
+from pinsts.plan import joint_angle_weights, plan
 from pinsts.primitives import basis
 from pinsts.refine import primitives_start
 from pinsts.refine.human import croco_problem, pinsts_cost, solve_fddp
@@ -116,13 +115,11 @@ def run_pinsts(situation: Situation, method: str, predictor, task: HumanTask) ->
 
 def run_refined(situation: Situation, predictor, task: HumanTask, problem) -> Run:
     """pinsts ``combined``, then its refinement by FDDP on ``problem`` (the situation's human problem in
-    Crocoddyl, built beforehand) from the start ``Method(refine=True)`` takes (``plan.refinement_start``:
-    the neighbour's refined solution retargeted, else the primitives' solution); times from the plan's
-    start, the primitives' solve included."""
+    Crocoddyl, built beforehand) from the primitives' solution, as ``Method(refine=True)`` does; times
+    from the plan's start, the primitives' solve included."""
     t0 = time.perf_counter()
     p = plan(situation, "combined", predictor, human_task=task, with_robot=False)
-    u0 = refinement_start(p.human_ocp, p.neighbour, Scene().human(situation.mass, situation.height))
-    u0 = primitives_start(p.human_ocp, p.human) if u0 is None else u0
+    u0 = primitives_start(p.human_ocp, p.human)
     t_primitives = time.perf_counter() - t0
     _, trace, converged, wall = solve_fddp(problem, u0)
     times = np.concatenate([[0.0], t_primitives + np.array(trace.times)])

@@ -128,7 +128,9 @@ def cmd_solve(args) -> dict:
     situation = Situation(args.mass, args.height, args.weights)
     if args.refine:
         require_refine()  # one line on what to install, before any solve
-    method = Method(args.method, refine=args.refine, **_imitation_weights(args))
+    if args.refine_from != "primitives" and not args.refine:
+        raise PinstsError("--refine-from is a setting of --refine: add --refine")
+    method = Method(args.method, refine=args.refine, refine_from=args.refine_from, **_imitation_weights(args))
     if args.robot != DEFAULT_ROBOT and method.needs_demos:
         raise PinstsError(
             f"method {method.name!r} needs demonstrations of the {args.robot} robot; the libraries hold the "
@@ -146,7 +148,7 @@ def cmd_solve(args) -> dict:
         library = load_library(
             library_path, expect=settings_signature(human_task, robot_task, settings, scene)
         )
-        if method.refine and method.needs_demos:  # the refinement starts from the neighbour's refined solution
+        if method.refine and method.refine_from == "neighbour":  # from the neighbour's refined solution
             check_refined(library, library_path)
         predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
@@ -565,6 +567,13 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="re-solve the human prediction over full-rate controls (Crocoddyl's FDDP on the same cost, from "
         "the primitives' solution; needs pip install 'pinsts[refine]'); the robot follows the refined prediction",
+    )
+    p.add_argument(
+        "--refine-from",
+        choices=["primitives", "neighbour"],
+        default="primitives",
+        help="the refinement's warm start: the primitives' solution (default), or the neighbour's refined "
+        "solution retargeted to this body (a library made with pinsts demos --refine)",
     )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
 

@@ -42,6 +42,7 @@ from .tasks.human import HumanTask, human_problem
 from .tasks.robot import RobotTask, robot_problem
 
 METHODS = ("std", "warm", "imitation", "combined")
+REFINE_FROM = ("primitives", "neighbour")  # the refinement's warm starts (Method.refine_from)
 # human imitation weight per unit of the neighbour's emulation cost [1/(rad^2 s)]: measured on 20 tests
 # (Experiment 1 seed 2, Experiment 2 seeds 1 and 2), 0.1 ends within 0.1-0.8% of std's cost (median)
 # where 0.2 ends 0.2-1.3% above it, in about as many iterations
@@ -87,10 +88,13 @@ class Method:
     order.
 
     ``refine``: the human prediction re-solved over full-rate controls after the primitives' solve
-    (``pinsts.refine``: Crocoddyl's FDDP on the same cost), warm-started with the neighbour's refined
-    solution retargeted to this body where the method learns from a neighbour (its library made with
-    ``pinsts demos --refine``), else with the primitives' solution; the robot controller then follows the
-    refined prediction. Off for the paper's methods (Table II).
+    (``pinsts.refine``: Crocoddyl's FDDP on the same cost), warm-started with the primitives' solution
+    (``refine_from="primitives"``), or with the neighbour's refined solution retargeted to this body
+    (``"neighbour"``: a library made with ``pinsts demos --refine``; for the methods that learn from a
+    neighbour); the robot controller then follows the refined prediction. Off for the paper's methods
+    (Table II). The primitives' start is the default: over 20 situations of each experiment both end
+    within 1% of FDDP-cold's optimum where they converge to it, the neighbour's sooner, but it alone
+    led FDDP to another, costlier optimum (``benchmarks/bench_refine.py``, docs/results.md).
     """
 
     name: str = "std"
@@ -102,6 +106,7 @@ class Method:
     attempts: int = ATTEMPTS
     screen: int | None = SCREEN
     refine: bool = False
+    refine_from: str = "primitives"
 
     def __post_init__(self):
         if self.name not in METHODS:
@@ -119,6 +124,10 @@ class Method:
             raise PinstsError(f"screen must be a whole number of at least 1 or None, got {self.screen!r}")
         if not isinstance(self.refine, bool):
             raise PinstsError(f"refine must be True or False, got {self.refine!r}")
+        if self.refine_from not in REFINE_FROM:
+            raise PinstsError(f"refine_from must be one of {', '.join(REFINE_FROM)}, got {self.refine_from!r}")
+        if self.refine_from == "neighbour" and not self.needs_demos:
+            raise PinstsError(f"a refinement from the neighbour's solution needs a method that learns from one, not {self.name!r}")
 
     def human_lambda(self, demo_cost: float) -> float:
         """lambda_H [1/(rad^2 s)] for a neighbour of emulation cost ``demo_cost``."""
@@ -443,9 +452,9 @@ def _screened(hocp: OCP, attempts: list[Attempt], starts: list[WarmStart], cold:
 
 
 def refinement_start(hocp: OCP, neighbour: Neighbour | None, h: Agent) -> np.ndarray | None:
-    """The refinement's warm start (``Method.refine``): the neighbour's refined solution retargeted to
-    this body (``refine.neighbour_start``) where the plan learns from one, else None (the primitives'
-    solution). A neighbour without a refined solution is refused in one line."""
+    """The refinement's warm start from the neighbour (``Method(refine_from="neighbour")``): its refined
+    solution retargeted to this body (``refine.neighbour_start``); None without a neighbour (the
+    primitives' solution). A neighbour without a refined solution is refused in one line."""
     if neighbour is None:
         return None
     if neighbour.demo.human_u is None:
@@ -510,7 +519,8 @@ def plan(
         neighbour, lambda_human = attempts[k].neighbour, attempts[k].lambda_human
     primitives = None
     if method.refine:  # the full-rate optimum of the same problem, from the neighbour's or the primitives'
-        primitives, hres = hres, refine_human(hocp, hres, refinement_start(hocp, neighbour, h))
+        start = refinement_start(hocp, neighbour, h) if method.refine_from == "neighbour" else None
+        primitives, hres = hres, refine_human(hocp, hres, start)
 
     rocp = rres = None
     if with_robot:

@@ -147,5 +147,23 @@ def test_a_refined_library_round_trips_and_an_unrefined_one_is_refused(tmp_path)
         check_refined(load_library(old), str(old))
     out = tmp_path / "never.npz"
     code = main(["solve", "--mass", "80", "--height", "1.8", "--weights", "10,10,10", "--method", "combined",
-                 "--refine", "--library", str(old), "--output", str(out)])
+                 "--refine", "--refine-from", "neighbour", "--library", str(old), "--output", str(out)])
     assert code == 2 and not out.exists()
+
+
+def test_a_refinement_from_the_neighbour_starts_on_its_retargeted_solution():
+    """``refine_from="neighbour"``: FDDP starts from the neighbour's refined solution retargeted to this
+    body (Experiment 2: another body), not from the primitives' solution, and ends at the same optimum
+    here; a method without a neighbour cannot ask for it."""
+    from pinsts.errors import PinstsError
+    from pinsts.library import SHIPPED, load_library
+
+    predictor = load_library(SHIPPED[2]).predictor()
+    situation = Situation(75.0, 1.75, (10.0, 300.0, 30.0))
+    a = plan(situation, Method("combined", refine=True), predictor, with_robot=False)
+    b = plan(situation, Method("combined", refine=True, refine_from="neighbour"), predictor, with_robot=False)
+    assert a.human.costs[0] == pytest.approx(a.primitives.cost, rel=1e-8)
+    assert b.human.costs[0] != pytest.approx(b.primitives.cost, rel=1e-3) and b.demo.situation.mass != 75.0
+    assert b.human.converged and b.human.cost == pytest.approx(a.human.cost, rel=1e-2)
+    with pytest.raises(PinstsError, match="learns from one"):
+        Method("std", refine=True, refine_from="neighbour")
