@@ -3,8 +3,8 @@ full-rate controls by Crocoddyl's FDDP, warm-started from a primitives' solution
 refined one (``Method(refine=True)``, ``pinsts solve --refine``).
 
 The primitives restrict the controls to ``n_basis`` weights per channel: their optimum is the best plan
-in that space, not the problem's (FDDP over the T full-rate controls ends 8-45% lower on the same cost,
-docs/results.md). The refinement starts where the primitives' solve ended, its controls and its rollout
+in that space, not the problem's (over 40 situations of the two experiments the primitives' optimum is
+1.06-2.44 times FDDP's over the T full-rate controls, on the same cost; docs/results.md). The refinement starts where the primitives' solve ended, its controls and its rollout
 as states, so FDDP begins on the right motion instead of from the posture-holding cold start; the
 problem is ``refine.human.croco_problem``, built term by term from the pinsts ``OCP`` (its cost checked
 equal to pinsts' to 1e-8, ``tests/test_crocoddyl_cost.py``).
