@@ -15,7 +15,7 @@ Each method runs the whole pipeline: its own human solution feeds its own robot 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import pinocchio
@@ -92,9 +92,9 @@ class Method:
     (``refine_from="primitives"``), or with the neighbour's refined solution retargeted to this body
     (``"neighbour"``: a library made with ``pinsts demos --refine``; for the methods that learn from a
     neighbour); the robot controller then follows the refined prediction. Off for the paper's methods
-    (Table II). The primitives' start is the default: over 20 situations of each experiment both end
-    within 1% of FDDP-cold's optimum where they converge to it, the neighbour's sooner, but it alone
-    led FDDP to another, costlier optimum (``benchmarks/bench_refine.py``, docs/results.md).
+    (Table II). The primitives' start is the default: over the first 20 tests of each experiment it
+    ended within 1% of FDDP-cold's optimum in 39 of 40, the neighbour's in 36 (sooner where it did, but
+    up to 24% above where it did not; ``benchmarks/bench_refine.py``, docs/results.md).
     """
 
     name: str = "std"
@@ -446,7 +446,7 @@ def _screened(hocp: OCP, attempts: list[Attempt], starts: list[WarmStart], cold:
         solver = Solver(hocp, attempt.extra, settings)
         rolled = start.evaluation if attempt.w0 is start.w else cold
         model = solver.model_at(solver.evaluate_rollout(attempt.w0, rolled.X, rolled.U))
-        screened.append(Attempt(attempt.w0, attempt.extra, solver, model, attempt.neighbour, attempt.lambda_human))
+        screened.append(replace(attempt, solver=solver, start=model))
     order = np.argsort([a.solver.model_minimum(a.start) for a in screened], kind="stable")
     return [screened[i] for i in order]
 

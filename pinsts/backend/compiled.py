@@ -17,7 +17,7 @@ from .. import core
 from ..control import ControlLaw
 from ..cost import Cost
 from ..dynamics import Plant, finite_difference_motion
-from .python import Evaluation, PythonProblem, Stacked, Step, Timer, scored
+from .python import Evaluation, NumpyFactor, PythonProblem, Stacked, Step, Timer, scored
 
 
 def core_law(plant: Plant, law: ControlLaw) -> tuple:
@@ -48,24 +48,18 @@ def cost_program(costs, T: int, nx: int, nu: int):
     return core.module().CostProgram(specs, len(costs[0].items))
 
 
-class CoreFactor:
-    """H (n, n) factored once by Eigen's Cholesky in the core, least squares where it fails."""
+class CoreFactor(NumpyFactor):
+    """H (n, n) factored once by Eigen's Cholesky in the core, least squares where it fails (the same
+    fallback as ``NumpyFactor``'s)."""
 
     def __init__(self, H: np.ndarray):
         self.H = H
         factor = core.module().Cholesky(H)
         self._solve = factor.solve if factor.ok else None
 
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        if self._solve is None:
-            return np.linalg.lstsq(self.H, b, rcond=None)[0]
-        return self._solve(b)
-
 
 class CompiledProblem(PythonProblem):
     """An ``OCP`` (and an optional ``extra`` cost) on the compiled core (module docstring)."""
-
-    backend = "compiled"
 
     def __init__(self, ocp, extra: Cost | None = None, timer: Timer | None = None):
         super().__init__(ocp, extra, timer, kinematics_backend=COMPILED)

@@ -123,8 +123,6 @@ class PythonProblem:
     the sensitivity recursion, the residuals' Jacobian, the factor) are methods of their own.
     """
 
-    backend = "python"
-
     def __init__(self, ocp, extra: Cost | None = None, timer: Timer | None = None, kinematics_backend=None):
         self.ocp = ocp
         self.extra = extra

@@ -65,10 +65,10 @@ def _solve_demo(args):
         return None, p.summary()
     demo = demonstration(p)
     if refine is not None:
-        refined = refine_human(p.human_ocp, p.human, settings=refine)
-        if not refined.converged:
+        human_u = _refine_demo((demo, human_task, refine))
+        if human_u is None:
             return None, p.summary()
-        demo = replace(demo, human_u=refined.open_loop)
+        demo = replace(demo, human_u=human_u)
     return demo, p.summary()
 
 
