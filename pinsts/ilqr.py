@@ -165,7 +165,8 @@ class ILQRResult:
     X : (T+1, nx) states, U : (T, nu) controls of the final rollout
     iterations : accepted iterations
     converged : True only if the convergence rule fired
-    status : 'converged', 'stalled' or 'max_iterations'
+    status : 'converged', 'stalled', 'max_iterations' or 'stopped' (its ``stop`` said so: a race's loser,
+        ``pinsts.race``)
     time_s : wall time [s]
     cost : final emulation cost c (extra terms excluded)
     costs : (iterations + 1,) emulation cost at the start and after every iteration
@@ -173,6 +174,8 @@ class ILQRResult:
     open_loop : (T, nu) the open-loop controls of the solution where they are not the primitives' (a
         refined solve, ``pinsts.refine``: full-rate controls; ``w`` is then the primitives' solution it
         started from); None: ``OCP.weights_to_controls(w)``
+    race : a race's result (``pinsts.race``): ``{"kept": name, "runs": {name: {"iterations", "status"}}}``,
+        how each of its runs ended; None for one solve
     """
 
     w: np.ndarray
@@ -186,20 +189,25 @@ class ILQRResult:
     costs: np.ndarray
     total_cost: float
     open_loop: np.ndarray | None = None
+    race: dict | None = None
 
     def open_loop_controls(self, ocp: OCP) -> np.ndarray:
         """The open-loop controls (T, nu) of this solution of ``ocp``: ``open_loop``, or those of ``w``."""
         return ocp.weights_to_controls(self.w) if self.open_loop is None else self.open_loop
 
     def summary(self) -> dict:
-        """JSON-able: iterations, converged, status, time_s and the final emulation cost."""
-        return {
+        """JSON-able: iterations, converged, status, time_s and the final emulation cost (and ``race``
+        where it was one)."""
+        summary = {
             "iterations": self.iterations,
             "converged": self.converged,
             "status": self.status,
             "time_s": self.time_s,
             "cost": self.cost,
         }
+        if self.race is not None:
+            summary["race"] = self.race
+        return summary
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,11 +335,13 @@ class Solver:
 
     def solve(
         self, w0: np.ndarray | None = None, callback: Callable | None = None, *, start: Start | None = None,
-        max_iter: int | None = None,
+        max_iter: int | None = None, stop: Callable[[int], bool] | None = None,
     ) -> ILQRResult:
         """Iterate from ``w0`` (zeros by default), or from ``start`` (its evaluation and model, made by
         this solver: neither is made again), until the convergence rule, a stall or ``max_iter``
-        (``settings.max_iter`` by default) iterations. ``callback(iteration, evaluation)`` after each."""
+        (``settings.max_iter`` by default) iterations. ``callback(iteration, evaluation)`` after each.
+        ``stop(iterations)``, asked before each linearisation with the iterations made so far, ends the
+        solve with status ``'stopped'`` when it returns True (a race's loser, ``pinsts.race``)."""
         t0 = time.perf_counter()
         if start is None:
             w = np.zeros(self.ocp.nw) if w0 is None else np.array(w0, dtype=float)
@@ -344,6 +354,9 @@ class Solver:
         mu = self.settings.mu0
         status, iterations = ("max_iterations" if np.isfinite(cur.total) else "stalled"), 0
         while iterations < max_iter and status == "max_iterations":
+            if stop is not None and stop(iterations):
+                status = "stopped"
+                break
             d, model = (self.direction(cur) if model is None else model), None
             if self.converged(d, cur):
                 status = "converged"
