@@ -6,6 +6,14 @@ wall time of ``pinsts.plan.plan`` (the neighbour's choice, both solves, the robo
 its median and 90th percentile per path, and the ratio of the medians.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_plan.py [--tests 20]
+
+With ``--methods A,B``, methods instead of paths, on the compiled core, alternating test by test: each
+method's mean, median, 90th percentile and largest plan time, and the ratio of the means of each to the
+first (issue 37: ``--methods combined,robust``, the robust method's mean against today's combined), over
+``--tests`` tests of ``--experiment`` and each of ``--seeds``, each seed with the library its experiment
+would use (the shipped one for seed 0, else ``--libraries DIR`` holding ``e{E}s{S}/demos.npz``).
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_plan.py --methods combined,robust --experiment 1 --seeds 4,5
 """
 
 from __future__ import annotations
@@ -26,18 +34,49 @@ PATHS = ("python", "compiled")
 NEIGHBOURS = Neighbours()  # the library's replays, made once for every plan (as a service would keep them)  # pinsts.backend's names, chosen through PINSTS_CORE
 
 
-def timed_plan(situation, predictor, backend: str) -> tuple[float, int]:
-    """(wall time [s], iterations of both problems) of one combined plan on one backend."""
+def timed_plan(situation, predictor, backend: str, method: str = "combined", neighbours=NEIGHBOURS) -> tuple[float, int]:
+    """(wall time [s], iterations of both problems) of one plan with ``method`` on one backend."""
     os.environ[core.ENV] = backend
     start = time.perf_counter()
-    p = plan(situation, Method("combined"), predictor, neighbours=NEIGHBOURS)
+    p = plan(situation, Method(method), predictor, neighbours=neighbours)
     return time.perf_counter() - start, p.human.iterations + p.robot.iterations
+
+
+def compare_methods(methods: list[str], experiment: int, seeds: list[int], tests: int, libraries: str) -> None:
+    """The methods side by side on the compiled core (module docstring)."""
+    times = {m: [] for m in methods}
+    for seed in seeds:
+        path = SHIPPED[experiment] if seed == 0 else os.path.join(libraries, f"e{experiment}s{seed}", "demos.npz")
+        predictor = load_library(path).predictor()
+        neighbours = Neighbours()
+        situations = test_situations(experiment, tests, seed)
+        for m in methods:  # warm-up: imports, caches, the neighbours' replays
+            timed_plan(situations[0], predictor, "compiled", m, neighbours)
+        for s in situations:
+            for m in methods:  # alternating: the machine's drift hits both alike
+                times[m].append(timed_plan(s, predictor, "compiled", m, neighbours)[0])
+    print(f"Experiment {experiment}, seeds {','.join(map(str, seeds))}, {tests} tests each; compiled core "
+          f"({core.kernels()}); OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS')}; {os.cpu_count()} cores")
+    print(f"{'method':<10} {'mean [ms]':>10} {'median [ms]':>12} {'p90 [ms]':>10} {'max [ms]':>10} {'mean / ' + methods[0]:>14}")
+    first = np.mean(times[methods[0]])
+    for m in methods:
+        t = 1e3 * np.array(times[m])
+        print(f"{m:<10} {t.mean():10.1f} {np.median(t):12.1f} {np.percentile(t, 90):10.1f} {t.max():10.1f} "
+              f"{np.mean(times[m]) / first:14.3f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tests", type=int, default=20)
+    ap.add_argument("--methods", help="compare these methods (comma-separated) instead of the paths")
+    ap.add_argument("--experiment", type=int, default=2, choices=(1, 2))
+    ap.add_argument("--seeds", default="0", help="comma-separated seeds (with --methods)")
+    ap.add_argument("--libraries", default="results", help="folder of e{E}s{S}/demos.npz for seeds other than 0")
     a = ap.parse_args()
+    if a.methods:
+        seeds = [int(s) for s in a.seeds.split(",")]
+        compare_methods(a.methods.split(","), a.experiment, seeds, a.tests, a.libraries)
+        return
     predictor = load_library(SHIPPED[2]).predictor()
     situations = test_situations(2, a.tests, 0)
     timed_plan(situations[0], predictor, "compiled")  # warm-up: imports, caches

@@ -19,6 +19,7 @@ from .checks import check_writable
 from .engine import WORKER_TIMEOUT_S
 from .errors import PinstsError
 from .ilqr import Settings
+from .methods import ALL_METHODS
 
 
 def _finite_float(text: str, zero_ok: bool) -> float:
@@ -113,6 +114,14 @@ def _progress(enabled: bool):
     return callback, lambda: [b.close() for b in bars.values()]
 
 
+def _race_phrase(race: dict | None) -> str:
+    """How a raced solve ended (``Method("robust")``), for the summary line; empty for one solve."""
+    if race is None:
+        return ""
+    other = [f"{n} {r['status']} at {r['iterations']}" for n, r in race["runs"].items() if n != race["kept"]]
+    return f" (raced: kept the {race['kept']} start's solve; {', '.join(other)})"
+
+
 def cmd_solve(args) -> dict:
     from .ilqr import Settings
     from .library import check_refined, default_library, load_library, settings_signature
@@ -189,6 +198,7 @@ def cmd_solve(args) -> dict:
             state = "converged" if r["converged"] else f"NOT converged ({r['status']})"
             print(
                 f"{name:>5}: {state} in {r['iterations']} iterations, {r['time_s']:.2f} s, cost {r['cost']:.4g}"
+                + _race_phrase(r.get("race"))
             )
         f, e = summary["final"], summary["robot_effort"]
         print(
@@ -203,7 +213,7 @@ def cmd_solve(args) -> dict:
             n = summary["neighbour"]
             weights = (
                 f"; imitation lambda_H {p.lambda_human:.4g}, lambda_R {method.lambda_robot:g}"
-                if method.imitation
+                if method.imitation and p.lambda_human is not None
                 else ""
             )
             print(
@@ -535,9 +545,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--method",
-        choices=["std", "warm", "imitation", "combined"],
+        choices=list(ALL_METHODS),
         default="std",
-        help="how demonstrations are used",
+        help="how demonstrations are used: the paper's std, warm, imitation, combined, or robust (ours: "
+        "combined raced against std's cold start on a second thread, the solve of fewer iterations kept, "
+        "so the memory can only shorten a solve)",
     )
     p.add_argument(
         "--library",

@@ -10,6 +10,13 @@
   (``tasks.robot.imitation_target``);
 - ``combined``: both.
 
+and one of ours beside them (not in the paper's Table II):
+
+- ``robust``: ``combined`` raced against ``std``'s cold start on a second thread (``pinsts.race``), for
+  each problem: the solve that converges in fewer iterations is kept, the other stopped; ``combined``'s
+  solution is first solved on without its imitation term (``polish``), so that what it keeps is an
+  optimum of the problem the user wrote down. The memory can then only shorten a solve.
+
 Each method runs the whole pipeline: its own human solution feeds its own robot problem.
 """
 
@@ -30,7 +37,9 @@ from .models import Agent
 from .nearest import NearestNeighbour
 from .neighbour import Neighbour, Neighbours
 from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
+from .methods import ALL_METHODS, METHODS, ROBUST
 from .primitives import basis, controls, project
+from .race import race
 from .refine import neighbour_start, refine_human
 from .scene import Scene
 from .situation import Situation
@@ -41,7 +50,6 @@ from .tasks.costs import Imitation
 from .tasks.human import HumanTask, human_problem
 from .tasks.robot import RobotTask, robot_problem
 
-METHODS = ("std", "warm", "imitation", "combined")
 REFINE_FROM = ("primitives", "neighbour")  # the refinement's warm starts (Method.refine_from)
 # human imitation weight per unit of the neighbour's emulation cost [1/(rad^2 s)]: measured on 20 tests
 # (Experiment 1 seed 2, Experiment 2 seeds 1 and 2), 0.1 ends within 0.1-0.8% of std's cost (median)
@@ -95,6 +103,12 @@ class Method:
     (Table II). The primitives' start is the default: over the first 20 tests of each experiment it
     ended within 1% of FDDP-cold's optimum in 39 of 40, the neighbour's in 36 (sooner where it did, but
     up to 24% above where it did not; ``benchmarks/bench_refine.py``, docs/results.md).
+
+    ``robust`` (ours): each problem's ``combined`` solve raced against its cold start (``std``'s), the
+    one that converges in fewer iterations kept (``pinsts.race``; on two threads where ``parallel``);
+    ``combined``'s solution first solved on without the imitation term to the tolerance ``polish_tol``
+    (None: the solver's own ``tol``, the rule every other solve stops by), so that its cost is the
+    emulation cost's own optimum and not one the imitation term pulled away from.
     """
 
     name: str = "std"
@@ -107,10 +121,16 @@ class Method:
     screen: int | None = SCREEN
     refine: bool = False
     refine_from: str = "primitives"
+    polish_tol: float | None = None
+    parallel: bool = True
 
     def __post_init__(self):
-        if self.name not in METHODS:
-            raise PinstsError(f"unknown method {self.name!r}; choose one of {', '.join(METHODS)}")
+        if self.name not in ALL_METHODS:
+            raise PinstsError(f"unknown method {self.name!r}; choose one of {', '.join(ALL_METHODS)}")
+        if self.polish_tol is not None and not (np.isfinite(self.polish_tol) and 0 < self.polish_tol < 1):
+            raise PinstsError(f"polish_tol must be within (0, 1) or None, got {self.polish_tol!r}")
+        if not isinstance(self.parallel, bool):
+            raise PinstsError(f"parallel must be True or False, got {self.parallel!r}")
         weights = (self.kappa_human, self.lambda_robot, self.lambda_human or 0.0)
         if not all(np.isfinite(weights)) or min(weights) < 0:
             raise PinstsError(f"imitation weights must be finite and non-negative, got {weights}")
@@ -135,11 +155,15 @@ class Method:
 
     @property
     def warm(self) -> bool:
-        return self.name in ("warm", "combined")
+        return self.name in ("warm", "combined", ROBUST)
 
     @property
     def imitation(self) -> bool:
-        return self.name in ("imitation", "combined")
+        return self.name in ("imitation", "combined", ROBUST)
+
+    @property
+    def robust(self) -> bool:
+        return self.name == ROBUST
 
     @property
     def needs_demos(self) -> bool:
@@ -390,26 +414,29 @@ def choose_neighbour(
     return rank_neighbours(ocp, agent, candidates, human_task, scene)[0]
 
 
-def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | None, callback=None):
+def solve_with_patience(ocp: OCP, attempts, settings: Settings, patience: int | None, callback=None, stop=None):
     """Solve ``ocp`` from each of ``attempts`` (``Attempt``) in turn until one converges: each attempt but
     the last is given ``patience`` iterations, the last every iteration left of ``settings.max_iter``.
     Returns (index of the attempt kept, ILQRResult) where the result is the last attempt's with every
     attempt's iterations, time and cost curve counted (``costs`` joins the curves: the first attempt's,
     then each next one's after its start). An attempt with a ``solver`` is solved by it, from its
-    ``start`` where it has one."""
+    ``start`` where it has one. ``stop(iterations)``: as ``Solver.solve``'s, with every attempt's
+    iterations counted (a race, ``pinsts.race``)."""
     attempts = list(attempts)
     spent, elapsed, curves = 0, 0.0, []
     for k, attempt in enumerate(attempts):
         last = k == len(attempts) - 1 or patience is None
         budget = settings.max_iter - spent if last else min(patience, settings.max_iter - spent)
         cb = None if callback is None else (lambda i, state, base=spent: callback(base + i, state))
+        st = None if stop is None else (lambda i, base=spent: stop(base + i))
         solver = attempt.solver or Solver(ocp, attempt.extra, settings)
-        result = solver.solve(attempt.w0, cb, start=attempt.start, max_iter=budget)
+        result = solver.solve(attempt.w0, cb, start=attempt.start, max_iter=budget, stop=st)
         spent, elapsed = spent + result.iterations, elapsed + result.time_s
         curves.append(result.costs if not curves else result.costs[1:])
-        if result.converged or last or spent >= settings.max_iter:
+        if result.converged or result.status == "stopped" or last or spent >= settings.max_iter:
             break
-    status = result.status if result.converged or spent < settings.max_iter else "max_iterations"
+    ended = result.converged or result.status == "stopped"
+    status = result.status if ended or spent < settings.max_iter else "max_iterations"
     return k, ILQRResult(
         w=result.w, X=result.X, U=result.U, iterations=spent, converged=result.converged, status=status,
         time_s=elapsed, cost=result.cost, costs=np.concatenate(curves), total_cost=result.total_cost,
@@ -470,6 +497,85 @@ def refinement_start(hocp: OCP, neighbour: Neighbour | None, h: Agent) -> np.nda
     return neighbour_start(hocp, neighbour, neighbour.demo.human_u, h)
 
 
+def learnt_human(
+    hocp: OCP, h: Agent, situation: Situation, method: Method, predictor, human_task: HumanTask = HumanTask(),
+    scene: Scene = Scene(), neighbours: Neighbours | None = None, settings: Settings = Settings(),
+    callback=None, stop=None,
+) -> tuple[ILQRResult, Neighbour, float | None]:
+    """The human problem ``hocp`` (body ``h``) solved with a ``method`` that learns from demonstrations:
+    the cheapest warm starts first (screened by their models where the method starts warm), each given
+    ``patience`` iterations (``Method``). Returns the result, the neighbour kept and the imitation weight
+    used (None without). ``callback(iteration, state)``; ``stop``: as ``Solver.solve``'s."""
+    cold = human_task_module.cold_start(hocp)
+    candidates = neighbour_candidates(predictor, situation, method.candidates)
+    emulation = Solver(hocp)
+    starts = _warm_starts(hocp, h, candidates, human_task, scene, neighbours, emulation)
+    cold_rolled = emulation.evaluate(cold)
+    screened = method.screen is not None and method.warm
+    if screened:
+        starts = starts[: method.screen]
+    attempts = [_human_attempt(hocp, start, cold_rolled, method, human_task) for start in starts]
+    if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
+        attempts = _screened(hocp, attempts, starts, cold_rolled, settings)
+    attempts = attempts[: method.attempts]
+    k, hres = solve_with_patience(hocp, attempts, settings, method.patience, callback, stop)
+    return hres, attempts[k].neighbour, attempts[k].lambda_human
+
+
+def polish(ocp: OCP, result: ILQRResult, settings: Settings = Settings(), tol: float | None = None, stop=None,
+           callback=None) -> ILQRResult:
+    """A solution of ``ocp`` found with an imitation term (eq. 9) solved on without it, to the tolerance
+    ``tol`` (None: ``settings.tol``), from its own rollout (no rollout made again): the optimum of the
+    emulation cost the imitation term's pull had moved it from (ours, ``Method("robust")``). The result
+    counts ``result``'s iterations, time and cost curve first; ``stop`` and ``callback`` as
+    ``Solver.solve``'s, with those iterations counted."""
+    spent = result.iterations
+    settings = replace(settings, tol=settings.tol if tol is None else tol, max_iter=max(settings.max_iter - spent, 0))
+    solver = Solver(ocp, None, settings)
+    start = Start(solver.evaluate_rollout(result.w, result.X, result.U))
+    cb = None if callback is None else (lambda i, state: callback(spent + i, state))
+    st = None if stop is None else (lambda i: stop(spent + i))
+    p = solver.solve(start=start, callback=cb, stop=st)
+    return replace(
+        p, iterations=spent + p.iterations, time_s=result.time_s + p.time_s,
+        costs=np.concatenate([result.costs, p.costs[1:]]),
+    )
+
+
+def _race_cold_and_memory(ocp: OCP, cold: np.ndarray, memory, method: Method, settings: Settings) -> ILQRResult:
+    """``ocp`` solved from its cold start ``cold`` (``std``'s solve) on a second thread, raced against
+    ``memory(stop) -> ILQRResult`` (the solve from the demonstrations, polished): the one of fewer
+    iterations to convergence kept (``pinsts.race``)."""
+    def cold_run(stop):
+        return Solver(ocp, None, settings).solve(cold, stop=stop), None
+
+    def memory_run(stop):
+        return memory(stop), None
+
+    return race({"cold": cold_run, "memory": memory_run}, method.parallel).result
+
+
+def robust_human(
+    hocp: OCP, h: Agent, situation: Situation, method: Method, predictor, human_task: HumanTask = HumanTask(),
+    scene: Scene = Scene(), neighbours: Neighbours | None = None, settings: Settings = Settings(), callback=None,
+) -> tuple[ILQRResult, Neighbour, float | None]:
+    """The human problem solved with ``Method("robust")``: ``combined``'s solve (``learnt_human``), then
+    ``polish``, raced against the cold start. Returns the result kept, the neighbour the memory chose (the
+    robot problem learns from it either way) and the imitation weight of the kept solve (None where the
+    cold start won)."""
+    chosen = {}
+
+    def memory(stop):
+        combined = replace(method, name="combined")
+        hres, chosen["neighbour"], chosen["lambda"] = learnt_human(
+            hocp, h, situation, combined, predictor, human_task, scene, neighbours, settings, callback, stop
+        )
+        return polish(hocp, hres, settings, method.polish_tol, stop, callback) if hres.converged else hres
+
+    hres = _race_cold_and_memory(hocp, human_task_module.cold_start(hocp), memory, method, settings)
+    return hres, chosen["neighbour"], chosen["lambda"] if hres.race["kept"] == "memory" else None
+
+
 def plan(
     situation: Situation,
     method: Method | str = "std",
@@ -503,20 +609,12 @@ def plan(
     lambda_human = None
     if not method.needs_demos:
         hres = solve(hocp, cold, None, settings, cb)
-    else:  # the cheapest warm starts first, each given `patience` iterations (Method)
-        candidates = neighbour_candidates(predictor, situation, method.candidates)
-        emulation = Solver(hocp)
-        starts = _warm_starts(hocp, h, candidates, human_task, scene, neighbours, emulation)
-        cold_rolled = emulation.evaluate(cold)
-        screened = method.screen is not None and method.warm
-        if screened:
-            starts = starts[: method.screen]
-        attempts = [_human_attempt(hocp, start, cold_rolled, method, human_task) for start in starts]
-        if screened:  # the screened starts, the lowest model minimum first, each solved on from its model
-            attempts = _screened(hocp, attempts, starts, cold_rolled, settings)
-        attempts = attempts[: method.attempts]
-        k, hres = solve_with_patience(hocp, attempts, settings, method.patience, cb)
-        neighbour, lambda_human = attempts[k].neighbour, attempts[k].lambda_human
+    elif method.robust:
+        hres, neighbour, lambda_human = robust_human(hocp, h, situation, method, predictor, human_task, scene,
+                                                     neighbours, settings, cb)
+    else:
+        hres, neighbour, lambda_human = learnt_human(hocp, h, situation, method, predictor, human_task, scene,
+                                                     neighbours, settings, cb)
     primitives = None
     if method.refine:  # the full-rate optimum of the same problem, from the neighbour's or the primitives'
         start = refinement_start(hocp, neighbour, h) if method.refine_from == "neighbour" else None
@@ -558,6 +656,8 @@ def plan_robot(
         plant = rocp.plant
         joints = np.arange(plant.nx)[plant.layout.robot_q]
         extra = imitation_cost(q_desired, joints, method.lambda_robot, plant.dt)
+    if method.robust and neighbour is not None:
+        return rocp, _robust_robot(rocp, cold, extra, neighbour, method, settings, callback)
     solver = Solver(rocp, extra, settings)  # the first attempt's: a solve from the warm start goes on from its rollout
     first = Attempt(cold, extra, solver)
     if neighbour is not None and method.warm:
@@ -568,6 +668,21 @@ def plan_robot(
     if neighbour is not None:  # a neighbour that has not helped within `patience`: the cold start
         attempts.append(Attempt(cold))
     return rocp, solve_with_patience(rocp, attempts, settings, method.patience, callback)[1]
+
+
+def _robust_robot(rocp: OCP, cold: np.ndarray, extra: Cost | None, neighbour: Neighbour, method: Method,
+                  settings: Settings, callback=None) -> ILQRResult:
+    """The robot problem solved with ``Method("robust")``: ``combined``'s solve (the neighbour's warm start
+    where it costs no more than the cold start, with the imitation term ``extra``), then ``polish``, raced
+    against the cold start."""
+    def memory(stop):
+        solver = Solver(rocp, extra, settings)
+        warm = robot_task_module.warm_start(rocp, neighbour.demo.robot_w)
+        start = Start(better_start(rocp, warm, cold, solver))
+        result = solver.solve(start.w, callback, start=start, stop=stop)
+        return polish(rocp, result, settings, method.polish_tol, stop, callback) if result.converged else result
+
+    return _race_cold_and_memory(rocp, cold, memory, method, settings)
 
 
 def demonstration(p: Plan) -> Demonstration:

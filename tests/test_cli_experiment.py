@@ -44,7 +44,7 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
     assert run.returncode == 0, run.stderr
     summary = json.loads(run.stdout)  # docs/file-formats.md: the statistics per problem and method
     for problem in ("human", "robot"):
-        assert set(summary[problem]) == {"std", "warm", "imitation", "combined"}
+        assert set(summary[problem]) == {"std", "warm", "imitation", "combined", "robust"}
         keys = {"iterations", "iterations_std", "time_s", "time_s_std", "converged", "cost_ratio"}
         assert all(keys <= set(stats) for stats in summary[problem].values())
         assert summary[problem]["std"]["cost_ratio"] == 1.0
@@ -53,7 +53,11 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
     config = json.loads((out / "config.json").read_text())
     assert config["imitation"] == {"kappa_human": 0.2, "lambda_robot": 1.0}
     (record,) = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
-    assert record["test"] == 0 and set(record["methods"]) == {"std", "warm", "imitation", "combined"}
+    assert record["test"] == 0 and set(record["methods"]) == {"std", "warm", "imitation", "combined", "robust"}
+    # robust: raced against std's cold start, never more iterations than std on the same problem
+    robust, std = record["methods"]["robust"]["human"], record["methods"]["std"]["human"]
+    assert robust["iterations"] <= std["iterations"] and robust["race"]["kept"] in ("cold", "memory")
+    assert record["shared_robot"]["robust"]["iterations"] <= record["shared_robot"]["std"]["iterations"]
     # one test: each statistic is that test's own figure, its deviation zero
     for problem in ("human", "robot"):
         std_cost = record["methods"]["std"][problem]["cost"]
@@ -66,4 +70,4 @@ def test_experiment_runs_end_to_end_and_reports_spec_statistics(tmp_path):
     # rerun without --json on the finished folder: nothing is solved again, the table is printed
     again = run_cli(*args, "--output", str(out), timeout=600)
     assert again.returncode == 0 and "Traceback" not in again.stderr, again.stderr
-    assert "| Combined |" in again.stdout and (out / "results.jsonl").read_text().count("\n") == 1, again.stdout
+    assert "| Combined |" in again.stdout and "| Robust" in again.stdout and (out / "results.jsonl").read_text().count("\n") == 1, again.stdout

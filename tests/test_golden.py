@@ -113,7 +113,7 @@ def test_an_experiment_record_is_reproduced(experiment, path, monkeypatch):
     weights = (config["imitation"]["kappa_human"], config["imitation"]["lambda_robot"], config["neighbour"]["candidates"])
     record = _run_test((index, situation, library, *tasks, weights))
     assert record["situation"] == golden["situation"] and record["neighbour"] == golden["neighbour"]
-    assert record["ok"] == golden["ok"]
+    assert {m: record["ok"][m] for m in golden["ok"]} == golden["ok"]  # records before robust lack it
     solves = [(m, p, record["methods"][m][p], want) for m, ps in golden["methods"].items() for p, want in ps.items()]
     solves += [(m, "shared_robot", record["shared_robot"][m], want) for m, want in golden["shared_robot"].items()]
     for method, problem, got, want in solves:

@@ -18,7 +18,7 @@ from ..atomic import write_text
 from ..checks import check_fields, first_difference, is_int, is_number
 from ..demonstration import DEMO_ARRAYS, REFINED_ARRAYS, Demonstration, situation_vector
 from ..errors import PinstsError
-from ..plan import METHODS
+from ..plan import METHODS, ROBUST
 from ..situation import Situation
 from .design import test_situations
 
@@ -136,7 +136,7 @@ RECORD_TYPES = {
         isinstance(v, dict)
         and all(
             isinstance(v.get(m), dict) and all(_problem_record(v[m].get(p)) for p in PROBLEMS)
-            for m in METHODS
+            for m in METHODS + ((ROBUST,) if ROBUST in v else ())  # robust: not in records before it was added
         )
     ),
     "neighbour": lambda v: is_int(v) and v >= 0,

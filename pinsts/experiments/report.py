@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from ..atomic import write_atomic, write_text
-from ..plan import METHODS
+from ..plan import METHODS, ROBUST
 from .records import PROBLEMS, SHARED
 
 FIG2_ITERATION = 60  # Fig. 2 normalises by the lowest cost any method reached at this iteration
@@ -25,6 +25,12 @@ def problem_record(record: dict, problem: str, method: str) -> dict:
     if problem == SHARED:
         return record[SHARED][method]
     return record["methods"][method][problem]
+
+
+def methods_of(records: list[dict]) -> tuple[str, ...]:
+    """The methods the records hold: the paper's four, and ``robust`` when every record has it (records
+    written before it was added do not)."""
+    return METHODS + ((ROBUST,) if records and all(ROBUST in r["methods"] for r in records) else ())
 
 
 def problems_of(records: list[dict]) -> tuple[str, ...]:
@@ -46,7 +52,7 @@ def statistics(records: list[dict]) -> dict:
     out = {}
     for problem in problems_of(records):
         out[problem] = {}
-        for m in METHODS:
+        for m in methods_of(records):
             rs = [problem_record(r, problem, m) for r in records]
             if not rs:
                 continue
@@ -73,9 +79,10 @@ def seed_statistics(runs: list[list[dict]]) -> dict:
     per_seed = [statistics(records) for records in runs]
     pooled = [r for records in runs for r in records]
     out = {}
+    methods = methods_of(pooled)
     for problem in problems_of(pooled):
         out[problem] = {}
-        for m in METHODS:
+        for m in methods:
             seeds = [s[problem][m] for s in per_seed]
             rs = [problem_record(r, problem, m) for r in pooled]
             it = np.array([r["iterations"] for r in rs], dtype=float)
@@ -102,12 +109,15 @@ TITLES = {
     "robot": "The robot controller",
     SHARED: "The robot controller on std's human solution",
 }
-LABELS = {"std": "STD", "warm": "Only warm start", "imitation": "Only imitation", "combined": "Combined"}
+LABELS = {
+    "std": "STD", "warm": "Only warm start", "imitation": "Only imitation", "combined": "Combined",
+    ROBUST: "Robust (ours: combined raced against STD)",
+}
 
 
 def _rows(stats: dict) -> list[tuple[str, str, dict]]:
     """(problem, method, STATS) for every row of a table, problem by problem."""
-    return [(problem, m, stats[problem][m]) for problem in stats for m in METHODS]
+    return [(problem, m, stats[problem][m]) for problem in stats for m in stats[problem]]
 
 
 def table2_markdown(stats: dict, experiment: int) -> str:

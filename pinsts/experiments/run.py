@@ -27,7 +27,7 @@ from ..errors import PinstsError
 from ..ilqr import Settings, Solver
 from ..library import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from ..neighbour import Neighbours
-from ..plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
+from ..plan import ALL_METHODS, CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
 from ..refine import RefineSettings, refine_human
 from ..tasks.human import HumanTask, human_problem
 from ..tasks.robot import RobotTask
@@ -238,7 +238,7 @@ def _run_test(args) -> dict:
         "ok": {},
     }
     plans = {}
-    for name in METHODS:
+    for name in ALL_METHODS:
         method = Method(name, kappa_human=weights[0], lambda_robot=weights[1], candidates=weights[2])
         p = plans[name] = plan(situation, method, predictor, human_task, robot_task, settings, neighbours=neighbours)
         record["methods"][name] = {"human": _record(p.human), "robot": _record(p.robot)}
@@ -250,7 +250,7 @@ def _run_test(args) -> dict:
     base = plans["std"]
     body = base.scene.human(situation.mass, situation.height)  # the plan's own body (the scene keeps it)
     record[SHARED] = {"std": record["methods"]["std"]["robot"]}
-    for name in METHODS[1:]:
+    for name in ALL_METHODS[1:]:
         p = plans[name]
         _, rres = plan_robot(
             body, base.human_ocp, base.human, p.method, p.neighbour, human_task, robot_task, settings
