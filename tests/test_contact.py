@@ -20,10 +20,10 @@ from pinsts.tasks.human import sitting_state
 from pinsts.tasks.robot import initial_robot_posture
 
 WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-# Central differences (step 1e-6) of these maps agree with the analytical derivatives to 1e-10..5e-9
-# (measured); 1e-6 leaves a margin of 200 and sits 1e5 below the CONTACT_3D loop's errors (0.04..2).
+# Central differences (step 1e-6) of these maps agree with the analytical derivatives to 1e-10..6e-9
+# (measured); 1e-6 leaves a margin of 150 and sits 1e5 below the CONTACT_3D loop's errors (0.18..0.5).
 DERIVATIVE_RTOL = 1e-6
-TRAP_MIN = 1e-2  # the CONTACT_3D loop's ddq_dq error is at least this at loaded states (measured 0.04..2)
+TRAP_MIN = 1e-2  # the CONTACT_3D loop's ddq_dq error is at least this at loaded states (measured 0.18..0.43)
 GAP_MAX = 1e-4  # m, hand to gripper along a rollout
 SLIP_MAX = 1e-3  # m/s, their relative velocity
 
@@ -143,7 +143,7 @@ def test_the_weld_derivatives_hold_where_pinocchios_point_loop_fails(chain, coup
         trap.append(constraint_acceleration_errors(model, point, q[:nh], v[:nh], tau[:nh])[0])
     assert min(trap) > TRAP_MIN, (
         f"Pinocchio {pin.__version__}'s CONTACT_3D loop derivatives now agree with central differences "
-        f"(ddq_dq relative errors {np.round(trap, 9).tolist()}, were 0.04..2 in 4.1.0): the trap is fixed; "
+        f"(ddq_dq relative errors {np.round(trap, 9).tolist()}, were 0.18..0.43 in 4.1.0): the trap is fixed; "
         "the point loop may replace the weld and grip joint (docs/design.md, 'The closed chain')"
     )
 
@@ -236,8 +236,8 @@ def gravity_and_waves(chain, x, t, amplitude=1.0):
 @pytest.mark.parametrize("stabilised", [True, False])
 def test_a_rollout_keeps_hand_and_gripper_together(chain, coupled_plant, q0, stabilised):
     """100 steps (2 s) of gravity torques and 1 N m waves from rest (joints up to 0.4 rad/s): the hand
-    and gripper within 0.1 mm and 1 mm/s (measured 0.021 mm, 0.27 mm/s). Without Baumgarte
-    stabilisation the same motion drifts apart (measured 0.29 mm): the gains are what holds it.
+    and gripper within 0.1 mm and 1 mm/s (measured 0.022 mm, 0.33 mm/s). Without Baumgarte
+    stabilisation the same motion drifts apart (measured 0.28 mm): the gains are what holds it.
 
     The semi-implicit Euler step cannot hold both at every knot in fast motions: a knot's gap minus dt
     times its relative velocity changes by dt^2/2 gamma per step, gamma the loop's relative centripetal
