@@ -197,6 +197,8 @@ def cmd_solve(args) -> dict:
         )
         within = "within" if e["max_ratio"] <= 1 else "BEYOND"
         print(f"  robot torques: peak {100 * e['max_ratio']:.0f}% of the URDF effort limits ({within} them)")
+        for v in p.range_violations:
+            print(f"  {v.phrase()}")
         for v in p.effort_violations:
             print(f"  {v.phrase()}")
         if p.demo is not None:

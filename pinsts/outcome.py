@@ -1,12 +1,14 @@
-"""Whether a plan holds: both problems converged, the person ends standing and the robot's torques
-stay within its effort limits.
+"""Whether a plan holds: both problems converged, the person ends standing, both agents stay within
+their joint ranges and the robot's torques stay within its effort limits.
 
 The contract of ``pinsts solve`` (exit status 0 or 3) and of ``Plan.outcome``: a plan holds when the
 human assistance prediction and the robot controller both met the convergence rule, and the person the
 robot controller simulates (the executed human) ends with shank, thigh and trunk within ``UPRIGHT_DEG``
-of vertical and every joint slower than ``STILL``, and no robot joint's torque went beyond its URDF
-effort limit (``effort_violations``: which joint, by how much, when). A plan that does not hold is still a plan: it is
-written, and its meta says why it does not hold.
+of vertical and every joint slower than ``STILL``, no joint of the predicted person, the executed
+person or the robot went beyond its URDF range by more than ``RANGE_TOL_DEG`` at any knot
+(``range_violations``: which agent and joint, by how much, when), and no robot joint's torque went
+beyond its URDF effort limit (``effort_violations``: which joint, by how much, when). A plan that does
+not hold is still a plan: it is written, and its meta says why it does not hold.
 """
 
 from __future__ import annotations
@@ -15,10 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import PinstsError
 from .ilqr import ILQRResult
 
 UPRIGHT_DEG = 3.0  # shank, thigh and trunk within this of vertical at T [deg]
 STILL = 0.05  # every joint of the person slower than this at T [rad/s]
+# every joint of both agents within its URDF range to within this at every knot [deg]: the problems'
+# range penalties are soft (a hinge or softplus), so a joint may touch its limit; beyond this it does not
+RANGE_TOL_DEG = 0.5
 
 
 def segments_from_vertical_deg(q: np.ndarray) -> np.ndarray:
@@ -108,18 +114,79 @@ def effort_violations(tau: np.ndarray, limit: np.ndarray, names, dt: float) -> l
     return out
 
 
+@dataclass(frozen=True)
+class RangeViolation:
+    """One joint of one agent that goes beyond its range by more than the tolerance.
+
+    Attributes
+    ----------
+    agent : whose joint, as the phrase says it: "person" (the executed human), "predicted person" or "robot"
+    joint : the joint's name;  lower_deg, upper_deg : its range [deg]
+    excess_deg : the largest distance outside the range [deg], at ``peak_time_s`` [s]
+    first_s, last_s : the first and last knot time beyond the range by more than the tolerance [s]
+    knots : how many knots are beyond it
+    """
+
+    agent: str
+    joint: str
+    lower_deg: float
+    upper_deg: float
+    excess_deg: float
+    peak_time_s: float
+    first_s: float
+    last_s: float
+    knots: int
+
+    def phrase(self) -> str:
+        return (
+            f"the {self.agent}'s {self.joint} passes its range [{self.lower_deg:g}, {self.upper_deg:g}] deg "
+            f"by {self.excess_deg:.1f} deg at t = {self.peak_time_s:.2f} s "
+            f"(beyond it from {self.first_s:.2f} to {self.last_s:.2f} s)"
+        )
+
+
+def range_violations(
+    Q: np.ndarray, lower: np.ndarray, upper: np.ndarray, names, dt: float, tol_deg: float = RANGE_TOL_DEG,
+    agent: str = "person",
+) -> list[RangeViolation]:
+    """The joints whose angles Q (K, n) [rad] leave their range [lower, upper] (n,) [rad] by more than
+    ``tol_deg`` [deg] at some knot; knot k is at k dt [s]. One ``RangeViolation`` of ``agent`` per such
+    joint, in the order of ``names`` (n,)."""
+    Q = np.asarray(Q, dtype=float)
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    if Q.ndim != 2 or lower.shape != (Q.shape[1],) or upper.shape != lower.shape or len(names) != Q.shape[1]:
+        raise PinstsError(
+            f"range_violations needs Q (K, n) and n limits and names: Q {Q.shape}, lower {lower.shape}, "
+            f"upper {upper.shape}, {len(names)} names"
+        )
+    excess = np.degrees(np.maximum(lower - Q, 0.0) + np.maximum(Q - upper, 0.0))  # (K, n), 0 inside
+    out = []
+    for j in np.flatnonzero(np.any(excess > tol_deg, axis=0)):
+        beyond = np.flatnonzero(excess[:, j] > tol_deg)
+        t = int(np.argmax(excess[:, j]))
+        out.append(RangeViolation(
+            # the range rounded to 1e-9 deg: the URDF's degrees, not their radians' round trip
+            agent, names[j], round(float(np.degrees(lower[j])), 9), round(float(np.degrees(upper[j])), 9),
+            float(excess[t, j]),
+            t * dt, beyond[0] * dt, beyond[-1] * dt, int(beyond.size),
+        ))
+    return out
+
+
 def finite(result: ILQRResult) -> bool:
     """Whether a result's states and controls are all finite (a rollout that did not diverge)."""
     return bool(np.all(np.isfinite(result.X)) and np.all(np.isfinite(result.U)))
 
 
-def assess(human: ILQRResult, robot: ILQRResult | None, violations=()) -> Outcome:
+def assess(human: ILQRResult, robot: ILQRResult | None, violations=(), ranges=()) -> Outcome:
     """The outcome of a plan made of the human problem's result and the robot controller's (or None),
-    and the robot's effort-limit ``violations`` (``effort_violations``)."""
+    the robot's effort-limit ``violations`` (``effort_violations``) and both agents' joint-range
+    violations ``ranges`` (``range_violations``)."""
     reasons = []
     if robot is not None and not finite(robot):
         reasons.append(f"the robot problem's rollout diverged ({robot.status}, {robot.iterations} iterations): "
                        "no executed motion")
+        reasons.extend(r.phrase() for r in ranges)  # the prediction's, which is still a motion
         nan = np.full(3, np.nan)
         return Outcome(False, tuple(reasons), nan, float("nan"))
     for name, result in (("human", human), ("robot", robot)):
@@ -134,5 +201,6 @@ def assess(human: ILQRResult, robot: ILQRResult | None, violations=()) -> Outcom
                        f"at most {UPRIGHT_DEG:g})")
     if not np.isfinite(speed) or speed >= STILL:
         reasons.append(f"the person is still moving at the end ({speed:.3f} rad/s, at most {STILL:g})")
+    reasons.extend(r.phrase() for r in ranges)
     reasons.extend(v.phrase() for v in violations)
     return Outcome(not reasons, tuple(reasons), segments, speed)

@@ -29,7 +29,16 @@ from .ilqr import OCP, ILQRResult, Settings, Solver, Start, solve
 from .models import Agent
 from .nearest import NearestNeighbour
 from .neighbour import Neighbour, Neighbours
-from .outcome import EffortViolation, Outcome, assess, effort_violations, finite
+from .outcome import (
+    RANGE_TOL_DEG,
+    EffortViolation,
+    Outcome,
+    RangeViolation,
+    assess,
+    effort_violations,
+    finite,
+    range_violations,
+)
 from .primitives import basis, controls, project
 from .refine import neighbour_start, refine_human
 from .scene import Scene
@@ -189,10 +198,22 @@ class Plan:
         return effort_violations(tau, limit, names, self.robot_ocp.plant.dt)
 
     @property
+    def range_violations(self) -> list[RangeViolation]:
+        """The joints that went beyond their URDF ranges by more than ``outcome.RANGE_TOL_DEG``: the
+        predicted person's (the human problem's X, its plant's limits), then the executed person's and
+        the robot's (the robot problem's X, the coupled plant's limits; none when its rollout is not
+        finite)."""
+        out = _agent_ranges(self.human_ocp.plant, self.human.X, "human_q", "predicted person")
+        if self.robot is not None and finite(self.robot):
+            plant, X = self.robot_ocp.plant, self.robot.X
+            out += _agent_ranges(plant, X, "human_q", "person") + _agent_ranges(plant, X, "robot_q", "robot")
+        return out
+
+    @property
     def outcome(self) -> Outcome:
-        """Whether the plan holds (both problems converged, the person ends standing, the robot within
-        its effort limits), and why not."""
-        return assess(self.human, self.robot, self.effort_violations)
+        """Whether the plan holds (both problems converged, the person ends standing, both agents within
+        their joint ranges, the robot within its effort limits), and why not."""
+        return assess(self.human, self.robot, self.effort_violations, self.range_violations)
 
     def summary(self) -> dict:
         """JSON-able summary of both problems, with ``ok`` and ``reasons`` (``outcome``), the imitation
@@ -210,6 +231,7 @@ class Plan:
             "human": self.human.summary(),
             "robot": robot,
             "effort_violations": [asdict(v) for v in self.effort_violations],
+            "range_violations": [asdict(v) for v in self.range_violations],
             "imitation": None if not method.imitation else {
                 "kappa_human": method.kappa_human, "lambda_human": self.lambda_human, "lambda_robot": method.lambda_robot,
             },
@@ -240,6 +262,7 @@ class Plan:
             "method": self.method.name,
             "ok": summary["ok"],
             "reasons": summary["reasons"],
+            "range_violations": summary["range_violations"],
             "dt": dt,
             "integrator": "semi-implicit Euler: v+ = v + dt a, q+ = q + dt v+",
             "human": summary["human"],
@@ -292,6 +315,15 @@ class Plan:
                 executed_human_tau=U[:, rp.layout.human_tau],
             )
         return Solution(**fields)
+
+
+def _agent_ranges(plant, X: np.ndarray, q: str, agent: str) -> list[RangeViolation]:
+    """``range_violations`` of one agent of a plant: its joint angles ``X[:, layout.<q>]`` (K, n) [rad]
+    against the plant model's position limits, its joint names without the coupled plant's ``robot/``."""
+    joints, model = getattr(plant.layout, q), plant.model
+    names = [model.names[j].removeprefix("robot/") for j in range(1, model.njoints)][joints]
+    lower, upper = model.lowerPositionLimit[joints], model.upperPositionLimit[joints]
+    return range_violations(X[:, joints], lower, upper, names, plant.dt, RANGE_TOL_DEG, agent=agent)
 
 
 def joint_angle_weights(Phi_states: np.ndarray, q: np.ndarray) -> np.ndarray:

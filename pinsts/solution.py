@@ -176,6 +176,7 @@ OPTIONAL_META_TYPES = {  # what pinsts writes besides; checked when present
     "human_task": (dict,),
     "robot_task": (dict,),
     "assistant": _is_assistant,
+    "range_violations": lambda v: isinstance(v, list) and all(isinstance(r, dict) for r in v),
     "versions": (dict,),
 }
 
