@@ -17,9 +17,13 @@ from pinsts.tasks.human import PLANNING_HEIGHT, PLANNING_MASS, PLANNING_R, Situa
 R_CORNERS = list(itertools.product(PLANNING_R, repeat=3))
 BODY_CORNERS = list(itertools.product(PLANNING_MASS, PLANNING_HEIGHT))
 # measured not to hold (docs/design.md, "Robust planning"): at R = 1e4 on every joint the effort
-# outweighs the final-posture terms for some bodies, and the plan is reported as not holding
+# outweighs the final-posture terms for some bodies, and at R_ankle = R_knee = 1e4 the person's joints
+# pass their ranges (the human problem's range penalty is soft, outcome.RANGE_TOL_DEG); reported as not holding
 KNOWN_FAILURES = {
-    (80.0, 1.8, (1e4, 1e4, 1e4)): "the person is still moving at the end, 0.057 rad/s (measured; exit status 3)",
+    (80.0, 1.8, (1e4, 1e4, 1e4)): "the person is still moving at the end, 0.057 rad/s, and the ankle passes its "
+    "range by 2.0 deg (measured; exit status 3)",
+    (80.0, 1.8, (1e4, 1e4, 1.0)): "the person's hip passes its range by 4.9 deg at t = 0.38 s, predicted and "
+    "executed (measured; exit status 3)",
 }
 
 
