@@ -13,9 +13,9 @@
 and one of ours beside them (not in the paper's Table II):
 
 - ``robust``: ``combined`` raced against ``std``'s cold start on a second thread (``pinsts.race``), for
-  each problem: the solve that converges in fewer iterations is kept, the other stopped; ``combined``'s
-  solution is first solved on without its imitation term (``polish``), so that what it keeps is an
-  optimum of the problem the user wrote down. The memory can then only shorten a solve.
+  each problem: the solve that converges in fewer iterations is kept, the other stopped; the human's
+  ``combined`` solution is first solved on without its imitation term (``polish``), so that what it
+  keeps is an optimum of the problem the user wrote down. The memory can then only shorten a solve.
 
 Each method runs the whole pipeline: its own human solution feeds its own robot problem.
 """
@@ -68,6 +68,10 @@ CANDIDATES = 12  # the neighbour is chosen among the predictor's 12 nearest demo
 PATIENCE = 40  # iterations a neighbour is given before the next is tried (Method)
 ATTEMPTS = 3  # neighbours tried at most for the human problem (Method)
 SCREEN = 6  # the cheapest warm starts ranked by their Gauss-Newton model's minimum (Method)
+# robust: the human's combined solve hands over to the emulation cost alone at this predicted relative
+# decrease (Method); measured on Experiment 1 seeds 4 and 6: 1e-5 (combined's own end) 12.8 and 13.8
+# iterations in all, 1e-3 10.7 and 12.0, 1e-2 10.3 and 11.2, the same final costs
+HANDOVER_TOL = 1e-2
 LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
 
 
@@ -114,10 +118,12 @@ class Method:
     up to 24% above where it did not; ``benchmarks/bench_refine.py``, docs/results.md).
 
     ``robust`` (ours): each problem's ``combined`` solve raced against its cold start (``std``'s), the
-    one that converges in fewer iterations kept (``pinsts.race``; on two threads where ``parallel``);
-    ``combined``'s solution first solved on without the imitation term to the tolerance ``polish_tol``
-    (None: the solver's own ``tol``, the rule every other solve stops by), so that its cost is the
-    emulation cost's own optimum and not one the imitation term pulled away from.
+    one that converges in fewer iterations kept (``pinsts.race``; on two threads where ``parallel``).
+    The human's ``combined`` solve stops early, at a predicted relative decrease of ``handover_tol``,
+    and is solved on without its imitation term to ``polish_tol`` (None: the solver's own ``tol``, the
+    rule every other solve stops by): what it keeps is the emulation cost's own optimum, not one the
+    imitation term pulled away from (``polish``). The robot's is kept as ``combined`` ends it: its
+    imitation term moves its cost by a few tenths of a percent (docs/design.md).
     """
 
     name: str = "std"
@@ -130,6 +136,7 @@ class Method:
     screen: int | None = SCREEN
     refine: bool = False
     refine_from: str = "primitives"
+    handover_tol: float = HANDOVER_TOL
     polish_tol: float | None = None
     parallel: bool = True
 
@@ -138,6 +145,8 @@ class Method:
             raise PinstsError(f"unknown method {self.name!r}; choose one of {', '.join(ALL_METHODS)}")
         if self.polish_tol is not None and not (np.isfinite(self.polish_tol) and 0 < self.polish_tol < 1):
             raise PinstsError(f"polish_tol must be within (0, 1) or None, got {self.polish_tol!r}")
+        if not (np.isfinite(self.handover_tol) and 0 < self.handover_tol < 1):
+            raise PinstsError(f"handover_tol must be within (0, 1), got {self.handover_tol!r}")
         if not isinstance(self.parallel, bool):
             raise PinstsError(f"parallel must be True or False, got {self.parallel!r}")
         weights = (self.kappa_human, self.lambda_robot, self.lambda_human or 0.0)
@@ -591,16 +600,16 @@ def robust_human(
     hocp: OCP, h: Agent, situation: Situation, method: Method, predictor, human_task: HumanTask = HumanTask(),
     scene: Scene = Scene(), neighbours: Neighbours | None = None, settings: Settings = Settings(), callback=None,
 ) -> tuple[ILQRResult, Neighbour, float | None]:
-    """The human problem solved with ``Method("robust")``: ``combined``'s solve (``learnt_human``), then
-    ``polish``, raced against the cold start. Returns the result kept, the neighbour the memory chose (the
+    """The human problem solved with ``Method("robust")``: ``combined``'s solve (``learnt_human``) to
+    ``handover_tol``, then ``polish``, raced against the cold start. Returns the result kept, the neighbour the memory chose (the
     robot problem learns from it either way) and the imitation weight of the kept solve (None where the
     cold start won)."""
     chosen = {}
 
     def memory(stop):
-        combined = replace(method, name="combined")
+        combined, handover = replace(method, name="combined"), replace(settings, tol=method.handover_tol)
         hres, chosen["neighbour"], chosen["lambda"] = learnt_human(
-            hocp, h, situation, combined, predictor, human_task, scene, neighbours, settings, callback, stop
+            hocp, h, situation, combined, predictor, human_task, scene, neighbours, handover, callback, stop
         )
         return polish(hocp, hres, settings, method.polish_tol, stop, callback) if hres.converged else hres
 
@@ -705,14 +714,13 @@ def plan_robot(
 def _robust_robot(rocp: OCP, cold: np.ndarray, extra: Cost | None, neighbour: Neighbour, method: Method,
                   settings: Settings, callback=None) -> ILQRResult:
     """The robot problem solved with ``Method("robust")``: ``combined``'s solve (the neighbour's warm start
-    where it costs no more than the cold start, with the imitation term ``extra``), then ``polish``, raced
-    against the cold start."""
+    where it costs no more than the cold start, with the imitation term ``extra``) raced against the cold
+    start."""
     def memory(stop):
         solver = Solver(rocp, extra, settings)
         warm = robot_task_module.warm_start(rocp, neighbour.demo.robot_w)
         start = Start(better_start(rocp, warm, cold, solver))
-        result = solver.solve(start.w, callback, start=start, stop=stop)
-        return polish(rocp, result, settings, method.polish_tol, stop, callback) if result.converged else result
+        return solver.solve(start.w, callback, start=start, stop=stop)
 
     return _race_cold_and_memory(rocp, cold, memory, method, settings)
 
