@@ -79,3 +79,21 @@ def test_a_test_whose_std_diverged_gives_no_cost_ratio():
     stats = statistics(records)
     assert stats["human"]["combined"]["cost_ratio"] == pytest.approx(1.5)  # the two other tests
     assert np.isfinite(seed_statistics([records])["human"]["warm"]["cost_ratio_p95"])
+
+
+def test_the_robust_row_appears_only_when_every_record_has_it():
+    from pinsts.experiments.report import ROBUST_NOTE, table2_markdown
+
+    records = [_record(i, (10 + i, 5, 4, 3), (1.0, 1.0, 1.0, 1.0)) for i in range(3)]
+    assert "robust" not in statistics(records)["human"]  # records written before robust
+    for i, r in enumerate(records):
+        r["methods"]["robust"] = {"human": _solve(4 + i, 1.0), "robot": _solve(5, 10.0)}
+        r[SHARED]["robust"] = _solve(5, 10.0)
+    stats = seed_statistics([records])
+    assert stats["human"]["robust"]["iterations"] == pytest.approx(5.0)  # 4, 5, 6
+    assert stats["human"]["std"]["iterations"] == pytest.approx(11.0)
+    table = seeds_markdown(stats, 1, [0])
+    assert "| Human assistance prediction | Robust" in table and ROBUST_NOTE in table
+    assert ROBUST_NOTE in table2_markdown(statistics(records), 1)
+    del records[1]["methods"]["robust"]  # one record without it: no row
+    assert "robust" not in seed_statistics([records])["human"]

@@ -44,9 +44,11 @@ def _hex(x):
 
 
 def _untimed(x):
-    """x without its wall times (every key naming a time), which no two runs share."""
+    """x without its wall times (every key naming a time) and a race's account of its runs (``race``:
+    where the solve not kept stopped depends on the threads' speeds), which no two runs share; the kept
+    solve's iterations and costs stay."""
     if isinstance(x, dict):
-        return {k: _untimed(v) for k, v in x.items() if "time" not in k}
+        return {k: _untimed(v) for k, v in x.items() if "time" not in k and k != "race"}
     if isinstance(x, list):
         return [_untimed(v) for v in x]
     return x

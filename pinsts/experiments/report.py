@@ -120,10 +120,22 @@ def _rows(stats: dict) -> list[tuple[str, str, dict]]:
     return [(problem, m, stats[problem][m]) for problem in stats for m in stats[problem]]
 
 
+ROBUST_NOTE = (
+    "Robust counts the iterations of the solve it kept, the race's length; the other solve ran alongside "
+    "on a second thread until it could no longer win (its work is not counted, as a second core's)."
+)
+
+
+def _robust_note(stats: dict) -> list[str]:
+    """The note on what the Robust row counts, where the table has one."""
+    return ["", ROBUST_NOTE] if any(ROBUST in methods for methods in stats.values()) else []
+
+
 def table2_markdown(stats: dict, experiment: int) -> str:
     lines = [
         f"Experiment {experiment}: mean ± std over tests of iterations and convergence time; converged "
         "fraction; final emulation cost relative to STD (median of per-test ratios).",
+        *_robust_note(stats),
         "",
         "| problem | method | # iterations | conv. time (s) | converged | cost / STD |",
         "|---|---|---|---|---|---|",
@@ -143,6 +155,7 @@ def seeds_markdown(stats: dict, experiment: int, seeds) -> str:
         "over seeds of each seed's mean, ± the spread (standard deviation) between seeds; median, 95th and "
         "99th percentile and maximum over every test of every seed; cost / STD: the mean over seeds of the "
         "median per-test ratio, and the 95th percentile of all tests' ratios.",
+        *_robust_note(stats),
         "",
         "| problem | method | iterations | median | p95 | p99 | max | not converged | time [s] | cost / STD (p95) |",
         "|---|---|---|---|---|---|---|---|---|---|",
