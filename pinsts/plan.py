@@ -13,9 +13,9 @@
 and one of ours beside them (not in the paper's Table II):
 
 - ``robust``: ``combined`` raced against ``std``'s cold start on a second thread (``pinsts.race``), for
-  each problem: the solve that converges in fewer iterations is kept, the other stopped; the human's
-  ``combined`` solution is first solved on without its imitation term (``polish``), so that what it
-  keeps is an optimum of the problem the user wrote down. The memory can then only shorten a solve.
+  each problem: the solve that converges in fewer iterations is kept, the other stopped; ``combined``'s
+  solutions are first solved on without their imitation terms (``polish``), so that what it keeps is
+  an optimum of the problem the user wrote down. The memory can then only shorten a solve.
 
 Each method runs the whole pipeline: its own human solution feeds its own robot problem.
 """
@@ -72,6 +72,7 @@ SCREEN = 6  # the cheapest warm starts ranked by their Gauss-Newton model's mini
 # decrease (Method); measured on Experiment 1 seeds 4 and 6: 1e-5 (combined's own end) 12.8 and 13.8
 # iterations in all, 1e-3 10.7 and 12.0, 1e-2 10.3 and 11.2, the same final costs
 HANDOVER_TOL = 1e-2
+ROBOT_POLISH_TOL = 1e-3  # robust: the robot's combined solve polished to this (Method)
 LAMBDA_ROBOT = 1.0  # imitation weight of the robot problem [1/(rad^2 s)] (benchmarks/sweep_lambda.py)
 
 
@@ -122,8 +123,11 @@ class Method:
     The human's ``combined`` solve stops early, at a predicted relative decrease of ``handover_tol``,
     and is solved on without its imitation term to ``polish_tol`` (None: the solver's own ``tol``, the
     rule every other solve stops by): what it keeps is the emulation cost's own optimum, not one the
-    imitation term pulled away from (``polish``). The robot's is kept as ``combined`` ends it: its
-    imitation term moves its cost by a few tenths of a percent (docs/design.md).
+    imitation term pulled away from (``polish``). The robot's ``combined`` solve is solved on likewise
+    from its end, to ``robot_polish_tol`` (measured on the robot problem that follows std's human
+    solution, Experiment 1 seed 4: without a polish 18 of 100 robot solves end more than 1% above the
+    cold start's cost, at most 3.2%; polished to 1e-3 none, at most 0.62%, for 0.85 more iterations
+    in the race; to the solver's 1e-5 none, for 2.95 more; docs/design.md).
     """
 
     name: str = "std"
@@ -138,13 +142,16 @@ class Method:
     refine_from: str = "primitives"
     handover_tol: float = HANDOVER_TOL
     polish_tol: float | None = None
+    robot_polish_tol: float | None = ROBOT_POLISH_TOL
     parallel: bool = True
 
     def __post_init__(self):
         if self.name not in ALL_METHODS:
             raise PinstsError(f"unknown method {self.name!r}; choose one of {', '.join(ALL_METHODS)}")
-        if self.polish_tol is not None and not (np.isfinite(self.polish_tol) and 0 < self.polish_tol < 1):
-            raise PinstsError(f"polish_tol must be within (0, 1) or None, got {self.polish_tol!r}")
+        for name in ("polish_tol", "robot_polish_tol"):
+            tol = getattr(self, name)
+            if tol is not None and not (np.isfinite(tol) and 0 < tol < 1):
+                raise PinstsError(f"{name} must be within (0, 1) or None, got {tol!r}")
         if not (np.isfinite(self.handover_tol) and 0 < self.handover_tol < 1):
             raise PinstsError(f"handover_tol must be within (0, 1), got {self.handover_tol!r}")
         if not isinstance(self.parallel, bool):
@@ -714,13 +721,16 @@ def plan_robot(
 def _robust_robot(rocp: OCP, cold: np.ndarray, extra: Cost | None, neighbour: Neighbour, method: Method,
                   settings: Settings, callback=None) -> ILQRResult:
     """The robot problem solved with ``Method("robust")``: ``combined``'s solve (the neighbour's warm start
-    where it costs no more than the cold start, with the imitation term ``extra``) raced against the cold
-    start."""
+    where it costs no more than the cold start, with the imitation term ``extra``), then ``polish`` to
+    ``robot_polish_tol``, raced against the cold start."""
     def memory(stop):
         solver = Solver(rocp, extra, settings)
         warm = robot_task_module.warm_start(rocp, neighbour.demo.robot_w)
         start = Start(better_start(rocp, warm, cold, solver))
-        return solver.solve(start.w, callback, start=start, stop=stop)
+        result = solver.solve(start.w, callback, start=start, stop=stop)
+        if not result.converged or extra is None:
+            return result
+        return polish(rocp, result, settings, method.robot_polish_tol, stop, callback)
 
     return _race_cold_and_memory(rocp, cold, memory, method, settings)
 
