@@ -11,7 +11,8 @@ With ``--methods A,B``, methods instead of paths, on the compiled core, alternat
 method's mean, median, 90th percentile and largest plan time, and the ratio of the means of each to the
 first (issue 37: ``--methods combined,robust``, the robust method's mean against today's combined), over
 ``--tests`` tests of ``--experiment`` and each of ``--seeds``, each seed with the library its experiment
-would use (the shipped one for seed 0, else ``--libraries DIR`` holding ``e{E}s{S}/demos.npz``).
+would use (``--libraries DIR`` holding ``exp{E}/seed{S}/demos.npz``, as ``pinsts experiment --seeds``
+writes them; default ``results``, the committed seeds 0-3).
 
     OMP_NUM_THREADS=1 python benchmarks/bench_plan.py --methods combined,robust --experiment 1 --seeds 4,5
 """
@@ -46,7 +47,7 @@ def compare_methods(methods: list[str], experiment: int, seeds: list[int], tests
     """The methods side by side on the compiled core (module docstring)."""
     times = {m: [] for m in methods}
     for seed in seeds:
-        path = SHIPPED[experiment] if seed == 0 else os.path.join(libraries, f"e{experiment}s{seed}", "demos.npz")
+        path = os.path.join(libraries, f"exp{experiment}", f"seed{seed}", "demos.npz")
         predictor = load_library(path).predictor()
         neighbours = Neighbours()
         situations = test_situations(experiment, tests, seed)
@@ -71,7 +72,7 @@ def main() -> None:
     ap.add_argument("--methods", help="compare these methods (comma-separated) instead of the paths")
     ap.add_argument("--experiment", type=int, default=2, choices=(1, 2))
     ap.add_argument("--seeds", default="0", help="comma-separated seeds (with --methods)")
-    ap.add_argument("--libraries", default="results", help="folder of e{E}s{S}/demos.npz for seeds other than 0")
+    ap.add_argument("--libraries", default="results", help="folder of exp{E}/seed{S}/demos.npz")
     a = ap.parse_args()
     if a.methods:
         seeds = [int(s) for s in a.seeds.split(",")]

@@ -2,6 +2,9 @@
 
     .venv/bin/python benchmarks/results_table.py [results] [--fig results/fig2.png]
 
+Where the records hold the robust method (issue 37), a second table per experiment compares it with
+std test by test, seed by seed (``robust_table``).
+
 Each experiment folder holds one folder per seed (``seed0``, ``seed1``, ...: ``pinsts experiment
 --seeds``); a folder without them is read as one seed. Iterations and times are the mean over seeds
 of each seed's mean, ± the spread between seeds; median, 95th and 99th percentile and maximum are over
@@ -14,7 +17,10 @@ import glob
 import os
 import sys
 
-from pinsts.experiments import LABELS, METHODS, SHARED, TITLES, draw_fig2, read_results, seed_statistics
+import numpy as np
+
+from pinsts.experiments import LABELS, SHARED, TITLES, draw_fig2, read_results, seed_statistics
+from pinsts.methods import ROBUST
 
 PAPER = {  # Table II: (iterations mean, std, time mean, std) per experiment
     ("human", "std"): [(80.84, 103.77, 10.63, 18.50), (80.24, 68.55, 10.07, 11.15)],
@@ -55,11 +61,11 @@ def experiment_table(e: int, seeds: list[int], runs: list[list[dict]]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in stats:
-        for m in METHODS:
+        for m in stats[p]:  # the paper's four, and robust where the records have it
             s = stats[p][m]
             paper = PAPER.get((p if p != SHARED else "robot", m))
-            pi = "" if p == SHARED else f"{paper[e - 1][0]:.1f} ± {paper[e - 1][1]:.1f}"
-            pt = "" if p == SHARED else f"{paper[e - 1][2]:.2f} ± {paper[e - 1][3]:.2f}"
+            pi = "" if paper is None or p == SHARED else f"{paper[e - 1][0]:.1f} ± {paper[e - 1][1]:.1f}"
+            pt = "" if paper is None or p == SHARED else f"{paper[e - 1][2]:.2f} ± {paper[e - 1][3]:.2f}"
             lines.append(
                 f"| {TITLES[p]} | {LABELS[m]} | {s['iterations']:.1f} ± {s['iterations_spread']:.1f} | "
                 f"{s['iterations_median']:.0f} | {s['iterations_p95']:.0f} | {s['iterations_p99']:.0f} | "
@@ -79,6 +85,45 @@ def experiment_table(e: int, seeds: list[int], runs: list[list[dict]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def robust_table(e: int, seeds: list[int], runs: list[list[dict]]) -> str:
+    """Per seed, how robust compares with std on each test (issue 37): the share of tests where its
+    iterations are at most std's (human; robot in its own pipeline and on the shared problem), where its
+    final cost is within 1% of std's (human; robot on the shared problem), the worst ratio, and the means
+    of robust, combined and std. Empty where the records have no robust."""
+    if not all(ROBUST in r["methods"] for records in runs for r in records):
+        return ""
+    lines = [
+        f"**Robust against STD, Experiment {e}** (per seed, 100 tests each unless said)",
+        "",
+        (
+            "| seed | human: iterations <= std | robot (pipeline) <= std | robot (shared) <= std | human cost within "
+            "1% | worst human cost / std | robot cost (shared) within 1% | worst | human iterations: robust / "
+            "combined / std | robot (pipeline): robust / combined / std | human: memory kept |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    def share(x) -> str:
+        return f"{100 * np.mean(x):.0f}%"
+
+    for seed, records in zip(seeds, runs):
+        def of(m, p, k, records=records):
+            return np.array([r["methods"][m][p][k] if p != SHARED else r[SHARED][m][k] for r in records], dtype=float)
+        human = of(ROBUST, "human", "cost") / of("std", "human", "cost")
+        shared = of(ROBUST, SHARED, "cost") / of("std", SHARED, "cost")
+        memory = np.mean([r["methods"][ROBUST]["human"]["race"]["kept"] == "memory" for r in records])
+        lines.append(
+            f"| {seed} | {share(of(ROBUST, 'human', 'iterations') <= of('std', 'human', 'iterations'))} "
+            f"| {share(of(ROBUST, 'robot', 'iterations') <= of('std', 'robot', 'iterations'))} "
+            f"| {share(of(ROBUST, SHARED, 'iterations') <= of('std', SHARED, 'iterations'))} "
+            f"| {share(human <= 1.01)} | {human.max():.4f} | {share(shared <= 1.01)} | {shared.max():.4f} "
+            f"| {of(ROBUST, 'human', 'iterations').mean():.2f} / {of('combined', 'human', 'iterations').mean():.2f} / "
+            f"{of('std', 'human', 'iterations').mean():.2f} "
+            f"| {of(ROBUST, 'robot', 'iterations').mean():.2f} / {of('combined', 'robot', 'iterations').mean():.2f} / "
+            f"{of('std', 'robot', 'iterations').mean():.2f} | {share(memory)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     args = sys.argv[1:]
     fig = None
@@ -92,6 +137,7 @@ def main() -> None:
         seeds, runs = seed_runs(os.path.join(root, f"exp{e}"))
         if runs:
             print(experiment_table(e, seeds, runs))
+            print(robust_table(e, seeds, runs))
             rows.append((e, [r for records in runs for r in records]))
     if fig and rows:  # Fig. 2 over every test of every seed
         draw_fig2(rows, fig)

@@ -36,7 +36,7 @@ from .ilqr import OCP, ILQRResult, Settings, Solver, Start, solve
 from .models import Agent
 from .nearest import NearestNeighbour
 from .neighbour import Neighbour, Neighbours
-from .methods import ALL_METHODS, METHODS, ROBUST
+from .methods import ALL_METHODS, METHODS, ROBUST  # noqa: F401 (METHODS: plan.METHODS, as it was)
 from .outcome import (
     RANGE_TOL_DEG,
     EffortViolation,
@@ -608,9 +608,9 @@ def robust_human(
     scene: Scene = Scene(), neighbours: Neighbours | None = None, settings: Settings = Settings(), callback=None,
 ) -> tuple[ILQRResult, Neighbour, float | None]:
     """The human problem solved with ``Method("robust")``: ``combined``'s solve (``learnt_human``) to
-    ``handover_tol``, then ``polish``, raced against the cold start. Returns the result kept, the neighbour the memory chose (the
-    robot problem learns from it either way) and the imitation weight of the kept solve (None where the
-    cold start won)."""
+    ``handover_tol``, then ``polish``, raced against the cold start. Returns the result kept, the
+    neighbour the memory chose (the robot problem learns from it either way) and the imitation weight of
+    the kept solve (None where the cold start won)."""
     chosen = {}
 
     def memory(stop):

@@ -44,7 +44,8 @@ from .report import (
     table2_markdown,
     write_outputs,
 )
-from .run import METHODS, build_library, run_experiment, run_seeds, seed_folder
+from ..methods import METHODS
+from .run import build_library, run_experiment, run_seeds, seed_folder
 from .run import _run_test as _run_test
 
 __all__ = [

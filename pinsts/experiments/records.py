@@ -18,7 +18,7 @@ from ..atomic import write_text
 from ..checks import check_fields, first_difference, is_int, is_number
 from ..demonstration import DEMO_ARRAYS, REFINED_ARRAYS, Demonstration, situation_vector
 from ..errors import PinstsError
-from ..plan import METHODS, ROBUST
+from ..methods import METHODS, ROBUST
 from ..situation import Situation
 from .design import test_situations
 

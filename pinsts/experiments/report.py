@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from ..atomic import write_atomic, write_text
-from ..plan import METHODS, ROBUST
+from ..methods import METHODS, ROBUST
 from .records import PROBLEMS, SHARED
 
 FIG2_ITERATION = 60  # Fig. 2 normalises by the lowest cost any method reached at this iteration

@@ -27,7 +27,8 @@ from ..errors import PinstsError
 from ..ilqr import Settings, Solver
 from ..library import SHIPPED, Library, check_settings, load_library, save_library, settings_signature
 from ..neighbour import Neighbours
-from ..plan import ALL_METHODS, CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, METHODS, Method, demonstration, plan, plan_robot
+from ..methods import ALL_METHODS
+from ..plan import CANDIDATES, KAPPA_HUMAN, LAMBDA_ROBOT, Method, demonstration, plan, plan_robot
 from ..refine import RefineSettings, refine_human
 from ..tasks.human import HumanTask, human_problem
 from ..tasks.robot import RobotTask
