@@ -35,7 +35,7 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import Plant
+from .dynamics import Plant, force_torque_derivative, point_velocity_derivative
 from .errors import PinstsError
 from .kinematics import PLANAR, WORLD
 
@@ -66,6 +66,9 @@ class ClosedChain:
     grip_inertia : the gripper body's inertia about the grip axis [kg m^2]
     coupled : the coupled plant the chain was built from (the penalty coupling's, same q_H, q_R)
     mu, accuracy, max_iter : the proximal solver's settings (``pin.ProximalSettings``)
+    substeps : semi-implicit Euler sub-steps per step of dt (the controls held), n >= 1
+    metric : (nv,) the diagonal metric W [kg m^2] of the loop's projection after each step
+        (``project``), or None: no projection
     """
 
     model: pin.Model
@@ -79,6 +82,18 @@ class ClosedChain:
     mu: float = MU
     accuracy: float = ACCURACY
     max_iter: int = MAX_ITER
+    substeps: int = 1
+    metric: np.ndarray | None = None
+
+    @property
+    def h(self) -> float:
+        """The sub-step [s]: dt / substeps."""
+        return self.dt / self.substeps
+
+    @property
+    def projection(self) -> bool:
+        """Whether each step ends with the loop's projection (``project``)."""
+        return self.metric is not None
 
     @cached_property
     def damping(self) -> np.ndarray:
@@ -132,6 +147,8 @@ def closed_chain(
     kp: float | None = None,
     kd: float | None = None,
     mu: float = MU,
+    substeps: int = 1,
+    projection: bool = False,
 ) -> ClosedChain:
     """The closed chain of a coupled plant (``models.coupled_plant``) whose hand and end-effector meet
     at the posture ``q0`` (nh + nr,) [rad].
@@ -141,11 +158,16 @@ def closed_chain(
     plant's layout, [q_H, q_R], the grip after it. The weld's grip-side frame is on the grip axis,
     turned to the hand's orientation at ``q0`` with q_g = 0: at ``q0`` the weld holds to the posture's own
     miss of the hand (``initial_robot_posture``: below 1e-6 m; ``close_loop`` removes it).
-    ``kp`` [1/s^2], ``kd`` [1/s]: the Baumgarte gains (default ``KP_DT2 / dt^2``, ``KD_DT / dt``);
-    ``mu``: the proximal parameter.
+    ``kp`` [1/s^2], ``kd`` [1/s]: the Baumgarte gains (default ``KP_DT2 / h^2``, ``KD_DT / h``, h the
+    sub-step); ``mu``: the proximal parameter; ``substeps``: Euler sub-steps per step of the plant's dt;
+    ``projection``: end each step with the loop's projection (``project``), in the metric of the
+    mass matrix's diagonal at ``q0``.
     """
-    kp = KP_DT2 / coupled.dt**2 if kp is None else kp
-    kd = KD_DT / coupled.dt if kd is None else kd
+    if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+        raise PinstsError(f"the closed chain's substeps must be a positive integer, got {substeps!r}")
+    h = coupled.dt / substeps
+    kp = KP_DT2 / h**2 if kp is None else kp
+    kd = KD_DT / h if kd is None else kd
     q0 = np.asarray(q0, dtype=float)
     if coupled.human_nv is None or len(coupled.force_points) != 2:
         raise PinstsError("closed_chain needs the coupled plant of both agents (models.coupled_plant)")
@@ -173,7 +195,11 @@ def closed_chain(
     )
     weld.name = "hand_in_gripper"
     weld.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(kp, kd))
-    return ClosedChain(model, weld, coupled.dt, coupled.human_nv, hand, gripper, grip_inertia, coupled, mu=mu)
+    metric = np.diag(pin.crba(model, data, np.r_[q0, 0.0])).copy() if projection else None
+    return ClosedChain(
+        model, weld, coupled.dt, coupled.human_nv, hand, gripper, grip_inertia, coupled, mu=mu,
+        substeps=int(substeps), metric=metric,
+    )
 
 
 def _loop(chain: ClosedChain, cd: ChainData, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -253,16 +279,119 @@ def hand_moment(cd: ChainData, lam: np.ndarray) -> float:
     return float(-(cd.contact.oMc1.rotation @ lam[3:])[1])
 
 
-def step(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """One semi-implicit Euler step of the closed chain: x (nx,), u (nu,) -> x+ (nx,) and the force F
-    (2,) [N] on the human's hand during the step (world x, z)."""
-    x, u = _check(chain, x, u)
-    nv, dt = chain.nv, chain.dt
+def _euler(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One semi-implicit Euler sub-step of h: x (nx,), u (nu,) -> x+ (nx,), F (2,) [N]."""
+    nv, h = chain.nv, chain.h
     a, lam = dynamics(chain, cd, x[:nv], x[nv:], u)
     x_next = np.empty(chain.nx)
-    x_next[nv:] = x[nv:] + dt * a
-    x_next[:nv] = x[:nv] + dt * x_next[nv:]
+    x_next[nv:] = x[nv:] + h * a
+    x_next[:nv] = x[:nv] + h * x_next[nv:]
     return x_next, hand_force(cd, lam)
+
+
+def step(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One step of dt of the closed chain: ``substeps`` semi-implicit Euler sub-steps under the held
+    torques u, then the loop's projection if the chain has one. x (nx,), u (nu,) -> x+ (nx,) and the
+    force F (2,) [N] on the human's hand during the step (world x, z; the sub-steps' mean, so that
+    F dt is the step's impulse)."""
+    x, u = _check(chain, x, u)
+    F = np.zeros(2)
+    for _ in range(chain.substeps):
+        x, F_k = _euler(chain, cd, x, u)
+        F += F_k / chain.substeps
+    return (project(chain, cd, x) if chain.projection else x), F
+
+
+# --- the loop's projection -----------------------------------------------------------------------
+
+
+def _loop_world(chain: ClosedChain, cd: ChainData, q: np.ndarray):
+    """The loop's world error phi (3,) (gripper minus hand: x, z [m], the angle about y [rad]), its
+    Jacobian J (3, nv) and the two frames' world-aligned Jacobians J6 (2, 6, nv) (gripper, hand)."""
+    model, data = chain.model, cd.data
+    pin.computeJointJacobians(model, data, q)
+    g, hd = (pin.updateFramePlacement(model, data, f) for f in (chain.gripper, chain.hand))
+    R = hd.rotation.T @ g.rotation  # the gripper's turn from the hand's, about y
+    J6 = np.stack([pin.getFrameJacobian(model, data, f, WORLD) for f in (chain.gripper, chain.hand)])
+    phi = np.r_[(g.translation - hd.translation)[PLANAR], np.arctan2(R[0, 2], R[0, 0])]
+    J = J6[0, LOOP_ROWS] - J6[1, LOOP_ROWS]
+    return phi, J, J6
+
+
+LOOP_ROWS = [0, 2, 4]  # a world-aligned frame Jacobian's rows of the loop: x, z and the turn about y
+PROJECTION_TOL = 1e-13  # rad: the projection's Gauss-Newton stops when its step is below this
+PROJECTION_ITER = 20  # at most (5 to 6 from a millimetre's gap: the loop's error squares at each step, the
+# step itself shrinks ~100-fold; the implicit-function Jacobian needs the step's fixed point, not only phi = 0)
+
+
+def _project_q(chain: ClosedChain, cd: ChainData, q_t: np.ndarray):
+    """The nearest posture q (nv,) to q_t in the metric W with the loop closed (phi(q) = 0):
+    q = q_t - W^-1 J(q)^T lam, the fixed point of Gauss-Newton on the linearised loop. Returns q, lam
+    (3,), J, J6 (``_loop_world``'s at q). Raises PinstsError if the iteration does not settle."""
+    W_inv = 1.0 / chain.metric
+    q = q_t.copy()
+    for _ in range(PROJECTION_ITER):
+        phi, J, J6 = _loop_world(chain, cd, q)
+        lam = np.linalg.solve((J * W_inv) @ J.T, phi + J @ (q_t - q))
+        q_new = q_t - W_inv * (J.T @ lam)
+        dq, q = np.abs(q_new - q).max(), q_new
+        if dq < PROJECTION_TOL:
+            break
+    else:
+        raise PinstsError(f"the closed chain's projection did not settle (last step {dq:.1e} rad)")
+    phi, J, J6 = _loop_world(chain, cd, q)
+    return q, lam, J, J6
+
+
+def project(chain: ClosedChain, cd: ChainData, x: np.ndarray) -> np.ndarray:
+    """The state (nx,) nearest to x on the loop, in the chain's metric W: the posture with hand and
+    gripper together (``_project_q``), the speeds with their relative velocity zero,
+    ``v = v_t - W^-1 J^T (J W^-1 J^T)^-1 J v_t``."""
+    nv = chain.nv
+    q, _, J, _ = _project_q(chain, cd, x[:nv])
+    W_inv = 1.0 / chain.metric
+    v = x[nv:] - W_inv * (J.T @ np.linalg.solve((J * W_inv) @ J.T, J @ x[nv:]))
+    return np.r_[q, v]
+
+
+def _loop_hessian(J6: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """d(J^T lam)/dq (nv, nv) at fixed lam (3,): the position rows' kinematic Hessian (gripper +lam,
+    hand -lam; ``dynamics.force_torque_derivative``); the angle row's Jacobian is constant."""
+    return force_torque_derivative(J6, np.stack([lam[:2], -lam[:2]]))
+
+
+def project_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The projected state (nx,) and its Jacobian P = d project / dx (nx, nx), by the implicit function
+    theorem on the projection's conditions::
+
+        W (q - q_t) + J(q)^T lam = 0, phi(q) = 0:   [W + H(lam), J^T; J, 0] [dq/dq_t; .] = [W; 0]
+        v = v_t - W^-1 J^T nu, nu = S^-1 J v_t:     dv/dv_t = I - W^-1 J^T S^-1 J
+                                                    dv/dq = -W^-1 (H(nu) + J^T S^-1 (D - J W^-1 H(nu)))
+
+    with S = J W^-1 J^T, H(l) = d(J^T l)/dq and D = d(J v)/dq at the projected v."""
+    nv = chain.nv
+    q, lam, J, J6 = _project_q(chain, cd, x[:nv])
+    W, W_inv = chain.metric, 1.0 / chain.metric
+    S = (J * W_inv) @ J.T
+    nu = np.linalg.solve(S, J @ x[nv:])
+    v = x[nv:] - W_inv * (J.T @ nu)
+    kkt = np.zeros((nv + 3, nv + 3))
+    kkt[:nv, :nv] = _loop_hessian(J6, lam)
+    kkt[:nv, :nv].flat[:: nv + 1] += W
+    kkt[:nv, nv:], kkt[nv:, :nv] = J.T, J
+    rhs = np.zeros((nv + 3, nv))
+    rhs[:nv].flat[:: nv + 1] = W
+    dq = np.linalg.solve(kkt, rhs)[:nv]
+    H_nu = _loop_hessian(J6, nu)
+    D = np.zeros((3, nv))
+    dJv = point_velocity_derivative(J6, v)  # (2, 3, nv): gripper, hand
+    D[:2] = dJv[0, PLANAR] - dJv[1, PLANAR]
+    dv_dq = -W_inv[:, None] * (H_nu + J.T @ np.linalg.solve(S, D - (J * W_inv) @ H_nu))
+    P = np.zeros((2 * nv, 2 * nv))
+    P[:nv, :nv] = dq
+    P[nv:, :nv] = dv_dq @ dq
+    P[nv:, nv:] = np.eye(nv) - W_inv[:, None] * (J.T @ np.linalg.solve(S, J))
+    return np.r_[q, v], P
 
 
 def rollout(chain: ClosedChain, cd: ChainData, x0: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -277,32 +406,31 @@ def rollout(chain: ClosedChain, cd: ChainData, x0: np.ndarray, U: np.ndarray) ->
     return X, F
 
 
-def step_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray):
-    """x+ (nx,), F (2,) and their exact Jacobians: A = dx+/dx (nx, nx), B = dx+/du (nx, nu),
-    F_x = dF/dx (2, nx), F_u = dF/du (2, nu).
+def _euler_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray):
+    """One Euler sub-step of h and its exact Jacobians: x+ (nx,), F (2,), A (nx, nx), B (nx, nu),
+    F_x (2, nx), F_u (2, nu).
 
     Pinocchio's ``computeConstraintDynamicsDerivatives`` gives da/d(q, v, tau) and dlam/d(q, v, tau);
     the damping (tau = S^T u - b v) and the integrator's chain rule do the rest::
 
         a_v = ddq_dv - ddq_dtau b        a_u = ddq_dtau S^T
-        dv+/dx = dt [a_q, a_v] + [0, I]  dq+/dx = dt dv+/dx + [I, 0]
+        dv+/dx = h [a_q, a_v] + [0, I]   dq+/dx = h dv+/dx + [I, 0]
 
     and F = -R_c1 lam_lin (rows x, z), R_c1 turning with the grip's body about y at the angular rates
     w_y (nv,) of its world Jacobian: dF/dq = w_y (F_z, -F_x) - R_c1 dlam_lin/dq.
     """
-    x, u = _check(chain, x, u)
-    model, data, nv, nu, dt = chain.model, cd.data, chain.nv, chain.nu, chain.dt
+    model, data, nv, nu, h = chain.model, cd.data, chain.nv, chain.nu, chain.h
     q, v = x[:nv], x[nv:]
     a, lam = dynamics(chain, cd, q, v, u)
     pin.computeConstraintDynamicsDerivatives(model, data, cd.models, cd.datas, cd.prox)
     b = chain.damping
     a_q, a_v, a_tau = data.ddq_dq, data.ddq_dv - data.ddq_dtau * b, data.ddq_dtau[:, :nu]
     A = np.empty((2 * nv, 2 * nv))
-    A[nv:, :nv], A[nv:, nv:] = dt * a_q, dt * a_v
+    A[nv:, :nv], A[nv:, nv:] = h * a_q, h * a_v
     A[nv:, nv:] += np.eye(nv)
-    A[:nv] = dt * A[nv:]
+    A[:nv] = h * A[nv:]
     A[:nv, :nv] += np.eye(nv)
-    B = np.vstack([dt * dt * a_tau, dt * a_tau])
+    B = np.vstack([h * h * a_tau, h * a_tau])
 
     F = hand_force(cd, lam)
     R = cd.contact.oMc1.rotation[PLANAR]  # (2, 3): world x, z rows
@@ -311,6 +439,27 @@ def step_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.nda
     F_x = np.hstack([np.outer([F[1], -F[0]], w_y) - R @ lam_q, -R @ lam_v])
     F_u = -R @ lam_tau
     x_next = np.empty(chain.nx)
-    x_next[nv:] = v + dt * a
-    x_next[:nv] = q + dt * x_next[nv:]
+    x_next[nv:] = v + h * a
+    x_next[:nv] = q + h * x_next[nv:]
     return x_next, F, A, B, F_x, F_u
+
+
+def step_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray):
+    """x+ (nx,), F (2,) of ``step`` and their exact Jacobians: A = dx+/dx (nx, nx), B = dx+/du (nx, nu),
+    F_x = dF/dx (2, nx), F_u = dF/du (2, nu): the chain rule through the sub-steps (``_euler_derivatives``;
+    x_k = f_h(x_{k-1}, u), so A = A_n ... A_1, B = sum_k A_n ... A_{k+1} B_k, F the mean of the F_k) and
+    the projection (``project_derivatives``)."""
+    x, u = _check(chain, x, u)
+    n = chain.substeps
+    A, B = np.eye(chain.nx), np.zeros((chain.nx, chain.nu))  # dx_k/dx, dx_k/du
+    F, F_x, F_u = np.zeros(2), np.zeros((2, chain.nx)), np.zeros((2, chain.nu))
+    for _ in range(n):
+        x, F_k, A_k, B_k, Fx_k, Fu_k = _euler_derivatives(chain, cd, x, u)
+        F += F_k / n
+        F_x += Fx_k @ A / n
+        F_u += (Fx_k @ B + Fu_k) / n
+        A, B = A_k @ A, A_k @ B + B_k
+    if chain.projection:
+        x, P = project_derivatives(chain, cd, x)
+        A, B = P @ A, P @ B
+    return x, F, A, B, F_x, F_u

@@ -13,7 +13,9 @@ import pinocchio as pin
 import pytest
 from helpers import numdiff, relative_error
 
-from pinsts.contact import close_loop, closed_chain, hand_moment, rollout, step, step_derivatives
+from pinsts.contact import (
+    _loop_world, close_loop, closed_chain, hand_moment, project, project_derivatives, rollout, step, step_derivatives,
+)
 from pinsts.dynamics import acceleration
 from pinsts.errors import PinstsError
 from pinsts.tasks.human import sitting_state
@@ -93,17 +95,22 @@ def step_jacobians_by_differences(chain, cd, x, u):
     )
 
 
-def test_step_jacobians_match_central_differences_at_loaded_states(chain, q0):
+@pytest.mark.parametrize("integrator", [{}, {"substeps": 2}, {"projection": True}], ids=["euler", "2 sub-steps", "projection"])
+def test_step_jacobians_match_central_differences_at_loaded_states(chain, coupled_plant, q0, integrator):
+    """The step's exact Jacobians, for one Euler step, two sub-steps (their chain rule) and a step ending
+    with the loop's projection (its implicit-function derivatives)."""
+    states = loaded_states(chain, q0, 4)
+    chain = closed_chain(coupled_plant, q0, **integrator) if integrator else chain
     cd, fd = chain.create_data(), chain.create_data()
     nv, dt = chain.nv, chain.dt
     I = np.hstack([np.zeros((nv, nv)), np.eye(nv)])
-    for i, (x, u) in enumerate(loaded_states(chain, q0, 4)):
+    for i, (x, u) in enumerate(states):
         x_next, F, A, B, F_x, F_u = step_derivatives(chain, cd, x, u)
         np.testing.assert_allclose(np.r_[x_next, F], np.r_[step(chain, fd, x, u)], rtol=1e-12, atol=1e-12)
         A_fd, B_fd, F_x_fd, F_u_fd = step_jacobians_by_differences(chain, fd, x, u)
         # the accelerations' part of A (its identity blocks would hide an error of the dynamics)
         for name, exact, ref in (
-            ("da/dx", (A[nv:] - I) / dt, (A_fd[nv:] - I) / dt),
+            ("dv+/dx", (A[nv:] - I) / dt, (A_fd[nv:] - I) / dt),
             ("dq+/dx", A[:nv], A_fd[:nv]),
             ("B", B, B_fd),
             ("dF/dx", F_x, F_x_fd),
@@ -256,6 +263,57 @@ def test_a_rollout_keeps_hand_and_gripper_together(chain, coupled_plant, q0, sta
         assert gap.max() > GAP_MAX, f"without stabilisation the loop drifts only {gap.max() * 1e3:.3f} mm"
 
 
+def test_the_projection_is_the_nearest_closed_state_and_its_jacobian_exact(coupled_plant, q0):
+    """``project`` from states 1 mm and 0.1 m/s off the loop: hand and gripper together to 1e-12 m and
+    1e-12 m/s, the correction along W^-1 J^T (the metric's nearest point: W dq is J^T lam), the human's
+    hand not dragged by the grip's turn; and its Jacobian against central differences."""
+    chain = closed_chain(coupled_plant, q0, projection=True)
+    cd, fd, nv = chain.create_data(), chain.create_data(), chain.nv
+    rng = np.random.default_rng(5)
+    for x, _ in loaded_states(chain, q0, 3, seed=5):
+        x_off = x + np.r_[rng.uniform(-1e-3, 1e-3, nv), rng.uniform(-0.1, 0.1, nv)]
+        x_p, P = project_derivatives(chain, cd, x_off)
+        np.testing.assert_array_equal(x_p, project(chain, fd, x_off))
+        gap, slip = hand_and_gripper(chain, x_p)
+        assert gap < 1e-12 and slip < 1e-12, f"after the projection: gap {gap:.1e} m, relative velocity {slip:.1e} m/s"
+        assert hand_and_gripper(chain, x_off)[0] > 1e-4  # it was off the loop
+        phi, J, _ = _loop_world(chain, cd, x_p[:nv])
+        dq = chain.metric * (x_p[:nv] - x_off[:nv])  # W dq = -J^T lam: in the row space of J
+        np.testing.assert_allclose(J.T @ np.linalg.lstsq(J.T, dq, rcond=None)[0], dq, atol=1e-9 * np.abs(dq).max())
+        err = relative_error(P, numdiff(lambda y: project(chain, fd, y), x_off))
+        assert err < DERIVATIVE_RTOL, f"the projection's Jacobian differs from central differences by {err:.1e}"
+
+
+def hand_and_gripper(chain, x):
+    """Gap [m] and relative velocity [m/s] of the chain's gripper and the human's hand at x (nx,)."""
+    model, data, nv = chain.model, chain.model.createData(), chain.nv
+    pin.forwardKinematics(model, data, x[:nv], x[nv:])
+    pin.updateFramePlacements(model, data)
+    g, h = chain.gripper, chain.hand
+    gap = np.linalg.norm(data.oMf[g].translation - data.oMf[h].translation)
+    slip = np.linalg.norm(pin.getFrameVelocity(model, data, g, WORLD).linear - pin.getFrameVelocity(model, data, h, WORLD).linear)
+    return gap, slip
+
+
+@pytest.mark.parametrize("projection", [True, False])
+def test_a_fast_motion_holds_the_loop_only_with_the_projection(coupled_plant, q0, projection):
+    """40 steps of gravity torques and 20 N m waves (joints beyond 2 rad/s): semi-implicit Euler alone
+    leaves a relative velocity ~dt gamma / 2 at the knots (measured above 1 mm/s here), the projected
+    step holds hand and gripper within 0.1 mm and 1 mm/s at every knot."""
+    chain = closed_chain(coupled_plant, q0, projection=projection)
+    cd, x = chain.create_data(), np.r_[q0, 0.0, np.zeros(chain.nv)]
+    rows = []
+    for t in range(40):
+        x = step(chain, cd, x, gravity_and_waves(chain, x, t, 20.0))[0]
+        rows.append(hand_and_gripper(chain, x))
+    gap, slip = np.array(rows).T
+    assert np.abs(x[chain.nv :]).max() > 2.0  # a fast motion
+    if projection:
+        assert gap.max() < GAP_MAX and slip.max() < SLIP_MAX, f"gap {gap.max():.1e} m, relative velocity {slip.max():.1e} m/s"
+    else:
+        assert slip.max() > SLIP_MAX, f"Euler alone held the relative velocity to {slip.max() * 1e3:.2f} mm/s"
+
+
 def test_rollout_is_the_steps(chain, q0):
     cd = chain.create_data()
     x0 = np.r_[q0, 0.0, np.zeros(chain.nv)]
@@ -280,8 +338,9 @@ def test_rollout_is_the_steps(chain, q0):
         lambda c, cd, x, u: rollout(c, cd, x, np.zeros((3, c.nu + 2))),
         lambda c, cd, x, u: closed_chain(c.coupled, x[:5]),
         lambda c, cd, x, u: closed_chain(c.coupled, x[: c.nu], grip_inertia=0.0),
+        lambda c, cd, x, u: closed_chain(c.coupled, x[: c.nu], substeps=0),
     ],
-    ids=["state", "grip torque", "derivatives", "rollout 1d", "rollout width", "posture", "inertia"],
+    ids=["state", "grip torque", "derivatives", "rollout 1d", "rollout width", "posture", "inertia", "substeps"],
 )
 def test_bad_input_is_a_one_line_error(chain, q0, call):
     cd = chain.create_data()
