@@ -35,7 +35,7 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import Plant, force_torque_derivative, point_velocity_derivative
+from .dynamics import Layout, Plant, force_torque_derivative, point_velocity_derivative
 from .errors import PinstsError
 from .kinematics import PLANAR, WORLD
 
@@ -294,12 +294,17 @@ def step(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray) -> tup
     torques u, then the loop's projection if the chain has one. x (nx,), u (nu,) -> x+ (nx,) and the
     force F (2,) [N] on the human's hand during the step (world x, z; the sub-steps' mean, so that
     F dt is the step's impulse)."""
-    x, u = _check(chain, x, u)
+    x, F = _substeps(chain, cd, *_check(chain, x, u))
+    return (project(chain, cd, x) if chain.projection else x), F
+
+
+def _substeps(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sub-steps of a step (before any projection): x_n (nx,) and the mean force F (2,) [N]."""
     F = np.zeros(2)
     for _ in range(chain.substeps):
         x, F_k = _euler(chain, cd, x, u)
         F += F_k / chain.substeps
-    return (project(chain, cd, x) if chain.projection else x), F
+    return x, F
 
 
 # --- the loop's projection -----------------------------------------------------------------------
@@ -449,7 +454,15 @@ def step_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.nda
     F_x = dF/dx (2, nx), F_u = dF/du (2, nu): the chain rule through the sub-steps (``_euler_derivatives``;
     x_k = f_h(x_{k-1}, u), so A = A_n ... A_1, B = sum_k A_n ... A_{k+1} B_k, F the mean of the F_k) and
     the projection (``project_derivatives``)."""
-    x, u = _check(chain, x, u)
+    x, F, A, B, F_x, F_u = _substep_derivatives(chain, cd, *_check(chain, x, u))
+    if chain.projection:
+        x, P = project_derivatives(chain, cd, x)
+        A, B = P @ A, P @ B
+    return x, F, A, B, F_x, F_u
+
+
+def _substep_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.ndarray):
+    """The sub-steps of a step (before any projection) and their chain rule: x_n, F, A, B, F_x, F_u."""
     n = chain.substeps
     A, B = np.eye(chain.nx), np.zeros((chain.nx, chain.nu))  # dx_k/dx, dx_k/du
     F, F_x, F_u = np.zeros(2), np.zeros((2, chain.nx)), np.zeros((2, chain.nu))
@@ -459,7 +472,125 @@ def step_derivatives(chain: ClosedChain, cd: ChainData, x: np.ndarray, u: np.nda
         F_x += Fx_k @ A / n
         F_u += (Fx_k @ B + Fu_k) / n
         A, B = A_k @ A, A_k @ B + B_k
-    if chain.projection:
-        x, P = project_derivatives(chain, cd, x)
-        A, B = P @ A, P @ B
     return x, F, A, B, F_x, F_u
+
+
+# --- the closed chain as a problem's plant -------------------------------------------------------
+
+
+class PlantData(pin.Data):
+    """A ``ChainPlant``'s working memory: Pinocchio data of the chain's model (what a problem's
+    kinematics pass and control law use) carrying the chain's own ``ChainData`` (``chain``, for the
+    constrained dynamics)."""
+
+    def __init__(self, chain: ClosedChain):
+        super().__init__(chain.model)
+        self.chain = chain.create_data()
+
+
+@dataclass(frozen=True, eq=False)
+class ChainPlant:
+    """The closed chain with ``dynamics.Plant``'s interface (``nv``, ``nx``, ``nu``, ``dt``, ``layout``,
+    ``model``, ``force_points``, ``create_data``, ``step``, ``derivatives``), for a problem on the Python
+    path (``backend.python.PythonProblem``): state x = [q_H, q_R, q_g, v_H, v_R, v_g] (nx = 2 nv),
+    controls u = [tau_H, tau_R] (nu = nv - 1: no force, the grip has no torque). ``layout.force`` is
+    empty: the interaction force is the chain's (``force``)."""
+
+    chain: ClosedChain
+
+    @property
+    def model(self) -> pin.Model:
+        return self.chain.model
+
+    @property
+    def dt(self) -> float:
+        return self.chain.dt
+
+    @property
+    def nv(self) -> int:
+        return self.chain.nv
+
+    @property
+    def nx(self) -> int:
+        return self.chain.nx
+
+    @property
+    def nu(self) -> int:
+        return self.chain.nu
+
+    @property
+    def human_nv(self) -> int:
+        return self.chain.human_nv
+
+    @property
+    def force_points(self):
+        """The coupled plant's (hand, end-effector): the frames where the chain's force acts."""
+        return self.chain.coupled.force_points
+
+    @cached_property
+    def damping(self) -> np.ndarray:
+        return self.chain.damping
+
+    @cached_property
+    def layout(self) -> Layout:
+        nv, nh, nu = self.nv, self.human_nv, self.nu
+        return Layout(
+            human_q=slice(0, nh), robot_q=slice(nh, nu), human_v=slice(nv, nv + nh), robot_v=slice(nv + nh, nv + nu),
+            human_tau=slice(0, nh), robot_tau=slice(nh, nu), force=slice(nu, nu),
+        )
+
+    def create_data(self) -> PlantData:
+        return PlantData(self.chain)
+
+    def step(self, data: PlantData, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x+ (nx,) of ``step`` from x (nx,) under u (nu,)."""
+        return step(self.chain, data.chain, x, u)[0]
+
+    def force(self, data: PlantData, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The force on the human's hand (T, 2) [N] at each step of a trajectory X (T+1, nx), U (T, nu)."""
+        return np.array([_substeps(self.chain, data.chain, *_check(self.chain, x, u))[1] for x, u in zip(X, U)])
+
+    def derivatives(self, data: PlantData, X: np.ndarray, U: np.ndarray, kin=None):
+        """A (T, nx, nx), B (T, nx, nu) along a trajectory (``step_derivatives`` at each step)."""
+        T = U.shape[0]
+        A, B = np.empty((T, self.nx, self.nx)), np.empty((T, self.nx, self.nu))
+        for t in range(T):
+            A[t], B[t] = step_derivatives(self.chain, data.chain, X[t], U[t])[2:4]
+        return A, B
+
+    def force_derivatives(self, data: PlantData, X: np.ndarray, U: np.ndarray):
+        """F (T, 2) [N], F_x (T, 2, nx), F_u (T, 2, nu) along a trajectory."""
+        T = U.shape[0]
+        F, F_x, F_u = np.empty((T, 2)), np.empty((T, 2, self.nx)), np.empty((T, 2, self.nu))
+        for t in range(T):  # the force is the sub-steps': the projection does not change it
+            F[t], _, _, F_x[t], F_u[t] = _substep_derivatives(self.chain, data.chain, *_check(self.chain, X[t], U[t]))[1:]
+        return F, F_x, F_u
+
+
+@dataclass(frozen=True, eq=False)
+class ChainLaw:
+    """The control law's bias on a ``ChainPlant``'s torques: ``u += gravity * g(q)[:nu]``, each agent's
+    gravity compensation (``control.ControlLaw``'s ``gravity``; no force compensation or spring-damper:
+    the loop is the constraint's). ``gravity`` (nu,) a mask."""
+
+    gravity: np.ndarray
+
+    @property
+    def biased(self) -> bool:
+        return True
+
+    def frames(self, plant) -> tuple[int, ...]:
+        return ()
+
+    def apply(self, plant: ChainPlant, data: pin.Data, x: np.ndarray, u: np.ndarray) -> None:
+        """Add the gravity torques at x (nx,) to u (nu,) in place."""
+        u += self.gravity * pin.computeGeneralizedGravity(plant.model, data, x[: plant.nv])[: plant.nu]
+
+    def jacobians(self, plant: ChainPlant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin=None):
+        """Kx (T, nu, nx) = du/dx of the bias and KF (T, nu, 0) (no force channel)."""
+        T, nv, nu = U.shape[0], plant.nv, plant.nu
+        Kx = np.zeros((T, nu, plant.nx))
+        for t in range(T):
+            dg = pin.computeGeneralizedGravityDerivatives(plant.model, data, X[t, :nv])
+            Kx[t, :, :nv] = self.gravity[:, None] * dg[:nu]
+        return Kx, np.zeros((T, nu, 0))

@@ -66,6 +66,8 @@ def settings_signature(human_task, robot_task, settings, scene=None) -> dict:
     if scene["assistant"] == DEFAULT_ROBOT:  # the paper's robot: its problem reads neither (the
         del scene["assistant"]  # libraries made before the registry of robots lack both)
         del robot["weights"]["torque_limits"]
+    if robot.get("coupling") == "penalty":  # the paper's coupling: the libraries made before the contact one lack it
+        del robot["coupling"]
     return {"scene": scene, "human_task": asdict(human_task), "robot_task": robot, "solver": asdict(settings)}
 
 

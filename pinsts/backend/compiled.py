@@ -17,6 +17,7 @@ from .. import core
 from ..control import ControlLaw
 from ..cost import Cost
 from ..dynamics import Plant, finite_difference_motion
+from ..errors import PinstsError
 from .python import Evaluation, NumpyFactor, PythonProblem, Stacked, Step, Timer, scored
 
 
@@ -62,6 +63,8 @@ class CompiledProblem(PythonProblem):
     """An ``OCP`` (and an optional ``extra`` cost) on the compiled core (module docstring)."""
 
     def __init__(self, ocp, extra: Cost | None = None, timer: Timer | None = None):
+        if not isinstance(ocp.plant, Plant):
+            raise PinstsError(f"the compiled core takes a Pinocchio Plant, not a {type(ocp.plant).__name__}; use the Python backend")
         super().__init__(ocp, extra, timer, kinematics_backend=COMPILED)
         plant = ocp.plant
         self.step = core_step(plant, ocp.law)
@@ -177,6 +180,8 @@ class CompiledBackend:
         """The compiled problem of ``ocp`` (a Pinocchio ``Plant``'s; another plant's runs on the Python
         path, which takes any plant with ``step`` and ``derivatives``)."""
         if not isinstance(ocp.plant, Plant):
+            if getattr(ocp.plant, "chain", None) is not None:  # said, not silent: the user asked for the core
+                core.say_once("pinsts: the compiled core has no closed chain (the contact coupling): its problems run on the Python path")
             return PythonProblem(ocp, extra, timer)
         return CompiledProblem(ocp, extra, timer)
 

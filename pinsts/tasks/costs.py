@@ -338,3 +338,22 @@ class FrameSpeed(FrameTerm):
 def _f(a) -> np.ndarray:
     """A float64, C-ordered copy (what the compiled core's specs hold)."""
     return np.array(a, dtype=float, order="C")
+
+
+@dataclass(frozen=True, eq=False)
+class ChainForce(Term):
+    """``F_t - reference_t`` [N] on all steps 0..T-1: the force the closed chain applies on the human's
+    hand at each step (``contact.ChainPlant.force``; world x, z) beside a reference (T, 2), with its
+    Jacobians in x and u (``ChainPlant.force_derivatives``: Pinocchio's constraint-force derivatives).
+    ``plant``: the problem's ``contact.ChainPlant``. Python path only (no compiled twin)."""
+
+    plant: object
+    reference: np.ndarray
+
+    def residual(self, kin, X, U, derivatives):
+        T = U.shape[0]
+        data = self.plant.create_data()
+        if not derivatives:
+            return Residual(np.arange(T), self.plant.force(data, X[:T], U) - self.reference)
+        F, F_x, F_u = self.plant.force_derivatives(data, X[:T], U)
+        return Residual(np.arange(T), F - self.reference, F_x, F_u)

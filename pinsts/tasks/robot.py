@@ -55,10 +55,13 @@ from ..kinematics import PLANAR, Workspace
 from ..models import Agent, check_damping, coupled_plant
 from ..primitives import basis
 from ..scene import Scene
-from .costs import BoxPenalty, ComOverSupport, ControlRegularisation, EffortLimits, FrameTracking, StateTarget
+from .costs import (
+    BoxPenalty, ChainForce, ComOverSupport, ControlRegularisation, EffortLimits, FrameTracking, StateTarget,
+)
 
 UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves (Table I's robot)
 TABLE_I_GUESS_DEG = (0, 0, 0, 150.0, -40.0)  # its first guess
+COUPLINGS = ("penalty", "contact")
 EFFORT_SMOOTHING = 0.02  # softplus width of the effort-limit penalty, a fraction of each limit
 
 
@@ -91,6 +94,12 @@ class RobotTask:
     kd: float = 40.0  # and damping [N s/m]
     motion_feedforward: bool = True  # computed torques along the planned hand path in the control law
     weights: RobotWeights = RobotWeights()
+    coupling: str = "penalty"  # how the agents are held together: "penalty" (the paper's free force F',
+    # a spring-damper and cost terms) or "contact" (the closed chain, ``contact_problem``)
+
+    def __post_init__(self):
+        if self.coupling not in COUPLINGS:
+            raise PinstsError(f"the robot task's coupling must be one of {', '.join(COUPLINGS)}, got {self.coupling!r}")
 
 
 def _in_robot_frame(r: Agent, target_xz: np.ndarray) -> np.ndarray:
@@ -215,13 +224,16 @@ def robot_problem(
     r: Agent | None = None,
     robot_motion: np.ndarray | None = None,
 ) -> OCP:
-    """The OCP of eq. (8), given the human agent and its predicted solution (eq. 7).
+    """The OCP of eq. (8), given the human agent and its predicted solution (eq. 7); with
+    ``task.coupling == "contact"`` the closed chain's (``contact_problem``).
 
     ``r``: the scene's robot, if the caller has it. ``robot_motion`` (T+1, 5) [rad]: the robot's
     planned motion along the predicted hand path (``robot_motion_along``), if the caller has it
     already; computed here otherwise.
     """
     r = r or scene.robot()
+    if task.coupling == "contact":
+        return contact_problem(h, human_ocp, human_result, task, scene, r, robot_motion)
     check_damping(r, scene.robot_damping)
     hp = human_ocp.plant
     dt, T = hp.dt, human_ocp.T
@@ -294,6 +306,114 @@ def robot_problem(
     )
 
 
+def contact_problem(
+    h: Agent,
+    human_ocp: OCP,
+    human_result: ILQRResult,
+    task: RobotTask = RobotTask(coupling="contact"),
+    scene: Scene = Scene(),
+    r: Agent | None = None,
+    robot_motion: np.ndarray | None = None,
+) -> OCP:
+    """The OCP of eq. (8) with the agents held together at the hand by the closed chain
+    (``contact.ChainPlant``: Pinocchio's constrained dynamics, each step ending on the loop), on the
+    Python path.
+
+    State ``x = [q_H, q_R, q_g, v_H, v_R, v_g]`` (22), controls ``u = [tau_H, tau_R]`` (10). The human keeps
+    its predicted control law, ``tau_H = g_H(q_H) + (Psi_H w_H*)``; the robot applies::
+
+        tau_R = g_R(q_R) + J_ee(q_R*)^T F* + tau_ff + (Psi_R w)
+
+    its gravity compensation (the law's), the predicted force at the planned posture and the computed
+    torques of the planned motion (both feed-forward, along ``robot_motion``), and the primitives (the
+    decision: the robot's torque weights only). The interaction force is the constraint's. The cost
+    keeps what c_R asks of the robot: ``track`` (the hand on its predicted path: the person following
+    its prediction), ``effort`` (the robot's torques), ``force`` (the chain's force near F*, weight
+    ``effort[1]``), ``limits``, ``upright``, ``still`` (both agents' joints, not the grip's), the CoM
+    terms and, for a real robot, ``torque_limits``; ``together`` and the spring-damper are dropped (the
+    constraint holds the hand, docs/design.md)."""
+    from ..contact import ChainLaw, ChainPlant, closed_chain  # the closed chain: here only
+
+    r = r or scene.robot()
+    check_damping(r, scene.robot_damping)
+    hp = human_ocp.plant
+    dt, T = hp.dt, human_ocp.T
+    check_damping(h, hp.damping)
+    coupled = coupled_plant(h, r, dt)
+    nh, nr = h.model.nv, r.model.nv
+    X_H, U_H = human_result.X, human_result.U
+    path = hand_path(h, X_H[:, :nh])
+    F_star = U_H[:, nh:]
+    Q_R = robot_motion_along(r, h, X_H[:, :nh]) if robot_motion is None else robot_motion
+    chain = closed_chain(coupled, np.r_[X_H[0, :nh], Q_R[0]], projection=True)
+    plant = ChainPlant(chain)
+    nv, nx, nu = plant.nv, plant.nx, plant.nu
+    q0 = close_loop_posture(chain, np.r_[X_H[0, :nh], Q_R[0], 0.0])
+    x0 = np.r_[q0, np.zeros(nv)]
+
+    u0 = np.zeros((T, nu))
+    u0[:, :nh] = human_result.open_loop_controls(human_ocp)[:, :nh]
+    u0[:, nh:] = planned_force_torques(coupled, X_H[:T, :nh], Q_R[:T], F_star)
+    if task.motion_feedforward:
+        u0[:, nh:] += feedforward_torques(r, Q_R, dt)
+
+    W = task.weights
+    r_robot, w_force = W.effort
+    effort = np.zeros(nu)
+    effort[nh:] = r_robot
+    S_up = np.zeros((3, nx))
+    S_up[:, :3] = np.tril(np.ones((3, 3)))
+    S_still = np.zeros((nu, nx))
+    S_still[:, nv : nv + nu] = np.eye(nu)
+    S_qR = np.zeros((nr, nx))
+    S_qR[:, nh : nh + nr] = np.eye(nr)
+    heel_h, toe_h = h.support
+    heel_r, toe_r = r.foot_x
+    items = (
+        ("track", FrameTracking(coupled.force_points[1][0], target=path), W.track),
+        ("effort", ControlRegularisation(), effort),
+        ("force", ChainForce(plant, F_star), w_force),
+        ("limits", BoxPenalty(S_qR, r.model.lowerPositionLimit.copy(), r.model.upperPositionLimit.copy(), task.limit_smoothing), W.limits),
+        ("upright", StateTarget(S_up, np.zeros(3)), W.upright),
+        ("still", StateTarget(S_still, np.zeros(nu)), W.still),
+        ("human_com", ComOverSupport(h.model, slice(0, nh), heel_h, toe_h), W.human_com),
+        ("robot_com", ComOverSupport(r.model, slice(nh, nh + nr), heel_r, toe_r), W.robot_com),
+    )
+    if r.source is not None:
+        limits = EffortLimits(np.arange(nh, nu), r.model.effortLimit.copy(), EFFORT_SMOOTHING)
+        items += (("torque_limits", limits, W.torque_limits),)
+    return OCP(
+        plant=plant,
+        x0=x0,
+        Phi=basis(task.basis, T, task.n_basis),
+        channels=tuple(range(nh, nu)),
+        cost=Cost(items, dt),
+        u0=u0,
+        law=ChainLaw(gravity=np.ones(nu)),
+    )
+
+
+def close_loop_posture(chain, q: np.ndarray) -> np.ndarray:
+    """The posture (nv,) [rad] on the closed chain nearest to q (nv,), the human's joints kept
+    (``contact.close_loop``: the initial posture's own miss of the hand, below 1e-6 m, closed)."""
+    from ..contact import close_loop
+
+    return close_loop(chain, chain.create_data(), q)[0]
+
+
+def planned_force_torques(coupled, Q_H: np.ndarray, Q_R: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The robot torques (T, nr) [N m] that push the planned force F (T, 2) [N] on the hand from the
+    planned postures (Q_H (T, nh), Q_R (T, nr)): ``J_ee(q)^T F``, the (x, z) rows of the end-effector's
+    world-aligned Jacobian on the robot's joints (the robot feels -F, its torques balance it)."""
+    model, data = coupled.model, coupled.create_data()
+    ee, nh = coupled.force_points[1][0], Q_H.shape[1]
+    out = np.empty(Q_R.shape)
+    for t in range(len(F)):
+        J = pin.computeFrameJacobian(model, data, np.r_[Q_H[t], Q_R[t]], ee, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        out[t] = J[PLANAR][:, nh:].T @ F[t]
+    return out
+
+
 def cold_start(ocp: OCP) -> np.ndarray:
     """The robot's cold start, the same for every method: zero weights. The robot compensates its
     gravity, holds the hand with its spring-damper and gives exactly the planned force ``F*``."""
@@ -304,6 +424,8 @@ def warm_start(ocp: OCP, demo_w: np.ndarray) -> np.ndarray:
     """A demonstration's robot torque weights, with no correction of this problem's own ``F*`` (the
     demonstration's correction belongs to another human's force)."""
     nb, nc = ocp.Phi.shape[1], len(ocp.channels)
-    W = np.asarray(demo_w, dtype=float).reshape(nb, nc).copy()
-    W[:, -2:] = 0.0
+    W = np.asarray(demo_w, dtype=float).reshape(nb, -1)[:, :nc].copy()  # a contact problem: the torques' only
+    force = ocp.plant.layout.force
+    if force.stop > force.start:  # the penalty coupling's last two channels: the force's correction
+        W[:, -2:] = 0.0
     return W.reshape(-1)
