@@ -324,28 +324,31 @@ def _loop_world(chain: ClosedChain, cd: ChainData, q: np.ndarray):
 
 
 LOOP_ROWS = [0, 2, 4]  # a world-aligned frame Jacobian's rows of the loop: x, z and the turn about y
-PROJECTION_TOL = 1e-13  # rad: the projection's Gauss-Newton stops when its step is below this
-PROJECTION_ITER = 20  # at most (5 to 6 from a millimetre's gap: the loop's error squares at each step, the
-# step itself shrinks ~100-fold; the implicit-function Jacobian needs the step's fixed point, not only phi = 0)
+PROJECTION_TOL = 1e-13  # rad: the projection's Newton iteration stops when its step is below this
+PROJECTION_ITER = 20  # at most (3 to 4 from a millimetre's gap; the implicit-function Jacobian needs the
+# conditions' solution, not only phi = 0: Gauss-Newton alone settles linearly, and too slowly where the
+# loop's force is large)
 
 
 def _project_q(chain: ClosedChain, cd: ChainData, q_t: np.ndarray):
-    """The nearest posture q (nv,) to q_t in the metric W with the loop closed (phi(q) = 0):
-    q = q_t - W^-1 J(q)^T lam, the fixed point of Gauss-Newton on the linearised loop. Returns q, lam
-    (3,), J, J6 (``_loop_world``'s at q). Raises PinstsError if the iteration does not settle."""
-    W_inv = 1.0 / chain.metric
-    q = q_t.copy()
+    """The nearest posture q (nv,) to q_t in the metric W with the loop closed: the solution of
+    ``W (q - q_t) + J(q)^T lam = 0, phi(q) = 0`` by Newton's method (its first step from lam = 0 is
+    Gauss-Newton's). Returns q, lam (3,), J, J6 (``_loop_world``'s at q), or q of NaN where the
+    iteration does not settle (a wild trial: the rollout is then rejected as diverged)."""
+    W, nv = chain.metric, chain.nv
+    q, lam = q_t.copy(), np.zeros(3)
+    kkt = np.zeros((nv + 3, nv + 3))
     for _ in range(PROJECTION_ITER):
         phi, J, J6 = _loop_world(chain, cd, q)
-        lam = np.linalg.solve((J * W_inv) @ J.T, phi + J @ (q_t - q))
-        q_new = q_t - W_inv * (J.T @ lam)
-        dq, q = np.abs(q_new - q).max(), q_new
-        if dq < PROJECTION_TOL:
-            break
-    else:
-        raise PinstsError(f"the closed chain's projection did not settle (last step {dq:.1e} rad)")
-    phi, J, J6 = _loop_world(chain, cd, q)
-    return q, lam, J, J6
+        kkt[:nv, :nv] = _loop_hessian(J6, lam)
+        kkt[:nv, :nv].flat[:: nv + 1] += W
+        kkt[:nv, nv:], kkt[nv:, :nv] = J.T, J
+        step = np.linalg.solve(kkt, -np.r_[W * (q - q_t) + J.T @ lam, phi])
+        q, lam = q + step[:nv], lam + step[nv:]
+        if np.abs(step[:nv]).max() < PROJECTION_TOL:
+            return q, lam, J, J6  # J at the last iterate, 1e-13 rad from q: the same to roundoff
+    q = np.full(nv, np.nan)
+    return q, lam, J * np.nan, J6 * np.nan
 
 
 def project(chain: ClosedChain, cd: ChainData, x: np.ndarray) -> np.ndarray:

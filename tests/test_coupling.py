@@ -1,0 +1,193 @@
+"""The robot problem's contact coupling (issue 33: ``RobotTask(coupling="contact")``, the closed chain of
+``pinsts.contact`` as the problem's plant, on the Python path).
+
+Each claim against an independent computation: the rollout holds hand and gripper together (the
+projected step: docs/design.md, "The closed chain"), the step, force and law Jacobians the problem uses
+against central differences at a loaded knot, the problem's whole linearisation against differences of
+its residuals in the weights, the force it reports against the chain's own, a solve that converges
+with the person standing, and the compiled backend handing the problem to the Python path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from helpers import numdiff, relative_error
+
+from pinsts.backend import COMPILED, PythonProblem
+from pinsts.backend.compiled import CompiledProblem
+from pinsts.contact import ChainPlant, dynamics, hand_force
+from pinsts import core
+from pinsts.core import available
+from pinsts.errors import PinstsError
+from pinsts.ilqr import Solver, solve
+from pinsts.outcome import assess
+from pinsts.scene import Scene
+from pinsts.situation import Situation
+from pinsts.tasks.human import cold_start as human_cold_start
+from pinsts.tasks.human import human_problem
+from pinsts.tasks.robot import RobotTask, cold_start, robot_motion_along, robot_problem
+
+WORLD = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+GAP_MAX = 1e-4  # m: the issue's bound on hand to gripper at every knot
+SLIP_MAX = 1e-3  # m/s: on their relative velocity
+DERIVATIVE_RTOL = 1e-6  # the step's Jacobians agree with central differences to 1e-9..1e-10 (test_contact)
+
+
+@pytest.fixture(scope="module")
+def setting():
+    """(human agent, human OCP, its std solution, the contact OCP, the penalty OCP) for 80 kg, 1.8 m,
+    R = (1, 1, 1)."""
+    scene = Scene()
+    s = Situation(80.0, 1.8, (1.0, 1.0, 1.0))
+    h, r = scene.human(s.mass, s.height), scene.robot()
+    hocp = human_problem(s, scene=scene, agent=h)
+    hres = solve(hocp, human_cold_start(hocp))
+    Q = robot_motion_along(r, h, hres.X[:, :5])
+    contact = robot_problem(h, hocp, hres, RobotTask(coupling="contact"), scene, r=r, robot_motion=Q)
+    penalty = robot_problem(h, hocp, hres, RobotTask(), scene, r=r, robot_motion=Q)
+    return h, hocp, hres, contact, penalty
+
+
+def loop_error(plant, X):
+    """Gap [m] and relative velocity [m/s] (K,) of the human's hand and the robot's end-effector at each
+    knot of X (K, nx), by Pinocchio's frame kinematics."""
+    model, data, nv = plant.model, plant.model.createData(), plant.nv
+    hand, ee = plant.force_points[0][0], plant.force_points[1][0]
+    gap, slip = [], []
+    for x in X:
+        pin.forwardKinematics(model, data, x[:nv], x[nv:])
+        pin.updateFramePlacements(model, data)
+        gap.append(np.linalg.norm(data.oMf[hand].translation - data.oMf[ee].translation))
+        slip.append(np.linalg.norm(pin.getFrameVelocity(model, data, hand, WORLD).linear - pin.getFrameVelocity(model, data, ee, WORLD).linear))
+    return np.array(gap), np.array(slip)
+
+
+def perturbed_weights(ocp, scale=2.0, seed=0):
+    return cold_start(ocp) + np.random.default_rng(seed).normal(0.0, scale, ocp.nw)
+
+
+def test_the_contact_problem_is_the_closed_chain_with_the_robots_torques_its_decision(setting):
+    _, _, _, contact, penalty = setting
+    assert isinstance(contact.plant, ChainPlant) and contact.plant.chain.projection
+    assert contact.plant.nu == 10 and contact.plant.nx == 22
+    assert contact.channels == tuple(range(5, 10))  # the robot's torques, no force channel
+    names = [name for name, _, _ in contact.cost.items]
+    assert "force" in names and "together" not in names and "track" in names
+    assert penalty.plant.nu == 12  # the default stays the paper's coupling
+
+
+@pytest.mark.parametrize("scale", [0.0, 3.0], ids=["cold start", "perturbed"])
+def test_the_rollout_holds_hand_and_gripper_together_at_every_knot(setting, scale):
+    """The projected step closes the loop at every knot (to ~1e-12 m), however far the weights push the
+    robot; the same rollout's raw Euler step would leave tens of mm/s (bench_chain_integrator)."""
+    contact = setting[3]
+    problem = PythonProblem(contact)
+    X, _ = problem.rollout(perturbed_weights(contact, scale))
+    assert np.all(np.isfinite(X))
+    gap, slip = loop_error(contact.plant, X)
+    assert gap.max() < GAP_MAX, f"hand and gripper {gap.max() * 1e3:.4f} mm apart at knot {gap.argmax()}"
+    assert slip.max() < SLIP_MAX, f"relative velocity {slip.max() * 1e3:.4f} mm/s at knot {slip.argmax()}"
+
+
+def loaded_knot(setting):
+    """(x, u) of the perturbed rollout's knot of largest interaction force, and that force [N]."""
+    contact = setting[3]
+    plant, problem = contact.plant, PythonProblem(contact)
+    X, U = problem.rollout(perturbed_weights(contact, 3.0))
+    F = plant.force(plant.create_data(), X[:-1], U)
+    t = int(np.argmax(np.linalg.norm(F, axis=1)))
+    return X[t], U[t], np.linalg.norm(F[t])
+
+
+def test_the_problems_step_force_and_law_jacobians_match_central_differences(setting):
+    contact = setting[3]
+    plant, law = contact.plant, contact.law
+    x, u, F = loaded_knot(setting)
+    assert F > 50.0  # a loaded state
+    data, fd = plant.create_data(), plant.create_data()
+    A, B = plant.derivatives(data, x[None], u[None])
+    _, F_x, F_u = plant.force_derivatives(data, x[None], u[None])
+    Kx, KF = law.jacobians(plant, data, x[None], u[None][:, :], None)
+
+    def law_torque(y):
+        v = np.zeros(plant.nu)
+        law.apply(plant, fd, y, v)
+        return v
+
+    for name, exact, fun, at in (
+        ("A", A[0], lambda y: plant.step(fd, y, u), x),
+        ("B", B[0], lambda w: plant.step(fd, x, w), u),
+        ("dF/dx", F_x[0], lambda y: plant.force(fd, y[None], u[None])[0], x),
+        ("dF/du", F_u[0], lambda w: plant.force(fd, x[None], w[None])[0], u),
+        ("law dtau/dx", Kx[0], law_torque, x),
+    ):
+        err = relative_error(exact, numdiff(fun, at))
+        assert err < DERIVATIVE_RTOL, f"{name} differs from central differences by {err:.1e} (|F| = {F:.0f} N)"
+    assert KF.shape == (1, plant.nu, 0)
+
+
+def test_the_problems_linearisation_matches_differences_of_its_residuals_in_the_weights(setting):
+    """Jw (the sensitivities through the chain, the law and every term, the force's included) times a
+    direction against central differences of the stacked residuals along it."""
+    contact = setting[3]
+    problem = PythonProblem(contact)
+    w = perturbed_weights(contact, 1.0, seed=3)
+    ev = problem.evaluate(w)
+    Su, Uw, residuals = problem.linearise(ev.X, ev.U)
+    _, _, Jw, r = problem.gauss_newton(Su, Uw, residuals)
+    np.testing.assert_allclose(r, ev.r, rtol=1e-12, atol=1e-14)
+    rng = np.random.default_rng(4)
+    for _ in range(2):
+        d = rng.normal(size=contact.nw)
+        h = 1e-5
+        fd = (problem.evaluate(w + h * d).r - problem.evaluate(w - h * d).r) / (2 * h)
+        err = relative_error(Jw @ d, fd)
+        assert err < 1e-5, f"the linearisation's Jw d differs from central differences by {err:.1e}"
+
+
+def test_the_force_the_problem_reports_is_the_chains(setting):
+    """The ``force`` term's residual plus F* is ``contact.hand_force`` of the constraint's wrench at each
+    step (test_contact checks that force against each agent's own dynamics)."""
+    h, _, hres, contact, _ = setting
+    plant, problem = contact.plant, PythonProblem(contact)
+    X, U = problem.rollout(perturbed_weights(contact, 1.0))
+    term = dict((name, term) for name, term, _ in contact.cost.items)["force"]
+    F = term.residual(None, X, U, False).r + hres.U[:, 5:]
+    cd = plant.chain.create_data()
+    nv = plant.nv
+    for t in (0, 30, 60, 99):
+        _, lam = dynamics(plant.chain, cd, X[t, :nv], X[t, nv:], U[t])
+        np.testing.assert_allclose(F[t], hand_force(cd, lam), rtol=1e-12, atol=1e-9)
+
+
+def test_a_solve_converges_with_the_person_standing_and_the_loop_closed(setting):
+    _, _, hres, contact, _ = setting
+    res = Solver(contact, backend="python").solve(cold_start(contact))
+    assert res.converged, f"{res.status} after {res.iterations} iterations"
+    out = assess(hres, res)
+    assert out.ok, out.reasons
+    gap, slip = loop_error(contact.plant, res.X)
+    assert gap.max() < GAP_MAX and slip.max() < SLIP_MAX
+    F = contact.plant.force(contact.plant.create_data(), res.X[:-1], res.U)
+    rms = np.sqrt(np.mean(np.sum((F - hres.U[:, 5:]) ** 2, axis=1)))
+    assert rms < 10.0, f"the chain's force is {rms:.1f} N RMS from the predicted F*"
+
+
+@pytest.mark.skipif(not available(), reason="the compiled core is not built")
+def test_the_compiled_backend_hands_the_contact_problem_to_the_python_path(setting, capsys, monkeypatch):
+    """Not silently: it says why on stderr (once per process), and the compiled problem refuses it."""
+    contact = setting[3]
+    monkeypatch.setattr(core, "_said", set())  # as in a fresh process
+    problem = COMPILED.problem(contact)
+    assert type(problem) is PythonProblem
+    assert "compiled core has no closed chain" in capsys.readouterr().err
+    with pytest.raises(PinstsError, match="Python backend") as info:
+        CompiledProblem(contact)
+    assert "\n" not in str(info.value)
+
+
+def test_an_unknown_coupling_is_a_one_line_error():
+    with pytest.raises(PinstsError, match="coupling") as info:
+        RobotTask(coupling="spring")
+    assert "\n" not in str(info.value)
