@@ -51,6 +51,7 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("solve")
     cases = {"good": ([*SUBJECT, "--method", "std", "--json"], "solution.npz")}
     cases["kappa"] = ([*SUBJECT, "--method", "imitation", "--kappa", "0.8", "--json"], "solution.npz")
+    cases["robust"] = ([*SUBJECT, "--method", "robust", "--json"], "solution.npz")
     cases.update({name: (args, rel) for name, (args, rel, _) in BAD.items()})
     return run_cli_cases("solve", cases, root, lambda folder, rel: str(folder / rel), timeout=300)
 
@@ -152,3 +153,19 @@ def test_bad_input_fails_with_one_line_and_writes_nothing(runs, case):
     assert sorted(p.name for p in folder.iterdir()) == PREPARED, "something was written"
     assert list((folder / "existing_folder").iterdir()) == []
     assert "nan" not in stdout.lower()
+
+
+def test_robust_reports_its_race_and_takes_at_most_stds_iterations(runs):
+    """``--method robust``: each problem's summary says which start was kept and how the other ended; the
+    human's iterations are at most the std run's (the same subject, the same problem)."""
+    _, output, code, stdout, stderr = runs["robust"]
+    assert code == 0, stderr
+    robust, std = json.loads(stdout), json.loads(runs["good"][3])
+    for problem in ("human", "robot"):
+        race = robust[problem]["race"]
+        assert race["kept"] in ("cold", "memory") and set(race["runs"]) == {"cold", "memory"}
+        assert race["runs"][race["kept"]]["iterations"] == robust[problem]["iterations"]
+        assert robust[problem]["converged"] is True
+        assert load(output).meta[problem]["race"] == race
+    assert robust["human"]["iterations"] <= std["human"]["iterations"]
+    assert robust["library"] is not None and robust["neighbour"] is not None
