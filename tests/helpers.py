@@ -104,3 +104,20 @@ def run_cli_cases(command: str, cases: dict, root, output_of, timeout: float) ->
         commands[name] = ([command, *args, "--output", output], None)
         places[name] = (folder, output)
     return {name: (*places[name], *run) for name, run in run_parallel(commands, timeout).items()}
+
+
+def without_timing(records: list[dict]) -> list[dict]:
+    """Experiment records (``results.jsonl``) without what a rerun may change: every solve's ``time_s``,
+    and in a race (``Method("robust")``) where the solve it did not keep stopped; the kept solve and its
+    figures stay."""
+    import json
+
+    records = json.loads(json.dumps(records))
+    for r in records:
+        solves = [*(p for m in r["methods"].values() for p in m.values()), *r.get("shared_robot", {}).values()]
+        for solve in solves:
+            solve.pop("time_s")
+            race = solve.get("race")
+            if race is not None:
+                race["runs"] = {name: run for name, run in race["runs"].items() if name == race["kept"]}
+    return records

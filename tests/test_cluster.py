@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import run_cli, without_timing
 
 from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
@@ -48,16 +48,6 @@ def _cli(*args, timeout=600):
 def _arrays(path) -> dict:
     with np.load(path) as z:
         return {k: z[k] for k in z.files}
-
-
-def _without_times(records: list[dict]) -> list[dict]:
-    """The records with every ``time_s`` removed (the one thing a rerun may change)."""
-    text = json.dumps(records)
-    records = json.loads(text)
-    for r in records:
-        for solve in [*(p for m in r["methods"].values() for p in m.values()), *r["shared_robot"].values()]:
-            solve.pop("time_s")
-    return records
 
 
 def _statistics_without_times(stats: dict) -> dict:
@@ -98,7 +88,7 @@ def test_demos_and_a_four_test_experiment_through_the_scheduler_write_the_local_
     _cli("experiment", *args, "--workers", "2", "--output", str(here))
     records, expected = read_results(str(out)), read_results(str(here))
     assert [r["test"] for r in records] == [0, 1, 2, 3]
-    assert _without_times(records) == _without_times(expected)
+    assert without_timing(records) == without_timing(expected)
     for name in ("config.json", "fig2.png"):
         assert (out / name).read_bytes() == (here / name).read_bytes(), name
     assert _statistics_without_times(
@@ -124,7 +114,7 @@ def test_an_experiment_through_the_scheduler_resumes_and_equals_the_local_run(sc
     )
     assert run_experiment(1, str(tmp_path / "cluster"), scheduler=scheduler, **kwargs)["finished"] == 4
     local, cluster = (read_results(str(tmp_path / f)) for f in ("local", "cluster"))
-    assert _without_times(local) == _without_times(cluster)
+    assert without_timing(local) == without_timing(cluster)
     assert (tmp_path / "local" / "fig2.png").read_bytes() == (tmp_path / "cluster" / "fig2.png").read_bytes()
 
 

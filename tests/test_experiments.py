@@ -9,6 +9,7 @@ from dataclasses import asdict
 
 import numpy as np
 import pytest
+from helpers import without_timing
 
 from pinsts.demonstration import Demonstration
 from pinsts.errors import PinstsError
@@ -76,19 +77,6 @@ def test_warm_start_from_a_demonstrations_own_situation_converges_at_once(tmp_pa
     assert np.abs(Phi.T @ residual).max() < 1e-8 * np.abs(Phi.T @ p.human.X[:, :5]).max()
 
 
-def _strip_times(records):
-    out = []
-    for r in records:
-        r = json.loads(json.dumps(r))
-        for m in r["methods"].values():
-            for prob in m.values():
-                prob.pop("time_s")
-        for solve in r.get("shared_robot", {}).values():
-            solve.pop("time_s")
-        out.append(r)
-    return out
-
-
 def _csv_without_times(path):
     with open(path) as f:
         return [{k: v for k, v in row.items() if not k.startswith("time")} for row in csv.DictReader(f)]
@@ -118,7 +106,7 @@ def test_interrupted_experiment_resumes_to_the_same_files(tmp_path):
     lines = (cut / "results.jsonl").read_text().splitlines()
     assert finished in lines and len(lines) == 3
     assert [json.loads(line)["test"] for line in lines] == [0, 1, 2]
-    assert _strip_times(read_results(str(cut))) == _strip_times(read_results(str(whole)))
+    assert without_timing(read_results(str(cut))) == without_timing(read_results(str(whole)))
     assert _csv_without_times(cut / "table2.csv") == _csv_without_times(whole / "table2.csv")
     for name in ("table2.md", "fig2.png", "summary.json", "config.json"):
         assert (cut / name).exists() and (whole / name).exists()
