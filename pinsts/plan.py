@@ -123,8 +123,9 @@ class Method:
     The human's ``combined`` solve stops early, at a predicted relative decrease of ``handover_tol``,
     and is solved on without its imitation term to ``polish_tol`` (None: the solver's own ``tol``, the
     rule every other solve stops by): what it keeps is the emulation cost's own optimum, not one the
-    imitation term pulled away from (``polish``). The robot's ``combined`` solve is solved on likewise
-    from its end, to ``robot_polish_tol`` (measured on the robot problem that follows std's human
+    imitation term pulled away from (``polish``; a polish not converged within ``patience`` iterations is
+    given up, the solution kept as ``combined`` ended it). The robot's ``combined`` solve is solved on
+    likewise from its end, to ``robot_polish_tol`` (measured on the robot problem that follows std's human
     solution, Experiment 1 seed 4: without a polish 18 of 100 robot solves end more than 1% above the
     cold start's cost, at most 3.2%; polished to 1e-3 none, at most 0.62%, for 0.85 more iterations
     in the race; to the solver's 1e-5 none, for 2.95 more; docs/design.md).
@@ -571,23 +572,32 @@ def learnt_human(
 
 
 def polish(ocp: OCP, result: ILQRResult, settings: Settings = Settings(), tol: float | None = None, stop=None,
-           callback=None) -> ILQRResult:
+           callback=None, patience: int | None = None) -> ILQRResult:
     """A solution of ``ocp`` found with an imitation term (eq. 9) solved on without it, to the tolerance
     ``tol`` (None: ``settings.tol``), from its own rollout (no rollout made again): the optimum of the
     emulation cost the imitation term's pull had moved it from (ours, ``Method("robust")``). The result
     counts ``result``'s iterations, time and cost curve first; ``stop`` and ``callback`` as
-    ``Solver.solve``'s, with those iterations counted."""
+    ``Solver.solve``'s, with those iterations counted.
+
+    A polish that has not converged within ``patience`` iterations (None: every one left) is given up:
+    the emulation cost alone may crawl where the imitation term held the solve (measured: a paralysed
+    person's robot problem, whose cold start crawls to the iteration cap too). ``result`` is then kept as
+    it was, its polish's iterations and time counted, its cost curve the polish's followed by the kept
+    solution's cost."""
     spent = result.iterations
-    settings = replace(settings, tol=settings.tol if tol is None else tol, max_iter=max(settings.max_iter - spent, 0))
+    budget = max(settings.max_iter - spent, 0)
+    budget = budget if patience is None else min(budget, patience)
+    settings = replace(settings, tol=settings.tol if tol is None else tol, max_iter=budget)
     solver = Solver(ocp, None, settings)
     start = Start(solver.evaluate_rollout(result.w, result.X, result.U))
     cb = None if callback is None else (lambda i, state: callback(spent + i, state))
     st = None if stop is None else (lambda i: stop(spent + i))
     p = solver.solve(start=start, callback=cb, stop=st)
-    return replace(
-        p, iterations=spent + p.iterations, time_s=result.time_s + p.time_s,
-        costs=np.concatenate([result.costs, p.costs[1:]]),
-    )
+    iterations, time_s = spent + p.iterations, result.time_s + p.time_s
+    if p.converged or p.status == "stopped" or not result.converged:
+        return replace(p, iterations=iterations, time_s=time_s, costs=np.concatenate([result.costs, p.costs[1:]]))
+    curve = np.concatenate([result.costs, p.costs[1:-1], [result.cost]]) if p.iterations else result.costs
+    return replace(result, iterations=iterations, time_s=time_s, costs=curve)
 
 
 def _race_cold_and_memory(ocp: OCP, cold: np.ndarray, memory, method: Method, settings: Settings) -> ILQRResult:
@@ -618,7 +628,9 @@ def robust_human(
         hres, chosen["neighbour"], chosen["lambda"] = learnt_human(
             hocp, h, situation, combined, predictor, human_task, scene, neighbours, handover, callback, stop
         )
-        return polish(hocp, hres, settings, method.polish_tol, stop, callback) if hres.converged else hres
+        if not hres.converged:
+            return hres
+        return polish(hocp, hres, settings, method.polish_tol, stop, callback, method.patience)
 
     hres = _race_cold_and_memory(hocp, human_task_module.cold_start(hocp), memory, method, settings)
     return hres, chosen["neighbour"], chosen["lambda"] if hres.race["kept"] == "memory" else None
@@ -730,7 +742,7 @@ def _robust_robot(rocp: OCP, cold: np.ndarray, extra: Cost | None, neighbour: Ne
         result = solver.solve(start.w, callback, start=start, stop=stop)
         if not result.converged or extra is None:
             return result
-        return polish(rocp, result, settings, method.robot_polish_tol, stop, callback)
+        return polish(rocp, result, settings, method.robot_polish_tol, stop, callback, method.patience)
 
     return _race_cold_and_memory(rocp, cold, memory, method, settings)
 

@@ -128,6 +128,21 @@ def test_polish_ends_at_the_emulation_costs_own_optimum():
     assert solver.converged(solver.direction(end), end)
 
 
+def test_a_polish_given_up_keeps_the_solution_it_started_from():
+    """Within ``patience`` iterations or not at all: a polish that needs more keeps the combined solution
+    as it was (converged by its own rule), its iterations counted, its curve ending at the kept cost."""
+    library = load_library(SHIPPED[1])
+    situation = Situation(80.0, 1.8, (317.0, 2198.0, 44.0))
+    p = plan(situation, "combined", library.predictor(), with_robot=False)
+    full = polish(p.human_ocp, p.human, Settings())
+    assert full.iterations - p.human.iterations >= 2  # the premise: the polish needs more than one
+    given_up = polish(p.human_ocp, p.human, Settings(), patience=1)
+    assert given_up.converged and given_up.status == "converged"
+    assert given_up.iterations == p.human.iterations + 1
+    assert np.array_equal(given_up.w, p.human.w) and given_up.cost == p.human.cost
+    assert len(given_up.costs) == given_up.iterations + 1 and given_up.costs[-1] == p.human.cost
+
+
 def test_robust_is_the_same_on_one_thread_and_on_two():
     library = load_library(SHIPPED[1])
     situation = Situation(80.0, 1.8, (317.0, 2198.0, 44.0))
