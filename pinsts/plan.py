@@ -123,12 +123,14 @@ class Method:
     The human's ``combined`` solve stops early, at a predicted relative decrease of ``handover_tol``,
     and is solved on without its imitation term to ``polish_tol`` (None: the solver's own ``tol``, the
     rule every other solve stops by): what it keeps is the emulation cost's own optimum, not one the
-    imitation term pulled away from (``polish``; a polish not converged within ``patience`` iterations is
-    given up, the solution kept as ``combined`` ended it). The robot's ``combined`` solve is solved on
-    likewise from its end, to ``robot_polish_tol`` (measured on the robot problem that follows std's human
-    solution, Experiment 1 seed 4: without a polish 18 of 100 robot solves end more than 1% above the
-    cold start's cost, at most 3.2%; polished to 1e-3 none, at most 0.62%, for 0.85 more iterations
-    in the race; to the solver's 1e-5 none, for 2.95 more; docs/design.md).
+    imitation term pulled away from (``polish``: a polish that crawls loses the race to the cold start,
+    whose solution is then kept). The robot's ``combined`` solve is solved on likewise from its end, to
+    ``robot_polish_tol``, for at most ``patience`` iterations (then given up, the solution kept as
+    ``combined`` ended it: where the robot's cold start crawls too, Experiment 2 seed 10 test 10).
+    Measured on the robot problem that follows std's human solution, Experiment 1 seed 4: without a
+    polish 18 of 100 robot solves end more than 1% above the cold start's cost, at most 3.2%; polished
+    to 1e-3 none, at most 0.62%, for 0.85 more iterations in the race; to the solver's 1e-5 none, for
+    2.95 more (docs/design.md).
     """
 
     name: str = "std"
@@ -630,7 +632,7 @@ def robust_human(
         )
         if not hres.converged:
             return hres
-        return polish(hocp, hres, settings, method.polish_tol, stop, callback, method.patience)
+        return polish(hocp, hres, settings, method.polish_tol, stop, callback)  # a crawl loses to the cold start
 
     hres = _race_cold_and_memory(hocp, human_task_module.cold_start(hocp), memory, method, settings)
     return hres, chosen["neighbour"], chosen["lambda"] if hres.race["kept"] == "memory" else None
