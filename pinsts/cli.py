@@ -490,8 +490,8 @@ _ABOUT = {
     "experiment": (
         "run Experiment 1 or 2 of the paper: Table II and Fig. 2",
         (
-            "Run the four methods (std, warm, imitation, combined) on seeded test situations, "
-            "appending each finished test to DIR/results.jsonl (an interrupted run resumes), then write "
+            "Run the paper's four methods (std, warm, imitation, combined) and ours (robust) on seeded test "
+            "situations, appending each finished test to DIR/results.jsonl (an interrupted run resumes), then write "
             "DIR/table2.md, table2.csv and fig2.png."
         ),
     ),
