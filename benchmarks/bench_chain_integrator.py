@@ -21,10 +21,10 @@ Run single-threaded::
 from __future__ import annotations
 
 import argparse
-import time
 
 import numpy as np
 import pinocchio as pin
+from bench_contact import median_time  # a sibling script: benchmarks/ is on the path when run
 
 from pinsts.contact import close_loop, closed_chain, step, step_derivatives
 from pinsts.dynamics import finite_difference_motion
@@ -84,16 +84,6 @@ def drive(chain, Q):
     return np.array(rows), worst[1:]
 
 
-def median_time(fun, reps, n=50):
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fun()
-        times.append((time.perf_counter() - t0) / n)
-    return float(np.median(times))
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--demos", type=int, nargs="+", default=[0, 7, 14])
@@ -109,8 +99,8 @@ def main():
             chain = closed_chain(plant, Q[0], substeps=n, projection=proj)
             rows, (x, u) = drive(chain, Q)
             cd = chain.create_data()
-            ts = median_time(lambda: step(chain, cd, x, u), args.reps)
-            td = median_time(lambda: step_derivatives(chain, cd, x, u), args.reps)
+            ts = median_time(lambda: step(chain, cd, x, u), args.reps, n=50)
+            td = median_time(lambda: step_derivatives(chain, cd, x, u), args.reps, n=50)
             bad = int(np.sum((rows[:, 0] > 1e-4) | (rows[:, 1] > 1e-3)))
             print(f"{i:4d} {name:12s} {rows[:, 0].max() * 1e3:12.4f} {rows[:, 1].max() * 1e3:15.3f} "
                   f"{rows[:, 2].max():9.1f} {bad:13d} {ts * 1e6:9.0f} {td * 1e6:11.0f}", flush=True)

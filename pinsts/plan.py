@@ -607,12 +607,9 @@ def _race_cold_and_memory(ocp: OCP, cold: np.ndarray, memory, method: Method, se
     ``memory(stop) -> ILQRResult`` (the solve from the demonstrations, polished): the one of fewer
     iterations to convergence kept (``pinsts.race``)."""
     def cold_run(stop):
-        return Solver(ocp, None, settings).solve(cold, stop=stop), None
+        return Solver(ocp, None, settings).solve(cold, stop=stop)
 
-    def memory_run(stop):
-        return memory(stop), None
-
-    return race({"cold": cold_run, "memory": memory_run}, method.parallel).result
+    return race({"cold": cold_run, "memory": memory}, method.parallel)
 
 
 def robust_human(

@@ -2,7 +2,7 @@
 stopped as soon as they cannot beat it (``Method("robust")``: the cold start against the memory of
 motion).
 
-Each run is a function ``run(stop) -> (ILQRResult, info)`` that passes ``stop(iterations)`` on to its
+Each run is a function ``run(stop) -> ILQRResult`` that passes ``stop(iterations)`` on to its
 solves (``Solver.solve(stop=...)``, counting its iterations from its first solve). The runs go on
 threads of their own, the last on the caller's: the compiled core releases Python's lock in its
 rollouts, linearisations and line searches, so two runs take two cores.
@@ -20,11 +20,11 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 from .ilqr import ILQRResult
 
-Run = Callable[[Callable[[int], bool]], tuple[ILQRResult, object]]
+Run = Callable[[Callable[[int], bool]], ILQRResult]
 
 
 class Board:
@@ -35,7 +35,7 @@ class Board:
         self.changed = threading.Condition()
         self.best = float("inf")
         self.made = {name: 0 for name in names}
-        self.finished: dict[str, tuple[ILQRResult, object]] = {}
+        self.finished: dict[str, ILQRResult] = {}
         self.errors: list[BaseException] = []
 
     def stop(self, name: str) -> Callable[[int], bool]:
@@ -47,13 +47,12 @@ class Board:
                 return iterations > self.best
         return stop
 
-    def finish(self, name: str, out=None, error: BaseException | None = None) -> None:
+    def finish(self, name: str, result: ILQRResult | None = None, error: BaseException | None = None) -> None:
         with self.changed:
             if error is not None:
                 self.errors.append(error)
             else:
-                result = out[0]
-                self.finished[name] = out
+                self.finished[name] = result
                 self.made[name] = result.iterations
                 if result.converged:
                     self.best = min(self.best, result.iterations)
@@ -65,32 +64,22 @@ class Board:
         return bool(self.errors) or all(n in self.finished or self.made[n] > self.best for n in self.made)
 
 
-@dataclass(frozen=True, eq=False)
-class RaceResult:
-    """The kept run's ``name``, its ``result`` (``ILQRResult.race`` says how each run ended) and ``info``
-    (what its run returned beside the result)."""
-
-    name: str
-    result: ILQRResult
-    info: object
-
-
-def _kept(finished: dict[str, tuple[ILQRResult, object]], names: list[str]) -> str:
+def _kept(finished: dict[str, ILQRResult], names: list[str]) -> str:
     """The name of the run to keep: the fewest iterations among the converged, then the lower emulation
     cost (in the runs' order for equal ones); with none converged, the lowest total cost."""
     order = [n for n in names if n in finished]
-    converged = [n for n in order if finished[n][0].converged]
+    converged = [n for n in order if finished[n].converged]
     if converged:
-        return min(converged, key=lambda n: (finished[n][0].iterations, finished[n][0].cost, order.index(n)))
-    return min(order, key=lambda n: (finished[n][0].total_cost, order.index(n)))
+        return min(converged, key=lambda n: (finished[n].iterations, finished[n].cost, order.index(n)))
+    return min(order, key=lambda n: (finished[n].total_cost, order.index(n)))
 
 
-def race(runs: dict[str, Run], parallel: bool = True) -> RaceResult:
-    """Run each of ``runs`` ({name: run(stop) -> (ILQRResult, info)}, at least one) and keep the one that
-    converges in the fewest iterations (module docstring). ``parallel=False`` runs them one after the
-    other, with the same outcome.
+def race(runs: dict[str, Run], parallel: bool = True) -> ILQRResult:
+    """Run each of ``runs`` ({name: run(stop) -> ILQRResult}, at least one) and return the result of the
+    one that converges in the fewest iterations (module docstring). ``parallel=False`` runs them one
+    after the other, with the same outcome.
 
-    The kept result's ``iterations`` are its own (the race's length in iterations where it converged;
+    The kept result's ``race["kept"]`` names its run; its ``iterations`` are its own (the race's length in iterations where it converged;
     with none converged, the most any run made), ``time_s`` the race's wall time, and ``race`` holds each
     run's iterations and status (a run not waited for: ``'stopped'`` at the iterations it had made)."""
     if not runs:
@@ -101,11 +90,11 @@ def race(runs: dict[str, Run], parallel: bool = True) -> RaceResult:
 
     def go(name: str) -> None:
         try:
-            out = runs[name](board.stop(name))
+            result = runs[name](board.stop(name))
         except BaseException as error:  # re-raised on the caller's thread
             board.finish(name, error=error)
             return
-        board.finish(name, out)
+        board.finish(name, result)
 
     if parallel:
         for name in names[:-1]:
@@ -121,14 +110,13 @@ def race(runs: dict[str, Run], parallel: bool = True) -> RaceResult:
             raise board.errors[0]
         finished, made = dict(board.finished), dict(board.made)
     name = _kept(finished, names)
-    result, info = finished[name]
+    result = finished[name]
     laps = {
-        n: {"iterations": finished[n][0].iterations, "status": finished[n][0].status} if n in finished
+        n: {"iterations": finished[n].iterations, "status": finished[n].status} if n in finished
         else {"iterations": made[n], "status": "stopped"}
         for n in names
     }
-    iterations = result.iterations if result.converged else max(r.iterations for r, _ in finished.values())
-    kept = replace(
+    iterations = result.iterations if result.converged else max(r.iterations for r in finished.values())
+    return replace(
         result, iterations=iterations, time_s=time.perf_counter() - t0, race={"kept": name, "runs": laps}
     )
-    return RaceResult(name, kept, info)

@@ -42,7 +42,7 @@ def _fake(iterations: int, converges: bool, cost: float, made: list, gate: threa
             w=np.zeros(1), X=np.zeros((2, 1)), U=np.zeros((1, 1)), iterations=i, converged=status == "converged",
             status=status, time_s=0.0, cost=cost, costs=np.full(i + 1, cost), total_cost=cost,
         )
-        return result, iterations
+        return result
 
     return run
 
@@ -51,10 +51,9 @@ def _fake(iterations: int, converges: bool, cost: float, made: list, gate: threa
 def test_the_race_keeps_the_fewest_iterations_and_stops_the_other(parallel):
     made_slow, made_fast = [], []
     out = race({"slow": _fake(50, True, 1.0, made_slow), "fast": _fake(7, True, 2.0, made_fast)}, parallel)
-    assert out.name == "fast" and out.info == 7
-    assert out.result.iterations == 7 and out.result.cost == 2.0
-    assert out.result.race["kept"] == "fast"
-    assert out.result.race["runs"]["slow"]["status"] in ("stopped", "converged")
+    assert out.race["kept"] == "fast"
+    assert out.iterations == 7 and out.cost == 2.0
+    assert out.race["runs"]["slow"]["status"] in ("stopped", "converged")
     assert made_fast == [7]
     if not parallel:  # one after the other, the slow run first: it converges, the fast one wins anyway
         assert made_slow == [50]
@@ -76,8 +75,8 @@ def test_a_run_is_stopped_only_beyond_the_winners_count():
     t.join(0.5)
     gate.set()
     t.join(5.0)
-    assert thread_result["out"].name == "fast"
-    assert thread_result["out"].result.race["runs"]["slow"] == {"iterations": 8, "status": "stopped"}
+    assert thread_result["out"].race["kept"] == "fast"
+    assert thread_result["out"].race["runs"]["slow"] == {"iterations": 8, "status": "stopped"}
     for _ in range(500):  # the race did not wait for the slow run's thread to end: it ends on its own
         if made_slow:
             break
@@ -86,13 +85,13 @@ def test_a_run_is_stopped_only_beyond_the_winners_count():
 
 
 def test_equal_counts_keep_the_lower_cost_then_the_first_run():
-    assert race({"a": _fake(5, True, 3.0, []), "b": _fake(5, True, 2.0, [])}, False).name == "b"
-    assert race({"a": _fake(5, True, 2.0, []), "b": _fake(5, True, 2.0, [])}, False).name == "a"
+    assert race({"a": _fake(5, True, 3.0, []), "b": _fake(5, True, 2.0, [])}, False).race["kept"] == "b"
+    assert race({"a": _fake(5, True, 2.0, []), "b": _fake(5, True, 2.0, [])}, False).race["kept"] == "a"
 
 
 def test_with_none_converged_the_race_keeps_the_lowest_cost_and_counts_the_longest():
     out = race({"a": _fake(30, False, 3.0, []), "b": _fake(12, False, 2.0, [])}, True)
-    assert out.name == "b" and out.result.iterations == 30 and not out.result.converged
+    assert out.race["kept"] == "b" and out.iterations == 30 and not out.converged
 
 
 def test_an_error_in_a_run_reaches_the_caller():
