@@ -1,4 +1,4 @@
-"""The compiled core's build (pinsts/_core.cpp, pinsts/_rollout.cpp, pinsts/_problem.cpp), with setuptools' Extension; the project itself is
+"""The compiled core's build (pinsts/_core.cpp, pinsts/_rollout.cpp, pinsts/_problem.cpp, pinsts/_chain.cpp), with setuptools' Extension; the project itself is
 declared in pyproject.toml.
 
 The core (three translation units, pinsts/_rollout.cpp, _core.cpp and _problem.cpp, compiled side by side) is
@@ -79,7 +79,7 @@ def _extensions() -> list:
     return _kernels(prefix) + [
         Extension(
             "pinsts._core",
-            sources=["pinsts/_rollout.cpp", "pinsts/_core.cpp", "pinsts/_problem.cpp"],  # the largest first, side by side
+            sources=["pinsts/_rollout.cpp", "pinsts/_chain.cpp", "pinsts/_core.cpp", "pinsts/_problem.cpp"],  # the largest first, side by side
             include_dirs=[os.path.join(prefix, "include"), os.path.join(prefix, "include", "eigen3"), numpy.get_include()],
             define_macros=[
                 ("NDEBUG", None),

@@ -337,4 +337,5 @@ BOOST_PYTHON_MODULE(_core) {
   bp::def("kernels_in_use", &kernels_in_use, "kernels_in_use() -> whether pinsts._kernels' kernel runs");
   bp::def("cpu_has_avx2_fma", &cpu_has_avx2_fma, "cpu_has_avx2_fma() -> whether this CPU runs pinsts._kernels");
   export_problem();
+  export_chain();
 }

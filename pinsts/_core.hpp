@@ -222,6 +222,17 @@ void law_into(const Model &model, Data &data, const RefMat &X, const RefMat &U, 
 void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, const Mat *KF, int nv,
                         double dt, Mat &Su, Mat &Uw);
 
+// The closed chain's force on the human's hand along a trajectory (X (T(+1), nx), U (T, nu)), for the cost
+// program's chain_force term: F (T, 2) and its Jacobians F_x (T 2, nx), F_u (T 2, nu) (the last rollout's or
+// derivatives' where (X, U) is their trajectory). Defined in _chain.cpp (class Chain).
+struct ChainForces {
+  virtual ~ChainForces() = default;
+  virtual const Mat &forces(const RefMat &X, const RefMat &U) = 0;
+  virtual void force_derivatives(const RefMat &X, const RefMat &U, const Mat *&F, const Mat *&Fx, const Mat *&Fu) = 0;
+};
+ChainForces *chain_forces(const bp::object &chain);  // a Python _core.Chain's
+void export_chain();                                  // the module's Chain (_chain.cpp)
+
 // The module's rollout, CostProgram, linearise and Problem (defined in _problem.cpp), called by the
 // module's definition.
 void export_problem();

@@ -25,13 +25,14 @@ bp::tuple rollout(const Model &model, Data &data, const RefVec &x0, const RefMat
 
 namespace {
 
-enum Kind { STATE, CONTROL, BOX, EFFORT, COM, FRAME_TRACK, ANNULUS, FRAME_BOX, FRAME_SPEED };
+enum Kind { STATE, CONTROL, BOX, EFFORT, COM, FRAME_TRACK, ANNULUS, FRAME_BOX, FRAME_SPEED, CHAIN_FORCE };
 
 // The one table of the term kinds: the name a spec gives (``Term.compiled_spec``'s "kind"), its case here.
 // Exported as ``_core.TERM_KINDS`` (the names), so that Python numbers nothing.
 const std::pair<const char *, Kind> KINDS[] = {
     {"state", STATE}, {"control", CONTROL}, {"box", BOX}, {"effort", EFFORT}, {"com", COM},
     {"frame_track", FRAME_TRACK}, {"annulus", ANNULUS}, {"frame_box", FRAME_BOX}, {"frame_speed", FRAME_SPEED},
+    {"chain_force", CHAIN_FORCE},
 };
 
 Kind kind_named(const std::string &name) {
@@ -82,6 +83,8 @@ struct CostTerm {
   const Model *model = nullptr;
   std::shared_ptr<Data> data;
   int q_start = 0;
+  bp::object chain_object;                      // CHAIN_FORCE: the problem's _core.Chain, kept alive
+  ChainForces *chain = nullptr;
 };
 
 Mat as_mat(const bp::dict &d, const char *key) { return bp::extract<Mat>(d[key]); }
@@ -171,6 +174,11 @@ class CostProgram {
           c.upper = as_vec(d, "upper");
           break;
         case FRAME_SPEED: c.frame = slot(bp::extract<int>(d["frame"])); break;
+        case CHAIN_FORCE:
+          c.target = as_mat(d, "target");
+          c.chain_object = d["chain"];
+          c.chain = chain_forces(c.chain_object);
+          break;
         default: throw std::invalid_argument("CostProgram: unknown term kind");
       }
       if (c.frame >= 0)
@@ -314,6 +322,11 @@ class CostProgram {
     int row = 0;
     Eigen::Matrix<double, 2, Eigen::Dynamic> Jq(2, nv), Jv(2, nv);
     for (const CostTerm &c : terms_) {
+      const Mat *F = nullptr, *Fx = nullptr, *Fu = nullptr;  // CHAIN_FORCE: the chain's force and its Jacobians
+      if (c.kind == CHAIN_FORCE) {
+        if (Jw) c.chain->force_derivatives(X.topRows(U.rows()), U, F, Fx, Fu);
+        else F = &c.chain->forces(X.topRows(U.rows()), U);
+      }
       for (size_t i = 0; i < c.knots.size(); ++i) {
         const int t = c.knots[i];
         const auto x = X.row(t);
@@ -399,6 +412,17 @@ class CostProgram {
             }
             break;
           }
+          case CHAIN_FORCE:  // F_t - reference_t (costs.ChainForce), F_x Su_t + F_u Uw_t
+            for (int k = 0; k < c.m; ++k) {
+              r[row + k] = c.s[k] * ((*F)(t, k) - c.target(t, k));
+              if (Jw) {
+                auto Jk = Jw->row(row + k);
+                Jk.noalias() = (c.s[k] * Fx->row(2 * t + k)) * Su->block(t * nx, 0, nx, nw);
+                Jk.noalias() += (c.s[k] * Fu->row(2 * t + k)) * Uw->block(t * nu, 0, nu, nw);
+                Jw->done(row + k);
+              }
+            }
+            break;
           case FRAME_TRACK:
           case ANNULUS:
           case FRAME_BOX:

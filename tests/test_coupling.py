@@ -1,11 +1,11 @@
 """The robot problem's contact coupling (issue 33: ``RobotTask(coupling="contact")``, the closed chain of
-``pinsts.contact`` as the problem's plant, on the Python path).
+``pinsts.contact`` as the problem's plant; the Python reference here, the core's twin in test_chain_core).
 
 Each claim against an independent computation: the rollout holds hand and gripper together (the
 projected step: docs/design.md, "The closed chain"), the step, force and law Jacobians the problem uses
 against central differences at a loaded knot, the problem's whole linearisation against differences of
 its residuals in the weights, the force it reports against the chain's own, a solve that converges
-with the person standing, and the compiled backend handing the problem to the Python path."""
+with the person standing, and the compiled backend running the problem on the core."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import pytest
 from helpers import numdiff, relative_error
 
 from pinsts.backend import COMPILED, PythonProblem
-from pinsts.backend.compiled import CompiledProblem
+from pinsts.backend.compiled import CompiledChainProblem, CompiledProblem
 from pinsts.contact import ChainPlant, dynamics, hand_force
 from pinsts import core
 from pinsts.core import available
@@ -175,14 +175,15 @@ def test_a_solve_converges_with_the_person_standing_and_the_loop_closed(setting)
 
 
 @pytest.mark.skipif(not available(), reason="the compiled core is not built")
-def test_the_compiled_backend_hands_the_contact_problem_to_the_python_path(setting, capsys, monkeypatch):
-    """Not silently: it says why on stderr (once per process), and the compiled problem refuses it."""
+def test_the_compiled_backend_runs_the_contact_problem_on_the_core(setting, capsys, monkeypatch):
+    """Its own problem (the chain's twin: tests/test_chain_core.py), nothing said on stderr; the plain
+    compiled problem, which takes a Pinocchio Plant, refuses it in one line."""
     contact = setting[3]
     monkeypatch.setattr(core, "_said", set())  # as in a fresh process
     problem = COMPILED.problem(contact)
-    assert type(problem) is PythonProblem
-    assert "compiled core has no closed chain" in capsys.readouterr().err
-    with pytest.raises(PinstsError, match="Python backend") as info:
+    assert type(problem) is CompiledChainProblem and problem.program is not None
+    assert capsys.readouterr().err == ""
+    with pytest.raises(PinstsError, match="CompiledChainProblem") as info:
         CompiledProblem(contact)
     assert "\n" not in str(info.value)
 

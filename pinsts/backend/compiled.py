@@ -7,6 +7,12 @@ factor). Where every cost term has a twin in the core (``cost.Term.compiled_spec
 too, and the problem is bound once in the core (``_core.Problem``): an evaluation, the linearisation and
 the whole damped step (its line search, geodesic probe and damping raises) are one call each. A term
 without a twin (a user's own) is evaluated on the Python path beside the compiled rollouts.
+
+``CompiledChainProblem`` is the same for the closed chain of the contact coupling (``contact.ChainPlant``):
+its step (the Euler step, then the projection onto the loop), the derivatives (A, B and the force's
+F, F_x, F_u), the law's Jacobians and the (dense) sensitivity recursion in the core's ``Chain``, the costs
+in the cost program (``costs.ChainForce``'s twin reads the chain's force), the damped step the Python
+path's.
 """
 
 from __future__ import annotations
@@ -14,11 +20,12 @@ from __future__ import annotations
 import numpy as np
 
 from .. import core
+from ..contact import ChainLaw, ChainPlant
 from ..control import ControlLaw
 from ..cost import Cost
 from ..dynamics import Plant, finite_difference_motion
 from ..errors import PinstsError
-from .python import Evaluation, NumpyFactor, PythonProblem, Stacked, Step, Timer, scored
+from .python import Evaluation, NumpyFactor, PythonProblem, Stacked, Step, Timer, scored, timed
 
 
 def core_law(plant: Plant, law: ControlLaw) -> tuple:
@@ -36,17 +43,35 @@ def core_step(plant: Plant, law: ControlLaw) -> tuple:
     return (plant.dt, plant.damping, [f for f, _ in plant.force_points], plant.signs, *core_law(plant, law))
 
 
-def cost_program(costs, T: int, nx: int, nu: int):
+def cost_program(costs, T: int, nx: int, nu: int, chain: tuple | None = None):
     """The compiled twin (``_core.CostProgram``) of the costs ``costs`` (``cost.Cost``, the emulation
     cost first), or None when a term has none (``Term.compiled_spec``): those costs then run on the
-    Python path. The terms name their kind (one of the core's ``_core.TERM_KINDS``, its one table)."""
+    Python path. The terms name their kind (one of the core's ``_core.TERM_KINDS``, its one table).
+    ``chain``: (the problem's ``contact.ChainPlant``, its ``_core.Chain``), which a ``chain_force`` term
+    of that plant reads its force from (a chain force term of another plant has no twin)."""
     specs = []
     for cost in costs:
         more = cost.compiled_specs(T, nx, nu)
         if more is None:
             return None
-        specs += more
+        for spec in more:
+            if spec["kind"] == "chain_force":
+                if chain is None or spec["plant"] is not chain[0]:
+                    return None
+                spec = {**spec, "chain": chain[1]}  # (the cost keeps its specs: not written into)
+            specs.append(spec)
     return core.module().CostProgram(specs, len(costs[0].items))
+
+
+def core_chain(plant: ChainPlant):
+    """The compiled core's twin of the closed chain (``_core.Chain``): its model, weld, proximal settings,
+    projection metric and sub-steps, as ``contact.ClosedChain`` holds them."""
+    c = plant.chain
+    return core.module().Chain(
+        c.model, c.constraint, float(c.dt), np.asarray(c.damping, dtype=float),
+        None if c.metric is None else np.asarray(c.metric, dtype=float), float(c.accuracy), float(c.mu),
+        int(c.max_iter), int(c.gripper), int(c.hand), int(c.substeps),
+    )
 
 
 class CoreFactor(NumpyFactor):
@@ -64,7 +89,10 @@ class CompiledProblem(PythonProblem):
 
     def __init__(self, ocp, extra: Cost | None = None, timer: Timer | None = None):
         if not isinstance(ocp.plant, Plant):
-            raise PinstsError(f"the compiled core takes a Pinocchio Plant, not a {type(ocp.plant).__name__}; use the Python backend")
+            raise PinstsError(
+                f"CompiledProblem takes a Pinocchio Plant, not a {type(ocp.plant).__name__}; a closed chain's problem is "
+                "CompiledChainProblem, another plant's the Python backend's"
+            )
         super().__init__(ocp, extra, timer, kinematics_backend=COMPILED)
         plant = ocp.plant
         self.step = core_step(plant, ocp.law)
@@ -171,17 +199,85 @@ class CompiledProblem(PythonProblem):
         return Step(Evaluation(w, X, U, cost, total, r) if accepted else None, alpha, mu)
 
 
+class CompiledChainProblem(PythonProblem):
+    """An ``OCP`` on the closed chain (``contact.ChainPlant`` with a ``contact.ChainLaw``; and an optional
+    ``extra`` cost) on the compiled core: the reference problem with the rollout, the derivatives, the
+    law's Jacobians and the sensitivity recursion replaced by the core's ``Chain``, and the costs by their
+    compiled twin where every term has one (module docstring)."""
+
+    def __init__(self, ocp, extra: Cost | None = None, timer: Timer | None = None):
+        if not isinstance(ocp.plant, ChainPlant) or not isinstance(ocp.law, ChainLaw):
+            raise PinstsError("CompiledChainProblem takes a closed chain's problem (contact.ChainPlant, contact.ChainLaw)")
+        super().__init__(ocp, extra, timer, kinematics_backend=COMPILED)
+        plant = ocp.plant
+        self.chain = core_chain(plant)
+        self.gravity = np.asarray(ocp.law.gravity, dtype=float)
+        self.program = cost_program(self.costs, ocp.T, plant.nx, plant.nu, chain=(plant, self.chain))
+
+    # --- rollout and cost ----------------------------------------------------------------------
+    def _rollout(self, U0: np.ndarray):
+        with timed(self.timer, "rollouts"):
+            X, U, _ = self.chain.rollout(self.ocp.x0, U0, self.gravity)
+        return X, U
+
+    def evaluate(self, w: np.ndarray) -> Evaluation:
+        if self.program is None:
+            return super().evaluate(w)
+        self.evaluations += 1
+        X, U = self.rollout(w)
+        return self.evaluate_rollout(w, X, U)
+
+    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> Evaluation:
+        if self.program is None or not np.all(np.isfinite(X)):
+            return super().evaluate_rollout(w, X, U)
+        r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
+        return scored(w, X, U, cost, total, r)
+
+    # --- linearisation ---------------------------------------------------------------------------
+    def linearisation_kinematics(self, X: np.ndarray):
+        return None if self.program is not None else super().linearisation_kinematics(X)
+
+    def derivatives(self, X, U, kin):
+        T, nx, nu = U.shape[0], self.ocp.plant.nx, self.ocp.plant.nu
+        A, B = self.chain.derivatives(X[:T], U)[:2]
+        return A.reshape(T, nx, nx), B.reshape(T, nx, nu)
+
+    def law_jacobians(self, X, U, kin):
+        T, nx, nu = U.shape[0], self.ocp.plant.nx, self.ocp.plant.nu
+        Kx = self.chain.law_jacobians(X[:T], U, self.gravity)
+        return Kx.reshape(T, nu, nx), np.zeros((T, nu, 0))
+
+    def sensitivities(self, A, B, Kx, KF):
+        ocp, plant = self.ocp, self.ocp.plant
+        T, nx, nu, nw = ocp.T, plant.nx, plant.nu, ocp.nw
+        Su, Uw = self.chain.sensitivities(
+            A.reshape(T * nx, nx), B.reshape(T * nx, nu), self.EPhi.reshape(T * nu, nw), Kx.reshape(T * nu, nx)
+        )
+        return Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw)
+
+    def residual_jacobians(self, kin, X, U, Su, Uw):
+        if self.program is None:
+            return super().residual_jacobians(kin, X, U, Su, Uw)
+        nw = self.ocp.nw
+        Jw, r = self.program.jacobian(self.ocp.plant.model, self.data, X, U, Su.reshape(-1, nw), Uw.reshape(-1, nw))
+        return Stacked(Jw, r)
+
+    def factor(self, H: np.ndarray) -> CoreFactor:
+        return CoreFactor(H)
+
+
 class CompiledBackend:
     """The compiled core (``pinsts.core``): the problem and the tasks' loops in C++."""
 
     name = "compiled"
 
     def problem(self, ocp, extra: Cost | None = None, timer: Timer | None = None):
-        """The compiled problem of ``ocp`` (a Pinocchio ``Plant``'s; another plant's runs on the Python
-        path, which takes any plant with ``step`` and ``derivatives``)."""
+        """The compiled problem of ``ocp``: a Pinocchio ``Plant``'s (``CompiledProblem``) or a closed chain's
+        (``CompiledChainProblem``); another plant's runs on the Python path, which takes any plant with
+        ``step`` and ``derivatives``."""
+        if isinstance(ocp.plant, ChainPlant) and isinstance(ocp.law, ChainLaw):
+            return CompiledChainProblem(ocp, extra, timer)
         if not isinstance(ocp.plant, Plant):
-            if getattr(ocp.plant, "chain", None) is not None:  # said, not silent: the user asked for the core
-                core.say_once("pinsts: the compiled core has no closed chain (the contact coupling): its problems run on the Python path")
             return PythonProblem(ocp, extra, timer)
         return CompiledProblem(ocp, extra, timer)
 

@@ -345,10 +345,14 @@ class ChainForce(Term):
     """``F_t - reference_t`` [N] on all steps 0..T-1: the force the closed chain applies on the human's
     hand at each step (``contact.ChainPlant.force``; world x, z) beside a reference (T, 2), with its
     Jacobians in x and u (``ChainPlant.force_derivatives``: Pinocchio's constraint-force derivatives).
-    ``plant``: the problem's ``contact.ChainPlant``. Python path only (no compiled twin)."""
+    ``plant``: the problem's ``contact.ChainPlant``. Its compiled twin reads the force from the core's
+    chain of that plant (``backend.compiled.CompiledChainProblem``)."""
 
     plant: object
     reference: np.ndarray
+
+    def compiled_spec(self, T, nx, nu):  # the backend adds the chain ("chain") the force is read from
+        return {"kind": "chain_force", "rows": 2, "knots": np.arange(T), "target": _f(np.broadcast_to(self.reference, (T, 2))), "plant": self.plant}
 
     def residual(self, kin, X, U, derivatives):
         T = U.shape[0]

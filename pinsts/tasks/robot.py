@@ -316,8 +316,8 @@ def contact_problem(
     robot_motion: np.ndarray | None = None,
 ) -> OCP:
     """The OCP of eq. (8) with the agents held together at the hand by the closed chain
-    (``contact.ChainPlant``: Pinocchio's constrained dynamics, each step ending on the loop), on the
-    Python path.
+    (``contact.ChainPlant``: Pinocchio's constrained dynamics, each step ending on the loop), on either
+    backend (the compiled core's ``backend.compiled.CompiledChainProblem``, or the Python reference).
 
     State ``x = [q_H, q_R, q_g, v_H, v_R, v_g]`` (22), controls ``u = [tau_H, tau_R]`` (10). The human keeps
     its predicted control law, ``tau_H = g_H(q_H) + (Psi_H w_H*)``; the robot applies::
