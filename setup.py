@@ -1,7 +1,7 @@
 """The compiled core's build (pinsts/_core.cpp, pinsts/_rollout.cpp, pinsts/_problem.cpp, pinsts/_chain.cpp), with setuptools' Extension; the project itself is
 declared in pyproject.toml.
 
-The core (three translation units, pinsts/_rollout.cpp, _core.cpp and _problem.cpp, compiled side by side) is
+The core (four translation units, pinsts/_rollout.cpp, _chain.cpp, _core.cpp and _problem.cpp, compiled side by side) is
 compiled against the headers and libraries of the installed `pin` wheel (its cmeel prefix:
 Pinocchio, boost.python, eigenpy) and Eigen from `cmeel-eigen` (build requirements in pyproject.toml).
 It is optional: where it cannot be built (no C++ compiler), pinsts installs without it and runs on the

@@ -7,7 +7,13 @@ For a standard subject (80 kg, 1.8 m, R = (1, 1, 1)) and a disabled one (R = (1,
   human model (nv = 5): the floor, one linearisation of the trajectory (target <= 3);
 - robot problem (eq. 8): time per iteration / T bare calls on the coupled model (nv = 10, the plant the
   solver linearises), and / 2T bare calls on a single-agent model (nv = 5, issue 4's "2T": one call per
-  agent and step).
+  agent and step);
+- the robot problem with the contact coupling (the closed chain, ``RobotTask(coupling="contact")``, issue
+  33): time per iteration / T bare constrained-dynamics derivative calls on the chain's model (nv = 11),
+  Python calls of ``pin.constraintDynamics`` then ``pin.computeConstraintDynamicsDerivatives`` at each
+  state (the derivatives need their forward pass, as ``computeABADerivatives`` runs its own), and / the
+  derivatives alone (that pair less T forward passes, timed beside it). Its Python path is solved once
+  (0.4-0.6 s an iteration), the compiled core ``--reps`` times.
 
 The floors are measured in the same run, at the states of the solution, as the median of ``--reps``
 blocks. A per-iteration breakdown follows, from timers around the solver's parts: the damped steps
@@ -36,7 +42,7 @@ from collections import defaultdict
 import numpy as np
 import pinocchio as pin
 
-from pinsts import core
+from pinsts import contact, core
 from pinsts.ilqr import Settings, Solver
 from pinsts.models import coupled_plant, human, robot
 from pinsts.tasks import human as human_task
@@ -102,6 +108,30 @@ def aba_derivatives_time(model, X: np.ndarray, U: np.ndarray, calls: int, reps: 
             pin.computeABADerivatives(model, data, Q[t], V[t], tau[t])
         samples.append(time.perf_counter() - start)
     return float(np.median(samples[1:]))
+
+
+def constrained_derivatives_time(chain, X: np.ndarray, U: np.ndarray, calls: int, reps: int) -> tuple[float, float]:
+    """Median seconds of ``calls`` bare pin.constraintDynamics + pin.computeConstraintDynamicsDerivatives
+    pairs at the trajectory's states (the chain's proximal settings and damping), and of the forward
+    passes alone."""
+    cd = chain.create_data()
+    model, data, nv, T = chain.model, cd.data, chain.nv, U.shape[0]
+    args = [(X[t, :nv].copy(), X[t, nv:].copy(), contact._torque(chain, X[t, nv:], U[t])) for t in range(T)]
+
+    def block(derivatives: bool) -> float:
+        start = time.perf_counter()
+        for i in range(calls):
+            q, v, tau = args[i % T]
+            pin.constraintDynamics(model, data, q, v, tau, cd.models, cd.datas, cd.prox)
+            if derivatives:
+                pin.computeConstraintDynamicsDerivatives(model, data, cd.models, cd.datas, cd.prox)
+        return time.perf_counter() - start
+
+    pairs, forward = [], []
+    for _ in range(reps + 1):  # the first block warms up; the two kinds interleaved
+        pairs.append(block(True))
+        forward.append(block(False))
+    return float(np.median(pairs[1:])), float(np.median(forward[1:]))
 
 
 def report_problem(label, result, parts, rollouts, derivatives, floors):
@@ -172,7 +202,18 @@ def main() -> None:
                     (f"2T = {2 * T} ABA derivatives, one agent nv = 5", floor_2t),
                 ],
             )
-        for problem in ("human", "robot"):
+            cocp = robot_task.robot_problem(h, hocp, hres, RobotTask(coupling="contact"), r=r)
+            reps = args.reps if backend == "compiled" else 1
+            cres, cparts, croll, cder = timed_solve(cocp, robot_task.cold_start(cocp), reps, backend)
+            pair, forward = constrained_derivatives_time(cocp.plant.chain, cres.X, cres.U, T, 51)
+            per_iteration["contact", backend] = report_problem(
+                f"robot (eq. 8), contact coupling, {PATHS[backend]}", cres, cparts, croll, cder,
+                [
+                    (f"T = {T} constraintDynamics + derivatives, chain nv = 11", pair),
+                    (f"T = {T} computeConstraintDynamicsDerivatives alone", pair - forward),
+                ],
+            )
+        for problem in ("human", "robot", "contact"):
             ratio = per_iteration[problem, "compiled"] / per_iteration[problem, "python"]
             print(f"  {problem}: compiled core / Python path, time per iteration: {ratio:.2f}")
 

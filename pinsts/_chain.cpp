@@ -160,9 +160,28 @@ class Chain : public ChainForces {
 
   // contact._project_q: Newton's method on W (q - q_t) + J^T lam = 0, phi = 0. Returns false (q NaN) where
   // it does not settle; J and the frame Jacobians are those of the last iterate before the last step.
-  bool project_q(const Vec &q_t, Vec &q, Eigen::Vector3d &lam, Mat3x &J) {
-    q = q_t;
-    lam.setZero();
+  // ``guess``: a posture on the loop near the answer (the next knot of a rollout, whose projection this is),
+  // the iteration started there with the multiplier of least squares on the first condition: one step
+  // (below the tolerance) where it is the answer; a guess off the loop or far from q_t is not used, and a
+  // warm start that does not settle starts again from q_t
+  bool project_q(const Vec &q_t, Vec &q, Eigen::Vector3d &lam, Mat3x &J, const Vec *guess = nullptr) {
+    if (guess && guess->allFinite() && (*guess - q_t).cwiseAbs().maxCoeff() < 0.1) {
+      Eigen::Vector3d phi;
+      loop_world(*guess, phi, J);
+      if (phi.cwiseAbs().maxCoeff() < 1e-9) {
+        const Eigen::Matrix3d JJ = J * J.transpose();
+        const Eigen::Vector3d l = -JJ.partialPivLu().solve(J * W_.cwiseProduct(*guess - q_t));
+        if (newton(q_t, *guess, l, q, lam, J)) return true;
+      }
+    }
+    return newton(q_t, q_t, Eigen::Vector3d::Zero(), q, lam, J);
+  }
+
+  // the Newton iteration of project_q from (q_start, lam_start)
+  bool newton(const Vec &q_t, const Vec &q_start, const Eigen::Vector3d &lam_start, Vec &q, Eigen::Vector3d &lam,
+              Mat3x &J) {
+    q = q_start;
+    lam = lam_start;
     Eigen::Vector3d phi;
     Vec rhs(nv_ + 3), dx(nv_ + 3);
     for (int it = 0; it < PROJECTION_ITER; ++it) {
@@ -200,13 +219,13 @@ class Chain : public ChainForces {
 
   // contact.project_derivatives: the projected state and P = d project / dx (nx, nx), by the implicit
   // function theorem on the projection's conditions
-  void project_derivatives(const Vec &x, Vec &out, Dense &P) {
+  void project_derivatives(const Vec &x, Vec &out, Dense &P, const Vec *guess = nullptr) {
     Vec q;
     Eigen::Vector3d lam;
     Mat3x J;
     out.resize(nx_);
     P.resize(nx_, nx_);
-    if (!project_q(x.head(nv_), q, lam, J)) {
+    if (!project_q(x.head(nv_), q, lam, J, guess)) {
       out.setConstant(NAN);
       P.setConstant(NAN);
       return;
@@ -304,11 +323,12 @@ class Chain : public ChainForces {
   }
 
   // contact.step_derivatives: the sub-steps' and the projection's chain rule: A = P A, B = P B
-  void step_derivatives(const Vec &x, const Eigen::Ref<const Vec> &u, StepOut &o) {
+  // (``guess``: project_q's, the posture the step is known to end near)
+  void step_derivatives(const Vec &x, const Eigen::Ref<const Vec> &u, StepOut &o, const Vec *guess = nullptr) {
     substep_derivatives(x, u, o);
     if (!projection_) return;
     Vec xp;
-    project_derivatives(o.x, xp, P_);
+    project_derivatives(o.x, xp, P_, guess);
     o.x = xp;
     o.A = P_ * o.A;
     o.B = P_ * o.B;
@@ -364,18 +384,20 @@ class Chain : public ChainForces {
     F.resize(T, 2);
     Fx.resize(2 * T, nx_);
     Fu.resize(2 * T, nu_);
-    Vec x(nx_), u(nu_);
+    Vec x(nx_), u(nu_), next(nv_);
     for (int t = 0; t < T; ++t) {
       x = X.row(t).transpose();
       u = U.row(t).transpose();
-      step_derivatives(x, u, out_);
+      const bool known = X.rows() > t + 1;  // the knot the step ends at: the projection's warm start
+      if (known) next = X.row(t + 1).head(nv_).transpose();
+      step_derivatives(x, u, out_, known ? &next : nullptr);
       A.block(t * nx_, 0, nx_, nx_) = out_.A;
       B.block(t * nx_, 0, nx_, nu_) = out_.B;
       F.row(t) = out_.F.transpose();
       Fx.block(2 * t, 0, 2, nx_) = out_.Fx;
       Fu.block(2 * t, 0, 2, nu_) = out_.Fu;
     }
-    remember(X.topRows(T + 1 <= X.rows() ? T + 1 : X.rows()), U, F);
+    remember(X, U, F);
     derived_ = true;
     Fx_ = Fx;
     Fu_ = Fu;
@@ -399,38 +421,70 @@ class Chain : public ChainForces {
 
   // ChainLaw.jacobians: Kx (T nu, nx), the gravity's q columns masked by ``gravity`` (nu,)
   Mat law_jacobians(const RefMat &X, const RefMat &U, const RefVec &gravity) {
-    const int T = (int)U.rows();
-    Mat Kx = Mat::Zero(T * nu_, nx_);
-    Eigen::MatrixXd dg(nv_, nv_);
+    Mat Kx;
     {
       WithoutGIL unlocked;
-      for (int t = 0; t < T; ++t) {
-        dg.setZero();
-        pinocchio::computeGeneralizedGravityDerivatives(model_, data_, X.row(t).head(nv_).transpose(), dg);
-        Kx.block(t * nu_, 0, nu_, nv_) = gravity.asDiagonal() * dg.topRows(nu_);
-      }
+      law_into(X, U, gravity, Kx);
     }
     return Kx;
   }
 
+  void law_into(const RefMat &X, const RefMat &U, const Eigen::Ref<const Vec> &gravity, Mat &Kx) {
+    const int T = (int)U.rows();
+    Kx.setZero(T * nu_, nx_);
+    Eigen::MatrixXd dg(nv_, nv_);
+    for (int t = 0; t < T; ++t) {
+      dg.setZero();
+      pinocchio::computeGeneralizedGravityDerivatives(model_, data_, X.row(t).head(nv_).transpose(), dg);
+      Kx.block(t * nu_, 0, nu_, nv_) = gravity.asDiagonal() * dg.topRows(nu_);
+    }
+  }
+
   // PythonProblem.sensitivities, dense (the projection's q rows are not the integrator's q + dt v+):
   // Uw_t = EPhi_t + Kx_t Su_t, Su_{t+1} = A_t Su_t + B_t Uw_t. Kx (T nu, nx) or None (no bias).
-  bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj) {
+  // (the law's Kx has q columns only, the gravity's: their product alone)
+  static void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, int nv, Mat &Su,
+                                 Mat &Uw) {
     const int nx = (int)A.cols(), nu = (int)B.cols(), nw = (int)EPhi.cols(), T = (int)(A.rows() / nx);
+    Su.resize((T + 1) * nx, nw);
+    Uw = EPhi;
+    Su.topRows(nx).setZero();
+    for (int t = 0; t < T; ++t) {
+      const auto Su_t = Su.block(t * nx, 0, nx, nw);
+      auto Uw_t = Uw.block(t * nu, 0, nu, nw);
+      if (Kx) Uw_t.noalias() += Kx->block(t * nu, 0, nu, nv) * Su_t.topRows(nv);
+      auto next = Su.block((t + 1) * nx, 0, nx, nw);
+      next.noalias() = A.block(t * nx, 0, nx, nx) * Su_t;
+      next.noalias() += B.block(t * nx, 0, nx, nu) * Uw_t;
+    }
+  }
+
+  bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj) {
     const bool biased = !Kx_obj.is_none();
     const Mat Kx = biased ? Mat(bp::extract<Mat>(Kx_obj)) : Mat();
-    Mat Su((T + 1) * nx, nw), Uw(EPhi);
+    Mat Su, Uw;
     {
       WithoutGIL unlocked;
-      Su.topRows(nx).setZero();
-      for (int t = 0; t < T; ++t) {
-        const auto Su_t = Su.block(t * nx, 0, nx, nw);
-        auto Uw_t = Uw.block(t * nu, 0, nu, nw);
-        if (biased) Uw_t.noalias() += Kx.block(t * nu, 0, nu, nx) * Su_t;
-        auto next = Su.block((t + 1) * nx, 0, nx, nw);
-        next.noalias() = A.block(t * nx, 0, nx, nx) * Su_t;
-        next.noalias() += B.block(t * nx, 0, nx, nu) * Uw_t;
-      }
+      sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, nv_, Su, Uw);
+    }
+    return bp::make_tuple(Su, Uw);
+  }
+
+  // The derivatives, the law's Jacobians and the sensitivities in one call (CompiledChainProblem.linearise):
+  // (Su ((T+1) nx, nw), Uw (T nu, nw)) at the trajectory X (T+1, nx), U (T, nu); gravity (nu,) or None. The
+  // force's Jacobians stay here for the cost program's chain_force term.
+  bp::tuple linearise(const RefMat &X, const RefMat &U, const RefMat &EPhi, const bp::object &gravity) {
+    check(X.cols() == nx_ && U.cols() == nu_ && X.rows() == U.rows() + 1 && EPhi.rows() == U.rows() * nu_,
+          "linearise: X (T+1, nx), U (T, nu), EPhi (T nu, nw)");
+    const bool biased = !gravity.is_none();
+    const Vec g = biased ? Vec(bp::extract<Vec>(gravity)()) : Vec();
+    Mat Su, Uw;
+    {
+      WithoutGIL unlocked;
+      Mat &A = lin_A_, &B = lin_B_, F, Fx, Fu;
+      derivatives_into(X, U, A, B, F, Fx, Fu);
+      if (biased) law_into(X, U, g, lin_Kx_);
+      sensitivities_into(A, B, EPhi, biased ? &lin_Kx_ : nullptr, nv_, Su, Uw);
     }
     return bp::make_tuple(Su, Uw);
   }
@@ -543,6 +597,7 @@ class Chain : public ChainForces {
   // the last trajectory's forces (ChainForces)
   Mat X_, U_, F_, Fx_, Fu_;
   bool derived_ = false;
+  Mat lin_A_, lin_B_, lin_Kx_;  // the one-call linearisation's arrays, kept
 };
 
 ChainForces *chain_forces(const bp::object &chain) { return &bp::extract<Chain &>(chain)(); }
@@ -565,5 +620,6 @@ void export_chain() {
       .def("derivatives", &Chain::derivatives, "derivatives(X, U) -> (A, B, F, F_x, F_u), stacked")
       .def("force", &Chain::force, "force(X, U) -> F (T, 2)")
       .def("law_jacobians", &Chain::law_jacobians, "law_jacobians(X, U, gravity) -> Kx (T nu, nx)")
-      .def("sensitivities", &Chain::sensitivities, "sensitivities(A, B, EPhi, Kx or None) -> (Su, Uw), stacked");
+      .def("sensitivities", &Chain::sensitivities, "sensitivities(A, B, EPhi, Kx or None) -> (Su, Uw), stacked")
+      .def("linearise", &Chain::linearise, "linearise(X, U, EPhi, gravity or None) -> (Su, Uw), stacked");
 }

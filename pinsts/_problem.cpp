@@ -256,6 +256,23 @@ class CostProgram {
     return k;
   }
 
+  // jacobian_rows on a kinematics pass of its own (over the knots the frame terms read): (k, r (k,), rows
+  // (k,)), Jw's first k rows written (CompiledChainProblem.linearise: the chain's Su, Uw)
+  bp::tuple nonzero_jacobian(const Model &model, Data &data, const RefMat &X, const RefMat &U, const RefMat &Su,
+                             const RefMat &Uw, OutMat Jw) {
+    Vec kept;
+    Eigen::VectorXi index;
+    int k;
+    {
+      WithoutGIL unlocked;
+      Pass &own = scratch_;
+      own.frames = frames_;
+      own.run(model, data, X, (int)X.rows(), &frame_knots_);
+      k = jacobian_rows(model, data, X, U, Su, Uw, own, Jw, kept, index);
+    }
+    return bp::make_tuple(k, kept, index);
+  }
+
   int rows() const { return rows_; }
   const std::vector<int> &frames() const { return frames_; }
   Pass &scratch() { return scratch_; }  // a pass's storage for the fused linearisation, reused
@@ -767,6 +784,8 @@ void export_problem() {
       bp::init<bp::list, int>())
       .def("evaluate", &CostProgram::evaluate, "evaluate(model, data, X, U) -> (r, emulation cost, total cost)")
       .def("jacobian", &CostProgram::jacobian, "jacobian(model, data, X, U, Su, Uw) -> (Jw, r), stacked")
+      .def("nonzero_jacobian", &CostProgram::nonzero_jacobian,
+           "nonzero_jacobian(model, data, X, U, Su, Uw, Jw) -> (k, r, rows): Jw's first k rows written")
       .add_property("rows", &CostProgram::rows);
   bp::class_<Problem, boost::noncopyable>(
       "Problem",

@@ -135,12 +135,17 @@ def test_the_compiled_trajectory_functions_are_the_python_references(contact_ocp
         err = relative_error(a, b)
         assert err < TWIN_RTOL, f"the compiled {label} along the trajectory differs by {err:.1e}"
     np.testing.assert_allclose(cp.chain.force(X[:T], U), F, rtol=TWIN_RTOL, atol=1e-9)
+    # with the knots the steps end at (the projection started there): the same Jacobians
+    Aw, Bw = cp.derivatives(X, U, None)
+    assert relative_error(Aw, A) < TWIN_RTOL and relative_error(Bw, B) < TWIN_RTOL
     Kx, KF = py.law_jacobians(X, U, None)
     Kxc, KFc = cp.law_jacobians(X, U, None)
     assert relative_error(Kxc, Kx) < TWIN_RTOL and KFc.shape == KF.shape
     Su, Uw = py.sensitivities(A, B, Kx, KF)
     Suc, Uwc = cp.sensitivities(A, B, Kx, KF)
     assert relative_error(Suc, Su) < TWIN_RTOL and relative_error(Uwc, Uw) < TWIN_RTOL
+    Su1, Uw1 = cp.chain.linearise(X, U, cp.EPhi.reshape(-1, ocp.nw), cp.gravity)  # all in one call
+    assert relative_error(Su1.reshape(Su.shape), Su) < TWIN_RTOL and relative_error(Uw1.reshape(Uw.shape), Uw) < TWIN_RTOL
 
 
 def test_the_compiled_problem_evaluates_and_models_as_the_python_path(contact_ocp):
@@ -159,12 +164,17 @@ def test_the_compiled_linearisation_matches_differences_of_its_residuals_in_the_
     cp = CompiledChainProblem(contact_ocp)
     w = weights(contact_ocp, 1.0, seed=5)
     ev = cp.evaluate(w)
-    Jw = cp.model(ev).Jw
+    model = cp.model(ev)  # the one-call linearisation: only the rows of nonzero Jacobian
+    Jw, rows = model.Jw, model.rows
+    assert rows is not None and 0 < len(rows) < len(ev.r)
+    zero = np.setdiff1d(np.arange(len(ev.r)), rows)
     rng = np.random.default_rng(6)
     for _ in range(2):
         d = rng.normal(size=contact_ocp.nw)
         h = 1e-5
         fd = (cp.evaluate(w + h * d).r - cp.evaluate(w - h * d).r) / (2 * h)
+        assert np.abs(fd[zero]).max() < 1e-6  # the rows left out do not move
+        fd = fd[rows]
         err = relative_error(Jw @ d, fd)
         assert err < 1e-5, f"the compiled Jw d differs from central differences by {err:.1e}"
 

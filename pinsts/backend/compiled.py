@@ -213,6 +213,9 @@ class CompiledChainProblem(PythonProblem):
         self.chain = core_chain(plant)
         self.gravity = np.asarray(ocp.law.gravity, dtype=float)
         self.program = cost_program(self.costs, ocp.T, plant.nx, plant.nu, chain=(plant, self.chain))
+        self._EPhi = np.ascontiguousarray(self.EPhi.reshape(-1, ocp.nw))
+        if self.program is not None:
+            self._stack = np.empty((self.program.rows, ocp.nw))
 
     # --- rollout and cost ----------------------------------------------------------------------
     def _rollout(self, U0: np.ndarray):
@@ -234,12 +237,23 @@ class CompiledChainProblem(PythonProblem):
         return scored(w, X, U, cost, total, r)
 
     # --- linearisation ---------------------------------------------------------------------------
+    def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True, out: np.ndarray | None = None):
+        """As the Python path's; with every term compiled and ``sensitivities=False`` (the solver's own use),
+        the chain's derivatives, the law's Jacobians and the sensitivities in one call, then the cost
+        program's rows of nonzero Jacobian (``Stacked.rows``; Su and Uw None), as ``CompiledProblem``'s."""
+        if sensitivities or self.program is None:
+            return super().linearise(X, U, sensitivities, out)
+        Su, Uw = self.chain.linearise(X, U, self._EPhi, self.gravity)
+        Jw = np.empty((self.program.rows, self.ocp.nw)) if out is None else out
+        k, r, rows = self.program.nonzero_jacobian(self.ocp.plant.model, self.data, X, U, Su, Uw, Jw)
+        return None, None, Stacked(Jw[:k], r, rows)
+
     def linearisation_kinematics(self, X: np.ndarray):
         return None if self.program is not None else super().linearisation_kinematics(X)
 
     def derivatives(self, X, U, kin):
         T, nx, nu = U.shape[0], self.ocp.plant.nx, self.ocp.plant.nu
-        A, B = self.chain.derivatives(X[:T], U)[:2]
+        A, B = self.chain.derivatives(X, U)[:2]  # (X's knot t+1: where step t's projection starts)
         return A.reshape(T, nx, nx), B.reshape(T, nx, nu)
 
     def law_jacobians(self, X, U, kin):
