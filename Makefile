@@ -10,7 +10,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 
 # the compiled core needs a C++ compiler (installed here if missing, as chromium for the tests); it is built
 # against the venv's own pin wheel (no build isolation), its translation units side by side, in about 1.7 minutes
-$(STAMP): pyproject.toml setup.py pinsts/_core.cpp pinsts/_rollout.cpp pinsts/_problem.cpp pinsts/_chain.cpp pinsts/_core.hpp pinsts/_kernels.cpp pinsts/_recursion.hpp
+$(STAMP): pyproject.toml setup.py pinsts/_core.cpp pinsts/_rollout.cpp pinsts/_problem.cpp pinsts/_chain.cpp pinsts/_core.hpp pinsts/_kernels.cpp pinsts/_recursion.hpp pinsts/_dense_recursion.hpp
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	command -v g++ >/dev/null || (apt-get update -qq && apt-get install -y -qq g++) || echo "no C++ compiler: pinsts will run on its Python path"
 	$(BIN)/python -m pip install --quiet --upgrade pip

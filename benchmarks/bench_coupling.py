@@ -3,8 +3,8 @@
 each coupling from its cold start (``std``): iterations, convergence, whether the person ends standing
 (``outcome.assess``), the largest hand-to-end-effector gap [mm] and relative velocity [mm/s] over the
 knots, the RMS of the interaction force's difference from the predicted F* [N] and the solve's wall
-time [s]. The penalty problem runs on the default backend (the compiled core), the contact problem on
-the Python path (the only one it has).
+time [s]. Both run on the default backend (the compiled core; the contact problem's since the core has
+the closed chain: results/bench_coupling.txt was measured before, on the Python path).
 
 Run single-threaded::
 

@@ -20,6 +20,7 @@
 #include <pinocchio/algorithm/constrained-dynamics.hpp>
 
 #include "_core.hpp"
+#include "_dense_recursion.hpp"
 
 namespace {
 
@@ -41,6 +42,14 @@ struct StepOut {
 };
 
 }  // namespace
+
+// The dense recursion on the AVX2/FMA kernels of pinsts._kernels (use_dense_kernel, chosen with the core's
+// other kernel by pinsts.core), else null: this module's own build.
+using DenseKernel = void (*)(const double *, const double *, const double *, const double *, int, int, int, int, int,
+                             double *, double *);
+static DenseKernel dense_kernel = nullptr;
+
+const double *packed(const RefMat &M, Mat &copy);  // _core.cpp
 
 class Chain : public ChainForces {
  public:
@@ -330,8 +339,18 @@ class Chain : public ChainForces {
     Vec xp;
     project_derivatives(o.x, xp, P_, guess);
     o.x = xp;
-    o.A = P_ * o.A;
-    o.B = P_ * o.B;
+    // P = [Pqq, 0; Pvq, Pvv]: its zero block skipped
+    const int nv = nv_;
+    PA_.resize(nx_, nx_);
+    PB_.resize(nx_, nu_);
+    PA_.topRows(nv).noalias() = P_.topLeftCorner(nv, nv) * o.A.topRows(nv);
+    PA_.bottomRows(nv).noalias() = P_.bottomLeftCorner(nv, nv) * o.A.topRows(nv);
+    PA_.bottomRows(nv).noalias() += P_.bottomRightCorner(nv, nv) * o.A.bottomRows(nv);
+    PB_.topRows(nv).noalias() = P_.topLeftCorner(nv, nv) * o.B.topRows(nv);
+    PB_.bottomRows(nv).noalias() = P_.bottomLeftCorner(nv, nv) * o.B.topRows(nv);
+    PB_.bottomRows(nv).noalias() += P_.bottomRightCorner(nv, nv) * o.B.bottomRows(nv);
+    o.A.swap(PA_);
+    o.B.swap(PB_);
   }
 
   // --- along a trajectory ----------------------------------------------------------------------------
@@ -442,21 +461,17 @@ class Chain : public ChainForces {
 
   // PythonProblem.sensitivities, dense (the projection's q rows are not the integrator's q + dt v+):
   // Uw_t = EPhi_t + Kx_t Su_t, Su_{t+1} = A_t Su_t + B_t Uw_t. Kx (T nu, nx) or None (no bias).
-  // (the law's Kx has q columns only, the gravity's: their product alone)
+  // (the law's Kx has q columns only, the gravity's: their product alone; _dense_recursion.hpp, on the AVX2/FMA
+  // kernels of pinsts._kernels where they are in use)
   static void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, int nv, Mat &Su,
                                  Mat &Uw) {
     const int nx = (int)A.cols(), nu = (int)B.cols(), nw = (int)EPhi.cols(), T = (int)(A.rows() / nx);
+    Mat A_copy, B_copy, EPhi_copy;  // the recursion reads packed row-major arrays
+    const double *a = packed(A, A_copy), *b = packed(B, B_copy), *e = packed(EPhi, EPhi_copy);
     Su.resize((T + 1) * nx, nw);
-    Uw = EPhi;
-    Su.topRows(nx).setZero();
-    for (int t = 0; t < T; ++t) {
-      const auto Su_t = Su.block(t * nx, 0, nx, nw);
-      auto Uw_t = Uw.block(t * nu, 0, nu, nw);
-      if (Kx) Uw_t.noalias() += Kx->block(t * nu, 0, nu, nv) * Su_t.topRows(nv);
-      auto next = Su.block((t + 1) * nx, 0, nx, nw);
-      next.noalias() = A.block(t * nx, 0, nx, nx) * Su_t;
-      next.noalias() += B.block(t * nx, 0, nx, nu) * Uw_t;
-    }
+    Uw.resize(T * nu, nw);
+    const auto recursion = dense_kernel ? dense_kernel : &dense_sensitivity_recursion;
+    recursion(a, b, e, Kx ? Kx->data() : nullptr, T, nx, nu, nw, nv, Su.data(), Uw.data());
   }
 
   bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj) {
@@ -592,7 +607,7 @@ class Chain : public ChainForces {
   std::vector<Eigen::Vector2d> F2_;
   Mat H_;
   Matrix3x fxw_;
-  Dense K_, P_;
+  Dense K_, P_, PA_, PB_;
   StepOut out_, sub_;
   // the last trajectory's forces (ChainForces)
   Mat X_, U_, F_, Fx_, Fu_;
@@ -602,7 +617,20 @@ class Chain : public ChainForces {
 
 ChainForces *chain_forces(const bp::object &chain) { return &bp::extract<Chain &>(chain)(); }
 
+// use_dense_kernel(capsule or None): the dense recursion of pinsts._kernels from now on, or the core's own
+void use_dense_kernel(const bp::object &capsule) {
+  if (capsule.is_none()) {
+    dense_kernel = nullptr;
+    return;
+  }
+  void *p = PyCapsule_GetPointer(capsule.ptr(), "pinsts._kernels.dense_sensitivities");
+  if (!p) bp::throw_error_already_set();
+  dense_kernel = reinterpret_cast<DenseKernel>(p);
+}
+
 void export_chain() {
+  bp::def("use_dense_kernel", &use_dense_kernel,
+          "use_dense_kernel(capsule or None): the closed chain's dense recursion of pinsts._kernels, or the core's own");
   bp::class_<Chain, boost::noncopyable>(
       "Chain",
       "Chain(model, weld, dt, damping, metric, accuracy, mu, max_iter, gripper, hand, substeps): the closed "

@@ -70,12 +70,22 @@ def _kernel_capsule():
     return _kernels.sensitivities
 
 
+def _dense_capsule():
+    """The closed chain's dense recursion of ``pinsts._kernels`` where the other kernel is chosen, else None."""
+    if _kernel_capsule() is None:
+        return None
+    from . import _kernels
+
+    return getattr(_kernels, "dense_sensitivities", None)
+
+
 def select_kernels(simd: bool = True) -> str:
-    """Run the compiled core's sensitivity recursion on the AVX2/FMA kernels (``simd``: where this CPU
-    has both and they were built) or on the core's own, for the rest of the process; returns
-    ``kernels()``."""
+    """Run the compiled core's sensitivity recursions (the plant's and the closed chain's dense one) on the
+    AVX2/FMA kernels (``simd``: where this CPU has both and they were built) or on the core's own, for the
+    rest of the process; returns ``kernels()``."""
     if _core is not None:
         _core.use_kernels(_kernel_capsule() if simd else None)
+        _core.use_dense_kernel(_dense_capsule() if simd else None)
     return kernels()
 
 
