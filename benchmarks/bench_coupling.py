@@ -6,9 +6,13 @@ knots, the RMS of the interaction force's difference from the predicted F* [N] a
 time [s]. Both run on the default backend (the compiled core; the contact problem's since the core has
 the closed chain: results/bench_coupling.txt was measured before, on the Python path).
 
+With ``--combined``, each situation is planned whole with ``combined`` (the shipped library of
+``library.default_library``; ``plan.plan``) for each coupling instead: both problems' iterations and
+status, the plan's wall time and ``outcome.assess``'s reasons (the paralysed-legs corner of issue 33).
+
 Run single-threaded::
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_coupling.py [--grid]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_coupling.py [--grid] [--combined]
 """
 
 from __future__ import annotations
@@ -62,10 +66,36 @@ def interaction_force(ocp, res):
     return res.U[:, plant.layout.force]
 
 
+COMBINED = [Situation(80.0, 1.8, (1.0, 1.0, 1.0)), Situation(80.0, 1.8, (10.0, 300.0, 30.0)),
+            Situation(80.0, 1.8, (1e4, 1e4, 1e4)), Situation(60.0, 1.6, (1e4, 1e4, 1.0)),
+            Situation(100.0, 2.0, (1e4, 1e4, 1e4)), Situation(66.0, 1.99, (1e4, 1e4, 1.0))]
+
+
+def combined():
+    """Each situation of ``COMBINED`` planned with ``combined`` for both couplings."""
+    from pinsts.library import default_library, load_library
+    from pinsts.plan import plan
+
+    for s in COMBINED:
+        predictor = load_library(default_library(s)).predictor()
+        label = f"{s.mass:.0f} kg {s.height:.2f} m R=({s.weights[0]:.3g},{s.weights[1]:.3g},{s.weights[2]:.3g})"
+        for coupling in ("penalty", "contact"):
+            t0 = time.perf_counter()
+            p = plan(s, "combined", predictor=predictor, robot_task=RobotTask(coupling=coupling))
+            wall = time.perf_counter() - t0
+            out = assess(p.human, p.robot)
+            print(f"{label:34s} {coupling:8s} human {p.human.iterations:4d} {p.human.status:>14s}, robot "
+                  f"{p.robot.iterations:4d} {p.robot.status:>14s} {wall:6.1f} s  ok={out.ok}  {'; '.join(out.reasons)[:140]}",
+                  flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grid", action="store_true", help="the planning grid's failing subjects instead")
+    parser.add_argument("--combined", action="store_true", help="plan each situation with combined instead")
     args = parser.parse_args()
+    if args.combined:
+        return combined()
     scene = Scene()
     r = scene.robot()
     print(f"{'situation':34s} {'coupling':8s} {'iters':>5s} {'status':>14s} {'standing':>8s} {'gap mm':>8s} "
