@@ -19,7 +19,7 @@ from .checks import check_writable
 from .engine import WORKER_TIMEOUT_S
 from .errors import PinstsError
 from .ilqr import Settings
-from .methods import ALL_METHODS
+from .methods import ALL_METHODS, COUPLINGS
 
 
 def _finite_float(text: str, zero_ok: bool) -> float:
@@ -123,6 +123,8 @@ def _race_phrase(race: dict | None) -> str:
 
 
 def cmd_solve(args) -> dict:
+    from dataclasses import replace
+
     from .ilqr import Settings
     from .library import check_refined, default_library, load_library, settings_signature
     from .plan import Method, plan
@@ -150,12 +152,13 @@ def cmd_solve(args) -> dict:
     scene = Scene(base_distance=distance, assistant=args.robot)
     scene.robot()  # a missing package: one line, before any solve (the plan reuses this robot)
     settings = Settings(max_iter=args.max_iter)
-    human_task, robot_task = HumanTask(), RobotTask()
+    human_task, robot_task = HumanTask(), RobotTask(coupling=args.coupling)
     predictor, library_path = None, None
     if method.needs_demos or args.library:  # a --library given with std is checked all the same
         library_path = args.library or default_library(situation)
+        taught = replace(robot_task, coupling="penalty")  # the libraries' demonstrations: the paper's coupling
         library = load_library(
-            library_path, expect=settings_signature(human_task, robot_task, settings, scene)
+            library_path, expect=settings_signature(human_task, taught, settings, scene)
         )
         if method.refine and method.refine_from == "neighbour":  # from the neighbour's refined solution
             check_refined(library, library_path)
@@ -203,7 +206,8 @@ def cmd_solve(args) -> dict:
         f, e = summary["final"], summary["robot_effort"]
         print(
             f"  end: shank/thigh/trunk {', '.join(f'{a:.2f}' for a in f['human_segments_from_vertical_deg'])} deg "
-            f"from vertical, fastest joint {f['max_joint_speed']:.3f} rad/s; robot force {f['force_rms_N']:.0f} N RMS"
+            f"from vertical, fastest joint {f['max_joint_speed']:.3f} rad/s; robot force "
+            + ("not finite" if f["force_rms_N"] is None else f"{f['force_rms_N']:.0f} N RMS")
         )
         within = "within" if e["max_ratio"] <= 1 else "BEYOND"
         print(f"  robot torques: peak {100 * e['max_ratio']:.0f}% of the URDF effort limits ({within} them)")
@@ -563,6 +567,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--robot",
         default="anthropometric",
         help="the assistant (pinsts robots lists them): anthropometric (the paper's) or talos",
+    )
+    p.add_argument(
+        "--coupling",
+        choices=list(COUPLINGS),
+        default="penalty",
+        help="how the robot holds the hand in the robot controller: penalty (the paper's: the force a decision "
+        "variable, tied to the hand by a spring-damper and the cost) or contact (a closed chain: the hand held "
+        "by the gripper as a bilateral constraint, the force the constraint's; runs on the Python path, "
+        "seconds per plan)",
     )
     p.add_argument(
         "--base-distance",

@@ -232,6 +232,16 @@ class Plan:
         names = [model.names[j].removeprefix("robot/") for j in range(1, model.njoints)][joints]
         return names, self.robot.U[:, joints], model.effortLimit[joints]
 
+    def interaction_force(self) -> np.ndarray:
+        """The force on the human's hand in the robot problem (T, 2) [N], world frame (x, z): the penalty
+        coupling's decision F', or the closed chain's constraint force (``RobotTask(coupling="contact")``)."""
+        plant, X, U = self.robot_ocp.plant, self.robot.X, self.robot.U
+        if plant.layout.force.stop > plant.layout.force.start:
+            return U[:, plant.layout.force]
+        if not finite(self.robot):  # a diverged chain has no force to tell
+            return np.full((U.shape[0], 2), np.nan)
+        return plant.force(plant.create_data(), X, U)
+
     @property
     def effort_violations(self) -> list[EffortViolation]:
         """The robot joints whose torques went beyond their effort limits (none without a robot)."""
@@ -283,11 +293,12 @@ class Plan:
             "refined_from": None if self.primitives is None else self.primitives.summary(),
         }
         if self.robot is not None:
-            U, plant, end = self.robot.U, self.robot_ocp.plant, outcome.summary()
+            end = outcome.summary()
+            F = self.interaction_force()
             summary["final"] = {
                 "human_segments_from_vertical_deg": end["human_segments_from_vertical_deg"],
                 "max_joint_speed": end["max_joint_speed"],
-                "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, plant.layout.force] ** 2, axis=1)))),
+                "force_rms_N": float(np.sqrt(np.mean(np.sum(F ** 2, axis=1)))) if np.all(np.isfinite(F)) else None,
             }
             _, tau, limit = self.robot_torques()
             peak = np.abs(tau).max(axis=0)
@@ -317,6 +328,7 @@ class Plan:
             "scene": asdict(self.scene),
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
+            "coupling": self.robot_task.coupling,
             "lambda": [self.lambda_human, self.method.lambda_robot if self.method.imitation else None],
             "kappa_human": self.method.kappa_human,
             "demo": None
@@ -351,7 +363,7 @@ class Plan:
                 robot_q=X[:, rp.layout.robot_q],
                 robot_v=X[:, rp.layout.robot_v],
                 robot_tau=U[:, rp.layout.robot_tau],
-                robot_force=U[:, rp.layout.force],
+                robot_force=self.interaction_force(),
                 robot_base=base.homogeneous,
                 executed_human_q=X[:, rp.layout.human_q],
                 executed_human_v=X[:, rp.layout.human_v],

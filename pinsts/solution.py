@@ -36,6 +36,7 @@ import numpy as np
 from .atomic import write_atomic
 from .checks import check_array, check_fields, check_format, is_number, read_npz
 from .errors import PinstsError
+from .methods import COUPLINGS
 from .situation import Situation
 
 FORMAT = "pinsts-solution"
@@ -175,6 +176,7 @@ OPTIONAL_META_TYPES = {  # what pinsts writes besides; checked when present
     "robot_costs": lambda v: v is None or (isinstance(v, list) and all(is_number(c) for c in v)),
     "human_task": (dict,),
     "robot_task": (dict,),
+    "coupling": lambda v: v in COUPLINGS,
     "assistant": _is_assistant,
     "range_violations": lambda v: isinstance(v, list) and all(isinstance(r, dict) for r in v),
     "versions": (dict,),

@@ -9,6 +9,8 @@ with the person standing, and the compiled backend handing the problem to the Py
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -191,3 +193,30 @@ def test_an_unknown_coupling_is_a_one_line_error():
     with pytest.raises(PinstsError, match="coupling") as info:
         RobotTask(coupling="spring")
     assert "\n" not in str(info.value)
+
+
+def test_pinsts_solve_with_the_contact_coupling_writes_the_chains_force_and_says_so(tmp_path):
+    """End to end: ``--coupling contact`` plans with the closed chain (learning from the shipped penalty
+    library); the file says so, holds the chain's force at each step (``test_the_force_the_problem_
+    reports_is_the_chains``) and a hand and gripper together at every knot, recomputed here from the
+    file's arrays alone (the penalty coupling's plant: the same two chains, no grip joint)."""
+    from helpers import run_cli
+
+    from pinsts.models import coupled_plant
+    from pinsts.solution import load
+
+    out = tmp_path / "contact.npz"
+    run = run_cli("solve", "--mass", "80", "--height", "1.8", "--weights", "1,1,1", "--method", "combined",
+                  "--coupling", "contact", "--output", str(out), "--json")
+    assert run.returncode == 0, run.stderr
+    s = load(out)
+    assert s.meta["coupling"] == "contact" and s.meta["robot_task"]["coupling"] == "contact"
+    assert json.loads(run.stdout)["ok"] is True
+    assert s.robot_force.shape == (s.T, 2) and np.abs(s.robot_force).max() > 10.0  # the robot holds the person
+    scene = Scene()
+    h, r = scene.human(s.mass, s.height), scene.robot()
+    plant = coupled_plant(h, r, s.meta["dt"])
+    X = np.hstack([s.executed_human_q, s.robot_q, s.executed_human_v, s.robot_v])
+    gap, slip = loop_error(plant, X)
+    assert gap.max() < GAP_MAX, f"hand and gripper {gap.max() * 1e3:.4f} mm apart at knot {gap.argmax()}"
+    assert slip.max() < SLIP_MAX, f"relative velocity {slip.max() * 1e3:.4f} mm/s at knot {slip.argmax()}"

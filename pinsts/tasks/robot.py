@@ -55,13 +55,13 @@ from ..kinematics import PLANAR, Workspace
 from ..models import Agent, check_damping, coupled_plant
 from ..primitives import basis
 from ..scene import Scene
+from ..methods import COUPLINGS
 from .costs import (
     BoxPenalty, ChainForce, ComOverSupport, ControlRegularisation, EffortLimits, FrameTracking, StateTarget,
 )
 
 UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves (Table I's robot)
 TABLE_I_GUESS_DEG = (0, 0, 0, 150.0, -40.0)  # its first guess
-COUPLINGS = ("penalty", "contact")
 EFFORT_SMOOTHING = 0.02  # softplus width of the effort-limit penalty, a fraction of each limit
 
 
