@@ -149,6 +149,7 @@ def closed_chain(
     mu: float = MU,
     substeps: int = 1,
     projection: bool = False,
+    human_weight: float = 1.0,
 ) -> ClosedChain:
     """The closed chain of a coupled plant (``models.coupled_plant``) whose hand and end-effector meet
     at the posture ``q0`` (nh + nr,) [rad].
@@ -161,7 +162,8 @@ def closed_chain(
     ``kp`` [1/s^2], ``kd`` [1/s]: the Baumgarte gains (default ``KP_DT2 / h^2``, ``KD_DT / h``, h the
     sub-step); ``mu``: the proximal parameter; ``substeps``: Euler sub-steps per step of the plant's dt;
     ``projection``: end each step with the loop's projection (``project``), in the metric of the
-    mass matrix's diagonal at ``q0``.
+    mass matrix's diagonal at ``q0``, its human entries times ``human_weight`` (>= 1: a large one makes
+    the robot and the grip close the loop, the person's state left as its dynamics made it).
     """
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
         raise PinstsError(f"the closed chain's substeps must be a positive integer, got {substeps!r}")
@@ -173,6 +175,8 @@ def closed_chain(
         raise PinstsError("closed_chain needs the coupled plant of both agents (models.coupled_plant)")
     if q0.shape != (coupled.nv,):
         raise PinstsError(f"the initial posture q0 must have shape ({coupled.nv},), got {q0.shape}")
+    if not human_weight >= 1.0:
+        raise PinstsError(f"the projection's human weight must be at least 1, got {human_weight!r}")
     if not grip_inertia > 0:
         raise PinstsError(f"the gripper's inertia must be positive, got {grip_inertia!r} kg m^2")
     (hand, _), (ee, _) = coupled.force_points
@@ -196,6 +200,8 @@ def closed_chain(
     weld.name = "hand_in_gripper"
     weld.setBaumgarteCorrectorParameters(pin.BaumgarteCorrectorParameters(kp, kd))
     metric = np.diag(pin.crba(model, data, np.r_[q0, 0.0])).copy() if projection else None
+    if metric is not None:
+        metric[: coupled.human_nv] *= human_weight
     return ClosedChain(
         model, weld, coupled.dt, coupled.human_nv, hand, gripper, grip_inertia, coupled, mu=mu,
         substeps=int(substeps), metric=metric,
@@ -572,11 +578,17 @@ class ChainPlant:
 
 @dataclass(frozen=True, eq=False)
 class ChainLaw:
-    """The control law's bias on a ``ChainPlant``'s torques: ``u += gravity * g(q)[:nu]``, each agent's
-    gravity compensation (``control.ControlLaw``'s ``gravity``; no force compensation or spring-damper:
-    the loop is the constraint's). ``gravity`` (nu,) a mask."""
+    """The control law's bias on a ``ChainPlant``'s torques::
+
+        u += gravity * g(q)[:nu] - K x
+
+    each agent's gravity compensation (``control.ControlLaw``'s ``gravity``, a mask (nu,)) and a linear
+    state feedback ``K`` (nu, nx) or None: the robot's joint impedance about its reference motion, whose
+    ``K x_ref`` the open-loop part u0 carries (``tasks.robot.contact_problem``). No force compensation
+    or Cartesian spring-damper: the loop is the constraint's."""
 
     gravity: np.ndarray
+    K: np.ndarray | None = None
 
     @property
     def biased(self) -> bool:
@@ -586,8 +598,10 @@ class ChainLaw:
         return ()
 
     def apply(self, plant: ChainPlant, data: pin.Data, x: np.ndarray, u: np.ndarray) -> None:
-        """Add the gravity torques at x (nx,) to u (nu,) in place."""
+        """Add the law's torques at x (nx,) to u (nu,) in place."""
         u += self.gravity * pin.computeGeneralizedGravity(plant.model, data, x[: plant.nv])[: plant.nu]
+        if self.K is not None:
+            u -= self.K @ x
 
     def jacobians(self, plant: ChainPlant, data: pin.Data, X: np.ndarray, U: np.ndarray, kin=None):
         """Kx (T, nu, nx) = du/dx of the bias and KF (T, nu, 0) (no force channel)."""
@@ -596,4 +610,62 @@ class ChainLaw:
         for t in range(T):
             dg = pin.computeGeneralizedGravityDerivatives(plant.model, data, X[t, :nv])
             Kx[t, :, :nv] = self.gravity[:, None] * dg[:nu]
+        if self.K is not None:
+            Kx -= self.K
         return Kx, np.zeros((T, nu, 0))
+
+
+def follow(
+    chain: ClosedChain, X_H: np.ndarray, U_H: np.ndarray, F: np.ndarray, Q_R: np.ndarray, kp: float, kd: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The chain's motion that realises a predicted human motion, and the torques that make it.
+
+    The person moves as predicted: states X_H (T+1, 2 nh) under its applied torques U_H (T, nh) [N m]
+    and the force F (T, 2) [N] on its hand. At each step the robot's accelerations are those of the
+    reference Q_R (T+1, nr) [rad] (its semi-implicit Euler differences) plus ``kp`` [1/s^2] and ``kd``
+    [1/s] times its error, corrected in the least-squares sense to move the end-effector with the hand
+    (the acceleration-level loop: ``J_R a_R + gamma_R = J_H a_H + gamma_H``), and its torques are the
+    inverse dynamics of those accelerations pushing F: ``tau_R = M_R a_R + nle_R + b_R v_R + J_R^T F``.
+    Under both agents' torques the chain's constraint force is then F, and its step (``step``) closes
+    the loop by moving the robot (a chain of large ``human_weight``).
+
+    Returns the states X (T+1, nx), the human's set to X_H at each knot, and the applied torques U
+    (T, nu) = [U_H, tau_R]: the chain's rollout of U from X[0] (``rollout``) is X where both are
+    consistent (the tests measure how closely)."""
+    coupled = chain.coupled
+    model, data = coupled.model, coupled.model.createData()
+    (hand, _), (ee, _) = coupled.force_points
+    nh, nu, nv, dt = chain.human_nv, chain.nu, chain.nv, chain.dt
+    T = U_H.shape[0]
+    V_R = np.zeros_like(Q_R)
+    V_R[1:] = np.diff(Q_R, axis=0) / dt
+    A_R = np.zeros_like(Q_R)
+    A_R[:-1] = np.diff(V_R, axis=0) / dt
+    b = coupled.damping
+    cd = chain.create_data()
+    X, U = np.empty((T + 1, chain.nx)), np.empty((T, nu))
+    x = np.r_[X_H[0, :nh], Q_R[0], 0.0, X_H[0, nh:], np.zeros(nv - nh)]
+    x[:nv] = close_loop(chain, cd, x[:nv])[0]
+    for t in range(T):
+        x[:nh], x[nv : nv + nh] = X_H[t, :nh], X_H[t, nh:]
+        X[t] = x
+        q, v = x[:nu], x[nv : nv + nu]
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        nle = pin.nonLinearEffects(model, data, q, v)
+        pin.forwardKinematics(model, data, q, v, np.zeros(nu))
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J_H = pin.getFrameJacobian(model, data, hand, WORLD)[PLANAR][:, :nh]
+        J_R = pin.getFrameJacobian(model, data, ee, WORLD)[PLANAR][:, nh:]
+        g_H = pin.getFrameClassicalAcceleration(model, data, hand, WORLD).linear[PLANAR]
+        g_R = pin.getFrameClassicalAcceleration(model, data, ee, WORLD).linear[PLANAR]
+        a_H = np.linalg.solve(M[:nh, :nh], U_H[t] - b[:nh] * v[:nh] - nle[:nh] + J_H.T @ F[t])
+        a_ref = A_R[t] + kp * (Q_R[t] - q[nh:]) + kd * (V_R[t] - v[nh:])
+        a_R = a_ref + np.linalg.pinv(J_R) @ (J_H @ a_H + g_H - g_R - J_R @ a_ref)
+        U[t, :nh] = U_H[t]
+        U[t, nh:] = M[nh:, nh:] @ a_R + nle[nh:] + b[nh:] * v[nh:] + J_R.T @ F[t]
+        x = step(chain, cd, x, U[t])[0]
+    x[:nh], x[nv : nv + nh] = X_H[T, :nh], X_H[T, nh:]
+    X[T] = x
+    return X, U

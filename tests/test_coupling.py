@@ -18,7 +18,7 @@ from helpers import numdiff, relative_error
 
 from pinsts.backend import COMPILED, PythonProblem
 from pinsts.backend.compiled import CompiledProblem
-from pinsts.contact import ChainPlant, dynamics, hand_force
+from pinsts.contact import ChainPlant, dynamics, hand_force, hand_moment
 from pinsts import core
 from pinsts.core import available
 from pinsts.errors import PinstsError
@@ -220,3 +220,71 @@ def test_pinsts_solve_with_the_contact_coupling_writes_the_chains_force_and_says
     gap, slip = loop_error(plant, X)
     assert gap.max() < GAP_MAX, f"hand and gripper {gap.max() * 1e3:.4f} mm apart at knot {gap.argmax()}"
     assert slip.max() < SLIP_MAX, f"relative velocity {slip.max() * 1e3:.4f} mm/s at knot {slip.argmax()}"
+
+
+def test_the_cold_start_executes_the_prediction_and_the_person_moves_by_its_own_dynamics(setting):
+    """The contact problem's reference (``contact.follow``) realises the prediction: at the cold start
+    the person moves as predicted and the chain's force is F*. And at any weights the person's states
+    are Pinocchio's forward dynamics of its own model under its torques, the chain's force at the hand
+    and the grip's small moment (semi-implicit Euler, to 1e-9): the loop is closed by the robot and the
+    grip (``HELD_HUMAN_WEIGHT``), whose states carry the projection's correction instead."""
+    h, _, hres, contact, _ = setting
+    plant, problem = contact.plant, PythonProblem(contact)
+    chain, nv, dt = plant.chain, plant.nv, plant.dt
+    X, U = problem.rollout(cold_start(contact))
+    F = plant.force(plant.create_data(), X[:-1], U)
+    assert np.abs(X[:, :5] - hres.X[:, :5]).max() < 1e-6 and np.abs(X[:, nv : nv + 5] - hres.X[:, 5:]).max() < 1e-5
+    np.testing.assert_allclose(F, hres.U[:, 5:], atol=1e-3)
+
+    X, U = problem.rollout(perturbed_weights(contact, 1.0))
+    F = plant.force(plant.create_data(), X[:-1], U)
+    model, data, b = h.model, h.model.createData(), h.model.damping
+    cd = chain.create_data()
+    for t in range(U.shape[0]):
+        q, v = X[t, :5], X[t, nv : nv + 5]
+        _, lam = dynamics(chain, cd, X[t, :nv], X[t, nv:], U[t])
+        pin.computeJointJacobians(model, data, q)
+        J = pin.getFrameJacobian(model, data, h.tip, WORLD)
+        tau = U[t, :5] - b * v + J[[0, 2]].T @ F[t] + J[4] * hand_moment(cd, lam)
+        v_next = v + dt * pin.aba(model, data, q, v, tau)
+        np.testing.assert_allclose(v_next, X[t + 1, nv : nv + 5], atol=1e-9, err_msg=f"step {t}")
+        np.testing.assert_allclose(q + dt * v_next, X[t + 1, :5], atol=1e-9, err_msg=f"step {t}")
+
+
+def test_the_robots_joint_impedance_is_the_laws_feedback_and_holds_the_reference():
+    """``joint_impedance``: the robot rows of K are M_R (w^2, 2 w) on its own joints, nothing on the
+    person's; on the chain, a kicked robot returns to its posture (critically damped at w = 20 rad/s),
+    where the per-joint gains w^2 M_ii of the same bandwidth would diverge."""
+    scene = Scene()
+    h, r = scene.human(80.0, 1.8), scene.robot()
+    from pinsts.contact import close_loop, closed_chain, step
+    from pinsts.models import coupled_plant
+    from pinsts.tasks.human import sitting_state
+    from pinsts.tasks.robot import HOLD_BANDWIDTH, joint_impedance
+
+    q_H = sitting_state()[:5]
+    Q = robot_motion_along(r, h, np.tile(q_H, (2, 1)))
+    chain = closed_chain(coupled_plant(h, r, 0.02), np.r_[q_H, Q[0]], projection=True)
+    cd, nv = chain.create_data(), chain.nv
+    q0 = close_loop(chain, cd, np.r_[q_H, Q[0], 0.0])[0]
+    x0 = np.r_[q0, np.zeros(nv)]
+    K = joint_impedance(chain, x0, HOLD_BANDWIDTH)
+    M = pin.crba(chain.model, cd.data, q0)
+    M_R = (np.triu(M) + np.triu(M, 1).T)[5:10, 5:10]
+    np.testing.assert_allclose(K[5:, 5:10], HOLD_BANDWIDTH**2 * M_R)
+    np.testing.assert_allclose(K[5:, nv + 5 : nv + 10], 2 * HOLD_BANDWIDTH * M_R)
+    assert not K[:5].any() and not K[:, [10, 2 * nv - 1]].any() and not K[5:, :5].any()
+
+    def kicked(gain):
+        x = x0.copy()
+        x[nv + 5] = 0.1  # rad/s at the robot's ankle
+        for _ in range(50):
+            u = pin.computeGeneralizedGravity(chain.model, cd.data, x[:nv])[:10] - gain @ (x - x0)
+            x = step(chain, cd, x, u)[0]
+        return np.abs(x[5:10] - q0[5:10]).max()
+
+    assert kicked(K) < 1e-3
+    diagonal = np.zeros_like(K)
+    diagonal[5:, 5:10] = HOLD_BANDWIDTH**2 * np.diag(np.diag(M_R))
+    diagonal[5:, nv + 5 : nv + 10] = 2 * HOLD_BANDWIDTH * np.diag(np.diag(M_R))
+    assert not np.isfinite(kicked(diagonal)) or kicked(diagonal) > 1.0

@@ -62,6 +62,10 @@ from .costs import (
 
 UPPER_BODY = slice(2, 5)  # hip, shoulder, elbow: the joints the IK moves (Table I's robot)
 TABLE_I_GUESS_DEG = (0, 0, 0, 150.0, -40.0)  # its first guess
+HELD_HUMAN_WEIGHT = 1e10  # the contact coupling's projection: the person's joints weigh 1e10 times their inertia,
+# so the robot and the grip close the loop and the person moves as its torques and the force make it
+FOLLOW_GAINS = (100.0, 20.0)  # [1/s^2, 1/s]: the reference robot motion's pull to the planned one (contact.follow)
+HOLD_BANDWIDTH = 20.0  # [rad/s]: the contact coupling's robot joint impedance about its reference
 EFFORT_SMOOTHING = 0.02  # softplus width of the effort-limit penalty, a fraction of each limit
 
 
@@ -322,17 +326,23 @@ def contact_problem(
     State ``x = [q_H, q_R, q_g, v_H, v_R, v_g]`` (22), controls ``u = [tau_H, tau_R]`` (10). The human keeps
     its predicted control law, ``tau_H = g_H(q_H) + (Psi_H w_H*)``; the robot applies::
 
-        tau_R = g_R(q_R) + J_ee(q_R*)^T F* + tau_ff + (Psi_R w)
+        tau_R = g_R(q_R) + tau_ref - M_R (w^2 (q_R - q_ref) + 2 w (v_R - v_ref)) + (Psi_R w)
 
-    its gravity compensation (the law's), the predicted force at the planned posture and the computed
-    torques of the planned motion (both feed-forward, along ``robot_motion``), and the primitives (the
-    decision: the robot's torque weights only). The interaction force is the constraint's. The cost
-    keeps what c_R asks of the robot: ``track`` (the hand on its predicted path: the person following
-    its prediction), ``effort`` (the robot's torques), ``force`` (the chain's force near F*, weight
-    ``effort[1]``), ``limits``, ``upright``, ``still`` (both agents' joints, not the grip's), the CoM
-    terms and, for a real robot, ``torque_limits``; ``together`` and the spring-damper are dropped (the
-    constraint holds the hand, docs/design.md)."""
-    from ..contact import ChainLaw, ChainPlant, closed_chain  # the closed chain: here only
+    its gravity compensation, the feed-forward ``tau_ref`` of the reference motion ``(q_ref, v_ref)``
+    that realises the prediction (``contact.follow``: the person as predicted, the robot along
+    ``robot_motion`` with its end-effector moving with the hand, the chain's force F*), its joint
+    impedance about that reference (``joint_impedance``, w = ``HOLD_BANDWIDTH``), and the primitives (the
+    decision: the robot's torque weights only). So the cold start executes the prediction: the person
+    as predicted, the force F*. The loop is closed by the robot and the grip (the projection's metric
+    weighs the person's joints ``HELD_HUMAN_WEIGHT`` times), so the person moves as its torques and the
+    chain's force make it. The interaction force is the constraint's. The cost keeps what c_R asks of
+    the robot: ``track`` (the hand on its predicted path: the person following its prediction),
+    ``effort`` (the robot's torques), ``force`` (the chain's force near F*, weight ``effort[1]``),
+    ``limits``, ``upright``, ``still`` (both agents' joints, not the grip's), the CoM terms and, for a
+    real robot, ``torque_limits``; ``together`` and the spring-damper are dropped (the constraint holds
+    the hand, docs/design.md). ``task.motion_feedforward`` is the penalty coupling's: here the reference
+    motion always carries its feed-forward."""
+    from ..contact import ChainLaw, ChainPlant, closed_chain, follow  # the closed chain: here only
 
     r = r or scene.robot()
     check_damping(r, scene.robot_damping)
@@ -345,17 +355,17 @@ def contact_problem(
     path = hand_path(h, X_H[:, :nh])
     F_star = U_H[:, nh:]
     Q_R = robot_motion_along(r, h, X_H[:, :nh]) if robot_motion is None else robot_motion
-    chain = closed_chain(coupled, np.r_[X_H[0, :nh], Q_R[0]], projection=True)
+    chain = closed_chain(coupled, np.r_[X_H[0, :nh], Q_R[0]], projection=True, human_weight=HELD_HUMAN_WEIGHT)
     plant = ChainPlant(chain)
     nv, nx, nu = plant.nv, plant.nx, plant.nu
-    q0 = close_loop_posture(chain, np.r_[X_H[0, :nh], Q_R[0], 0.0])
-    x0 = np.r_[q0, np.zeros(nv)]
-
-    u0 = np.zeros((T, nu))
-    u0[:, :nh] = human_result.open_loop_controls(human_ocp)[:, :nh]
-    u0[:, nh:] = planned_force_torques(coupled, X_H[:T, :nh], Q_R[:T], F_star)
-    if task.motion_feedforward:
-        u0[:, nh:] += feedforward_torques(r, Q_R, dt)
+    # the chain's motion that realises the prediction, the robot along Q_R: its reference and feed-forward
+    X_ref, U_ref = follow(chain, X_H, U_H[:, :nh], F_star, Q_R, *FOLLOW_GAINS)
+    x0 = X_ref[0]
+    K = joint_impedance(chain, x0, HOLD_BANDWIDTH)
+    law = ChainLaw(gravity=np.ones(nu), K=K)
+    u0 = U_ref + X_ref[:T] @ K.T  # the law adds g(q) - K x: at the reference, the applied torques are U_ref
+    data = chain.create_data().data
+    u0 -= np.array([pin.computeGeneralizedGravity(chain.model, data, x[:nv])[:nu] for x in X_ref[:T]])
 
     W = task.weights
     r_robot, w_force = W.effort
@@ -389,8 +399,23 @@ def contact_problem(
         channels=tuple(range(nh, nu)),
         cost=Cost(items, dt),
         u0=u0,
-        law=ChainLaw(gravity=np.ones(nu)),
+        law=law,
     )
+
+
+def joint_impedance(chain, x0: np.ndarray, bandwidth: float) -> np.ndarray:
+    """The robot's joint impedance about its reference, as the chain law's feedback K (nu, nx):
+    ``tau_R = -M_R (w^2 q_R + 2 w v_R)`` + its reference's part in u0, with M_R the robot's block of the
+    mass matrix at x0 (constant) and w = ``bandwidth`` [rad/s] (critically damped). Weighted by the mass
+    matrix, not per joint: a diagonal gain of w^2 M_ii on the robot alone diverges at w = 1 rad/s here
+    (its joints' articulated inertias are a fraction of M_ii); M_R-weighted it holds up to w dt ~ 0.5."""
+    nh, nu, nv = chain.human_nv, chain.nu, chain.nv
+    M = pin.crba(chain.model, chain.create_data().data, x0[:nv])
+    M_R = (np.triu(M) + np.triu(M, 1).T)[nh:nu, nh:nu]
+    K = np.zeros((nu, 2 * nv))
+    K[nh:, nh:nu] = bandwidth**2 * M_R
+    K[nh:, nv + nh : nv + nu] = 2.0 * bandwidth * M_R
+    return K
 
 
 def close_loop_posture(chain, q: np.ndarray) -> np.ndarray:
