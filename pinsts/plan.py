@@ -232,6 +232,13 @@ class Plan:
         names = [model.names[j].removeprefix("robot/") for j in range(1, model.njoints)][joints]
         return names, self.robot.U[:, joints], model.effortLimit[joints]
 
+    @property
+    def lambda_robot(self) -> float | None:
+        """The robot's imitation weight used [1/(rad^2 s)]: None without imitation, or with the contact
+        coupling (its robot does not imitate, ``plan_robot``)."""
+        used = self.method.imitation and self.robot_task.coupling != "contact"
+        return self.method.lambda_robot if used else None
+
     def interaction_force(self) -> np.ndarray:
         """The force on the human's hand in the robot problem (T, 2) [N], world frame (x, z): the penalty
         coupling's decision F', or the closed chain's constraint force (``RobotTask(coupling="contact")``)."""
@@ -286,7 +293,7 @@ class Plan:
             "effort_violations": [asdict(v) for v in self.effort_violations],
             "range_violations": [asdict(v) for v in self.range_violations],
             "imitation": None if not method.imitation else {
-                "kappa_human": method.kappa_human, "lambda_human": self.lambda_human, "lambda_robot": method.lambda_robot,
+                "kappa_human": method.kappa_human, "lambda_human": self.lambda_human, "lambda_robot": self.lambda_robot,
             },
             "final": None,
             "robot_effort": None,
@@ -329,7 +336,7 @@ class Plan:
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
             "coupling": self.robot_task.coupling,
-            "lambda": [self.lambda_human, self.method.lambda_robot if self.method.imitation else None],
+            "lambda": [self.lambda_human, self.lambda_robot],
             "kappa_human": self.method.kappa_human,
             "demo": None
             if self.demo is None
@@ -714,7 +721,12 @@ def plan_robot(
 ) -> tuple[OCP, ILQRResult]:
     """The robot controller (eq. 8) that follows the human solution ``hres`` of ``hocp`` (body ``h``),
     solved with ``method`` and the ``neighbour`` of the human problem (None for ``std``);
-    ``callback(iteration, state)``."""
+    ``callback(iteration, state)``. With the contact coupling the robot learns nothing from the
+    neighbour: its cold start already executes the prediction (``tasks.robot.contact_problem``), and the
+    demonstrations' robot weights and motions, solved with the paper's coupling, only slowed it (13-25
+    iterations from the cold start, 53-65 with their imitation term: docs/design.md)."""
+    if robot_task.coupling == "contact":
+        neighbour = None
     r = scene.robot()
     Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, hocp.plant.layout.human_q])
     rocp = robot_problem(h, hocp, hres, robot_task, scene, r=r, robot_motion=Q_plan)
