@@ -122,24 +122,27 @@ def _race_phrase(race: dict | None) -> str:
     return f" (raced: kept the {race['kept']} start's solve; {', '.join(other)})"
 
 
-def cmd_solve(args) -> dict:
+def _plan(args):
+    """The plan of ``pinsts solve``'s arguments (shared with ``pinsts simulate``): (plan, the library
+    learnt from or None, its path or None, the robot's distance [m])."""
     from .ilqr import Settings
     from .library import check_refined, default_library, load_library, settings_signature
     from .plan import Method, plan
     from .refine import require as require_refine
     from .robots import DEFAULT_ROBOT, REGISTRY, check_robot
     from .scene import Scene
-    from .solution import save
     from .tasks.human import HumanTask, Situation
     from .tasks.robot import RobotTask
 
     check_robot(args.robot)
     situation = Situation(args.mass, args.height, args.weights)
-    if args.refine:
+    refine = getattr(args, "refine", False)
+    refine_from = getattr(args, "refine_from", "primitives")
+    if refine:
         require_refine()  # one line on what to install, before any solve
-    if args.refine_from != "primitives" and not args.refine:
+    if refine_from != "primitives" and not refine:
         raise PinstsError("--refine-from is a setting of --refine: add --refine")
-    method = Method(args.method, refine=args.refine, refine_from=args.refine_from, **_imitation_weights(args))
+    method = Method(args.method, refine=refine, refine_from=refine_from, **_imitation_weights(args))
     if args.robot != DEFAULT_ROBOT and method.needs_demos:
         raise PinstsError(
             f"method {method.name!r} needs demonstrations of the {args.robot} robot; the libraries hold the "
@@ -151,7 +154,7 @@ def cmd_solve(args) -> dict:
     scene.robot()  # a missing package: one line, before any solve (the plan reuses this robot)
     settings = Settings(max_iter=args.max_iter)
     human_task, robot_task = HumanTask(), RobotTask()
-    predictor, library_path = None, None
+    library, library_path = None, None
     if method.needs_demos or args.library:  # a --library given with std is checked all the same
         library_path = args.library or default_library(situation)
         library = load_library(
@@ -159,13 +162,12 @@ def cmd_solve(args) -> dict:
         )
         if method.refine and method.refine_from == "neighbour":  # from the neighbour's refined solution
             check_refined(library, library_path)
-        predictor = library.predictor()
     callback, close = _progress(not args.json and sys.stderr.isatty())
     try:
         p = plan(
             situation,
             method,
-            predictor if method.needs_demos else None,
+            library.predictor() if method.needs_demos else None,
             human_task,
             robot_task,
             settings,
@@ -174,8 +176,16 @@ def cmd_solve(args) -> dict:
         )
     finally:
         close()
+    return p, library, library_path if method.needs_demos else None, distance
+
+
+def cmd_solve(args) -> dict:
+    from .solution import save
+
+    p, library, library_path, distance = _plan(args)
+    method = p.method
     save(args.output, p.to_solution())
-    summary = {**p.summary(), "output": args.output, "library": library_path if method.needs_demos else None}
+    summary = {**p.summary(), "output": args.output, "library": library_path}
     summary["neighbour"] = (
         None
         if p.demo is None
@@ -223,6 +233,49 @@ def cmd_solve(args) -> dict:
                 f"({n['mass']:g} kg, {n['height']:g} m, R = {', '.join(f'{r:g}' for r in n['weights'])})"
                 f"{weights}"
             )
+        print(f"wrote {args.output}")
+    return summary
+
+
+def cmd_simulate(args) -> dict:
+    """``pinsts simulate``: plan as ``pinsts solve`` does, then execute the plan against a person who
+    differs from its prediction (``pinsts.simulate``)."""
+    from .simulate import Replanning, parse_perturbations, simulate
+    from .solution import save
+
+    perturbation = parse_perturbations(args.perturb or [])  # bad ones: one line, before any solve
+    replanning = Replanning(every=args.every, budget=args.budget)
+    p, _, library_path, distance = _plan(args)
+    execution = simulate(p, perturbation, args.execute, replanning)
+    save(args.output, execution.to_solution())
+    sim = execution.summary()
+    summary = {
+        **sim, "ok": sim["stands"], "output": args.output, "library": library_path,
+        "assistant": {"name": args.robot, "base_distance": distance},
+        "plan": {k: v for k, v in p.summary().items() if k in ("method", "ok", "reasons", "human", "robot", "final")},
+    }
+    if not sim["stands"]:
+        summary["reasons"] = [r for r in sim["reasons"] if "end" in r or "moving" in r or "diverged" in r] or sim["reasons"]
+    if not args.json:
+        named = ", ".join(f"{k}={v:g}" for k, v in sim["perturbation"].items()) or "none"
+        plan_state = "holds" if p.outcome.ok else "does NOT hold: " + "; ".join(p.outcome.reasons)
+        print(f"plan ({p.method.name}): {plan_state}")
+        print(f"perturbation: {named}; executed {args.execute}")
+        f = sim["final"]
+        print(
+            f"  end: {'stands' if sim['stands'] else 'does NOT stand'}: shank/thigh/trunk "
+            f"{', '.join(f'{a:.2f}' for a in f['human_segments_from_vertical_deg'])} deg from vertical, fastest joint "
+            f"{f['max_joint_speed']:.3f} rad/s; peak force {sim['peak_force_N']:.0f} N"
+        )
+        if sim["replans"]:
+            t = sim["replan_time_s"]
+            its = [r["iterations"] for r in sim["replans"]]
+            print(
+                f"  {len(its)} replannings ({sum(its)} iterations), median {1e3 * t['median']:.1f} ms, "
+                f"longest {1e3 * t['max']:.1f} ms"
+            )
+        elif args.execute == "replan":
+            print("  no replanning: the world followed the plan")
         print(f"wrote {args.output}")
     return summary
 
@@ -495,6 +548,19 @@ _ABOUT = {
             "DIR/table2.md, table2.csv and fig2.png."
         ),
     ),
+    "simulate": (
+        "execute a plan against a person who differs from its prediction: open-loop or replanning",
+        (
+            "Plan as pinsts solve does, then simulate the plan on the coupled plant against a person who differs "
+            "from the prediction (--perturb: a weaker joint, a late start, another mass, a push on the trunk), the "
+            "person running its own law (its predicted torques and its posture-holding gravity torque). "
+            "--execute open-loop applies the robot's plan as it was made; --execute replan re-solves the robot "
+            "problem from the measured state of both agents over the remaining horizon every --every steps, "
+            "warm-started from the previous plan shifted in time, --budget iterations each. Writes the executed "
+            "motion as a solution file (its meta holds the perturbation and the replannings; pinsts replay shows "
+            "the push). Exit status 3 when the person does not end standing."
+        ),
+    ),
     "robots": (
         "list the assistants --robot can name, with their joints and effort limits",
         (
@@ -591,6 +657,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--output", required=True, help="solution file to write (.npz, written atomically)")
 
+    p = _command(sub, "simulate", cmd_simulate)
+    p.add_argument("--mass", type=float, required=True, help="body mass [kg] of the prediction, 60 to 100")
+    p.add_argument("--height", type=float, required=True, help="body height [m], 1.6 to 2.0")
+    p.add_argument(
+        "--weights", type=_weights, required=True, metavar="A,K,H",
+        help="disability: torque cost weights of ankle, knee, hip, each in [1, 1e4]",
+    )
+    p.add_argument("--method", choices=list(ALL_METHODS), default="std", help="how the plan is made (as pinsts solve)")
+    p.add_argument("--library", help="demonstration library (.npz), as pinsts solve")
+    _add_imitation_arguments(p)
+    p.add_argument("--robot", default="anthropometric", help="the assistant (pinsts robots lists them)")
+    p.add_argument("--base-distance", type=_positive_float, default=None, help="robot in front of the human [m] (default: the robot's)")
+    p.add_argument("--max-iter", type=_workers, default=Settings.max_iter, help="iteration cap of each problem of the plan")
+    p.add_argument(
+        "--perturb", action="append", metavar="NAME=VALUE",
+        help="how the person differs (repeat to combine): ankle-weaker, knee-weaker, hip-weaker=FRACTION in [0, 1) "
+        "(that joint's torque times 1 - FRACTION); delay=SECONDS in [0, 0.5] (holds still that long first); "
+        "mass=FACTOR in [0.8, 1.2] (the real body's mass over the predicted one, same height); push=NEWTONS, "
+        "|N| <= 300 (horizontal on the trunk's CoM for 0.2 s from t = 0.6 s, positive backwards); default none",
+    )
+    p.add_argument("--execute", choices=["open-loop", "replan"], default="replan", help="how the robot executes the plan")
+    p.add_argument(
+        "--every", type=_workers, default=1, metavar="K",
+        help="replan every K control steps of 20 ms (default 1; docs/design.md, Closed-loop execution)",
+    )
+    p.add_argument("--budget", type=_workers, default=1, help="Gauss-Newton iterations per replanning (default 1)")
+    p.add_argument("--output", required=True, help="simulation file to write (.npz, the solution schema, atomically)")
+
     p = _command(sub, "robots", cmd_robots)
 
     p = _command(sub, "demos", cmd_demos)
@@ -619,7 +713,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", required=True, metavar="DIR", help="output folder")
 
     p = _command(sub, "replay", cmd_replay)
-    p.add_argument("file", help="solution file (.npz) from pinsts solve")
+    p.add_argument("file", help="solution file (.npz) from pinsts solve, or a simulation file from pinsts simulate")
     p.add_argument("--html", metavar="FILE.html", help="write an offline animated HTML page and exit")
     p.add_argument(
         "--port",
@@ -687,9 +781,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     if getattr(args, "json", False):
         print(json.dumps(summary))
-    if summary.get("ok") is False:  # a plan was written but does not hold (exit status 3)
+    if summary.get("ok") is False:  # a plan (a simulation) was written but does not hold (exit status 3)
+        what = "the person does not end standing" if args.command == "simulate" else "the plan does not hold"
         print(
-            f"pinsts {args.command}: the plan does not hold: {'; '.join(summary['reasons'])}; "
+            f"pinsts {args.command}: {what}: {'; '.join(summary['reasons'])}; "
             f"wrote {summary['output']} anyway (its meta says so)",
             file=sys.stderr,
         )

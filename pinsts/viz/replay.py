@@ -27,7 +27,7 @@ import numpy as np
 
 from ..solution import Solution
 from . import scene
-from .scene import FORCE, ROOT, ReplayScene
+from .scene import ARROWS, FORCE, PUSH, ROOT, ReplayScene
 from .server import LoopbackServer, free_or_default_port
 
 if TYPE_CHECKING:
@@ -115,6 +115,10 @@ class Replay:
         vis[f"{FORCE}/shaft"].set_object(mg.Cylinder(1.0, scene.SHAFT_RADIUS * h), red)
         head = mg.Cylinder(scene.HEAD_LENGTH, radiusTop=0.0, radiusBottom=scene.HEAD_RADIUS * h)
         vis[f"{FORCE}/head"].set_object(head, red)
+        if self.scene.push is not None:  # a simulation's push on the trunk, green
+            green = mg.MeshLambertMaterial(color=scene.PUSH_COLOR)
+            vis[f"{PUSH}/shaft"].set_object(mg.Cylinder(1.0, scene.SHAFT_RADIUS * h), green)
+            vis[f"{PUSH}/head"].set_object(head, green)
         vis[ROOT].set_transform(scene.translation(*-self.scene.centre))
         vis["/Cameras/default/rotated/<object>"].set_property("position", scene.camera_position(h))
 
@@ -156,7 +160,7 @@ class Replay:
         for k, frame in keys:
             with anim.at_frame(self.vis, frame) as f:
                 for path, T in self.placements(k).items():
-                    if path.startswith(f"{FORCE}/"):  # scaled parts: position and scale tracks
+                    if any(path.startswith(f"{a}/") for a in ARROWS):  # scaled parts: position and scale tracks
                         f[path].set_property("position", "vector3", [float(x) for x in T[:3, 3]])
                         f[path].set_property("scale", "vector3", [float(T[j, j]) for j in range(3)])
                     elif not scene.is_rigid(T):  # a mirrored mesh: rotation, position and scale tracks

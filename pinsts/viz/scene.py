@@ -14,6 +14,9 @@ the viewer's root: ``pinsts/human/visuals/<geometry>``, ``pinsts/robot/visuals/<
 - The interaction force on the human's hand is an arrow from the hand along the force, ``FORCE_SCALE``
   m per N long (1 m per 500 N). It is the robot problem's ``F'`` (``robot_force``) when the solution has
   it, else the planned ``F*`` (``force``); knot t shows step t's force, the last knot the last step's.
+- A simulation's push (``pinsts simulate --perturb push=N``: the meta ``simulation``'s ``push``) is a
+  second arrow, ``pinsts/push``, from the trunk's centre of mass along the push while it acts (length 0
+  otherwise), at the same scale.
 - A robot of the registry (``pinsts.robots``: the solution's meta ``assistant`` names it, e.g. Talos)
   is drawn with its URDF's own visual meshes (``ChainPoses``): its full model posed from the file's
   planar angles (``Chain.full_configuration``), its pelvis where the planar chain puts it
@@ -53,6 +56,9 @@ HOLD_START = 0.5  # s
 HOLD_END = 1.0  # s
 ROOT = "pinsts"
 FORCE = f"{ROOT}/force"
+PUSH = f"{ROOT}/push"
+PUSH_COLOR = 0x2CA02C  # green
+ARROWS = (FORCE, PUSH)
 
 
 def rgb(color: int) -> tuple[float, float, float]:
@@ -113,16 +119,41 @@ def arrow_parts(length: float) -> dict[str, tuple[list, list]]:
     }
 
 
-def arrow_placements(hand: np.ndarray, force: np.ndarray) -> dict[str, np.ndarray]:
-    """Scene path -> (4, 4) placement of the arrow group and its parts (their scale in the matrix).
-    ``hand`` (3,) [m]; ``force`` (2,) world (Fx, Fz) [N]."""
+def arrow_placements(hand: np.ndarray, force: np.ndarray, path: str = FORCE) -> dict[str, np.ndarray]:
+    """Scene path -> (4, 4) placement of the arrow group ``path`` and its parts (their scale in the
+    matrix). ``hand`` (3,) [m], where the arrow starts; ``force`` (2,) world (Fx, Fz) [N]."""
     M, length = arrow_frame(hand, force)
-    out = {FORCE: M}
+    out = {path: M}
     for part, (pos, scale) in arrow_parts(length).items():
         T = np.diag([*scale, 1.0])
         T[:3, 3] = pos
-        out[f"{FORCE}/{part}"] = T
+        out[f"{path}/{part}"] = T
     return out
+
+
+def push_forces(solution: Solution) -> np.ndarray | None:
+    """(T, 2) [N] the push of a simulation file at each step, world (Fx, Fz) (positive ``force_N``
+    backwards: world -x), or None for a file without one (meta ``simulation.push``)."""
+    sim = solution.meta.get("simulation") if isinstance(solution.meta, dict) else None
+    push = sim.get("push") if isinstance(sim, dict) else None
+    if not isinstance(push, dict) or not push.get("force_N"):
+        return None
+    try:
+        start, duration, force = float(push["start_s"]), float(push["duration_s"]), float(push["force_N"])
+    except (KeyError, TypeError, ValueError):
+        raise PinstsError("the simulation's push in the file's meta is not readable (start_s, duration_s, force_N)") from None
+    t = np.asarray(solution.time[:-1], dtype=float) - float(solution.time[0])
+    on = (t >= start - 1e-9) & (t < start + duration - 1e-9)
+    return np.stack([np.where(on, -force, 0.0), np.zeros_like(t)], axis=1)
+
+
+def trunk_com(agent, q: np.ndarray, data: pin.Data | None = None) -> np.ndarray:
+    """World (3,) [m] of the trunk's centre of mass (the hip joint's body) at the human posture q (5,)."""
+    model = agent.model
+    data = model.createData() if data is None else data
+    pin.forwardKinematics(model, data, q)
+    j = model.getJointId("hip")
+    return data.oMi[j].act(model.inertias[j].lever)
 
 
 @dataclass(frozen=True)
@@ -414,6 +445,7 @@ class ReplayScene:
     human_q : (T+1, 5) [rad], the human shown: as the robot moved it (``executed_human_q``) when the
         solution has a robot, else as planned (``human_q``)
     force : (T, 2) [N], the arrow's force, world (Fx, Fz)
+    push : (T, 2) [N], a simulation's push on the trunk (``push_forces``), or None
     agents : ``"human"`` -> AgentPoses (HumanMeshPoses with ``human_meshes``) (and ``"robot"`` -> AgentPoses, or ChainPoses for a registry
         robot: ``robot_poses``)
     robot_base : (4, 4) placement of the robot's root node, or None
@@ -430,7 +462,9 @@ class ReplayScene:
         self.human_q = s.executed_human_q if s.has_robot else s.human_q
         self.force = s.robot_force if s.robot_force is not None else s.force
         poses = HumanMeshPoses if human_meshes else AgentPoses
-        self.agents = {"human": poses(human(s.mass, s.height), f"{ROOT}/human")}
+        self.body = human(s.mass, s.height)
+        self.agents = {"human": poses(self.body, f"{ROOT}/human")}
+        self.push = push_forces(s)
         self.robot_base = None
         if s.has_robot:
             self.agents["robot"] = robot_poses(s, f"{ROOT}/robot")
@@ -449,4 +483,7 @@ class ReplayScene:
             out.update(poses.placements(qs[name]))
         hand = self.agents["human"].tip(self.human_q[i])
         out.update(arrow_placements(hand, self.force[min(i, self.solution.T - 1)]))
+        if self.push is not None:
+            push = self.push[min(i, self.solution.T - 1)]
+            out.update(arrow_placements(trunk_com(self.body, self.human_q[i]), push, PUSH))
         return out
