@@ -48,11 +48,10 @@ from .cost import Cost
 from .dynamics import Plant
 from .errors import PinstsError
 from .ilqr import OCP, Settings, Solver
-from .kinematics import WORLD
 from .models import Agent, coupled_plant
-from .outcome import STILL, UPRIGHT_DEG, Outcome, assess
+from .outcome import STILL, UPRIGHT_DEG, Outcome, assess, finite
 from .plan import Plan, _agent_ranges
-from .primitives import basis
+from .primitives import basis, project
 from .solution import Solution
 from .tasks.costs import ControlRegularisation, FrameTracking
 
@@ -63,6 +62,7 @@ DELAY_MAX_S = 0.5  # the longest delay [s]: a quarter of the 2 s motion (the iss
 MASS_RANGE = (0.8, 1.2)  # the real body's mass over the predicted one (the issue's +-10%, and more)
 PUSH_MAX_N = 300.0  # the largest push [N]: about 40% of an 80 kg body's weight
 EXECUTIONS = ("open-loop", "replan")
+SHIFTS = ("correction", "refit")
 TRUNK_JOINT = "hip"  # the joint whose body is the trunk (its inertia's lever is the trunk's CoM)
 
 
@@ -271,20 +271,27 @@ class Replanning:
         last step (``residual_torque``: offset-free MPC's disturbance estimate), fading over the tail
         as ``exp(-(t - t0) / hold_s)`` (``hold_s`` [s]: a push ends, a weakness is estimated again
         at the next replanning)
+    shift : how the previous plan is shifted in time onto the tail: ``"correction"`` (its controls over
+        the tail are the tail problem's open-loop part, the new weights correct them: zero weights are
+        the previous plan exactly) or ``"refit"`` (the plan's own open-loop part, and the previous
+        decision controls' tail fitted on the tail's basis by least squares: the fit's residual is lost)
     n_basis : RBFs per channel over the full horizon; a tail of T' steps gets ceil(n_basis T'/T),
         at least 3 (the same temporal resolution)
     """
 
     every: int = 1
     budget: int = 1
-    min_steps: int = 5
+    min_steps: int = 2
     threshold: float = 1e-6
     n_basis: int = 8
-    goal: float = 100.0
+    goal: float = 1000.0
     estimate: bool = True
     hold_s: float = 0.2
+    shift: str = "correction"
 
     def __post_init__(self):
+        if self.shift not in SHIFTS:
+            raise PinstsError(f"replanning shift must be one of {', '.join(SHIFTS)}, got {self.shift!r}")
         if not (np.isfinite(self.hold_s) and self.hold_s > 0):
             raise PinstsError(f"replanning hold_s must be a positive number, got {self.hold_s!r}")
         if not (np.isfinite(self.goal) and self.goal > 0):
@@ -362,7 +369,7 @@ def residual_torque(plant: Plant, data: pin.Data, x: np.ndarray, u_model: np.nda
 def replan(controller: Controller, full: OCP, t0: int, x: np.ndarray, settings: Replanning,
            kind: str = "rbf", offset: np.ndarray | None = None) -> tuple[Controller, Replan]:
     """The robot problem re-solved from the measured state x at knot t0 (``tail_problem``), from the
-    current plan shifted in time (zero weights), ``settings.budget`` iterations at most; ``offset``
+    current plan shifted in time (``Replanning.shift``), ``settings.budget`` iterations at most; ``offset``
     (nh,) [N m]: the person's torque the current plan's model missed, added to its model over the
     tail (``Replanning.estimate``)."""
     start = time.perf_counter()
@@ -370,13 +377,19 @@ def replan(controller: Controller, full: OCP, t0: int, x: np.ndarray, settings: 
     if offset is not None:
         fade = np.exp(-np.arange(full.T - t0) * full.plant.dt / settings.hold_s)
         U_open[:, full.plant.layout.human_tau] += fade[:, None] * offset
-    ocp = tail_problem(full, t0, x, U_open, settings.tail_basis(full.T, full.T - t0), kind,
-                       settings.goal)
+    channels, decision = list(full.channels), None
+    if settings.shift == "refit":  # the plan's own fixed part; the decision's tail fitted on the new basis
+        decision = U_open[:, channels] - full.u0[t0:, channels]
+        U_open[:, channels] = full.u0[t0:, channels]
+    ocp = tail_problem(full, t0, x, U_open, settings.tail_basis(full.T, full.T - t0), kind, settings.goal)
+    w0 = np.zeros(ocp.nw) if decision is None else project(ocp.Phi, decision)
     solver = Solver(ocp, None, Settings(max_iter=settings.budget))
-    result = solver.solve(np.zeros(ocp.nw))
+    result = solver.solve(w0)
     elapsed = time.perf_counter() - start
     deviation = float(np.max(np.abs(x - controller.X[t0 - controller.t0])))
     record = Replan(t0, result.iterations, elapsed, float(result.costs[0]), result.cost, result.status, deviation)
+    if not (finite(result) and np.isfinite(result.cost)):  # a replanning that diverged: the plan is kept
+        return controller, replace(record, status="diverged: kept the previous plan")
     return Controller(ocp, result.w, t0, result.X), record
 
 
@@ -421,7 +434,7 @@ def trunk_com_jacobian(world: World, data: pin.Data, q: np.ndarray) -> np.ndarra
     j, lever = world.trunk
     model = world.plant.model
     pin.computeJointJacobians(model, data, q)
-    J = pin.getJointJacobian(model, data, j, WORLD)  # the velocity of the point at the world origin
+    J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)  # of the body's point at the world origin
     p = data.oMi[j].act(lever)
     Jp = J[:3] - pin.skew(p) @ J[3:]  # v_p = v_o + omega x p
     return Jp[[0, 2]]
