@@ -508,6 +508,11 @@ class Execution:
             "real_mass": self.plan.situation.mass * self.perturbation.mass,
         }
         json.dumps(meta)  # JSON-able before anything is written
+        if not (np.all(np.isfinite(self.X)) and np.all(np.isfinite(self.U))):  # the world diverged
+            meta["simulation"]["diverged"] = "the executed motion is not finite: no robot or executed arrays"
+            none = dict.fromkeys(("robot_q", "robot_v", "robot_tau", "robot_force", "robot_base", "executed_human_q",
+                                  "executed_human_v", "executed_human_tau"))
+            return replace(s, meta=meta, **none)
         return replace(
             s, meta=meta,
             robot_q=self.X[:, lay.robot_q], robot_v=self.X[:, lay.robot_v], robot_tau=self.U[:, lay.robot_tau],

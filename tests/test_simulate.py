@@ -262,6 +262,18 @@ def test_cli_end_to_end(tmp_path, capsys):
     assert cli.main(["replay", str(out), "--html", str(page)]) == 0 and page.stat().st_size > 1000
 
 
+def test_a_diverged_world_is_written_without_its_motion(p, tmp_path):
+    from pinsts.solution import save
+
+    e = simulate(p, Perturbation(), "open-loop")
+    X = e.X.copy()
+    X[60:] = np.nan
+    s = replace(e, X=X).to_solution()
+    assert not s.has_robot and "diverged" in s.meta["simulation"]
+    save(tmp_path / "d.npz", s)
+    assert "diverged" in load(tmp_path / "d.npz").meta["simulation"]
+
+
 def test_a_plan_without_a_robot_is_refused(p):
     with pytest.raises(PinstsError, match="robot"):
         simulate(replace(p, robot=None, robot_ocp=None), Perturbation(), "open-loop")
