@@ -357,7 +357,13 @@ def cmd_replay(args) -> dict:
         "duration_s": float(solution.time[-1] - solution.time[0]),
     }
     if args.html is not None:
-        write_html(solution, args.html, loop=not args.no_loop, human_meshes=args.human_meshes)
+        write_html(
+            solution,
+            args.html,
+            loop=not args.no_loop,
+            human_meshes=args.human_meshes,
+            curves=not args.no_curves,
+        )
         summary["html"] = args.html
         if not args.json:
             print(f"wrote {args.html} ({summary['frames']} frames, {summary['duration_s']:g} s)")
@@ -372,6 +378,35 @@ def cmd_replay(args) -> dict:
             solution, args.port, args.duration, loop=loop, announce=announce, human_meshes=args.human_meshes
         )
     )
+    return summary
+
+
+def cmd_plot(args) -> dict:
+    """``pinsts plot``: the solution's curves over time into one image."""
+    from .solution import load
+    from .viz.curves import plot_solution
+
+    check_writable(args.output)  # before any work
+    solution = load(args.file)
+    plot_solution(solution, args.output, dpi=args.dpi)
+    summary = {"file": args.file, "output": args.output, "robot": solution.has_robot, "steps": solution.T}
+    if not args.json:
+        print(f"wrote {args.output}")
+    return summary
+
+
+def cmd_export(args) -> dict:
+    """``pinsts export``: the solution's arrays as CSV or OpenSim text files in one folder."""
+    from .exports import check_folder, export
+    from .solution import load
+
+    check_folder(args.output)  # before any work
+    solution = load(args.file)
+    paths = export(solution, args.output, args.format)
+    summary = {"file": args.file, "format": args.format, "output": args.output, "files": paths}
+    if not args.json:
+        names = ", ".join(os.path.basename(p) for p in paths)
+        print(f"wrote {args.output}{os.sep}: {names}")
     return summary
 
 
@@ -510,6 +545,26 @@ _ABOUT = {
             "meshcat viewer on 127.0.0.1 only, prints its URL and loops the motion in real time until Ctrl-C."
         ),
     ),
+    "plot": (
+        "draw a solution's curves: joint angles, torques per kg with their limits, the hand force",
+        (
+            "Draw, over time, the joint angles of the person (the human assistance prediction and the "
+            "person the robot controller executes) and of the robot, their joint torques per kg of the "
+            "person's body mass with the URDF effort limits, and the interaction force on the hand (the predicted F* and "
+            "the robot problem's F') in % of body weight, into one image (.png, .svg or .pdf), written "
+            "atomically."
+        ),
+    ),
+    "export": (
+        "export a solution as CSV files or OpenSim .mot/.sto files",
+        (
+            "Write the solution's arrays into the folder DIR: --format csv: knots.csv (angles, velocities), "
+            "steps.csv (torques, forces), constants.csv and meta.json, units in every header, numbers "
+            "that read back exactly; --format opensim: joint angles in degrees as .mot and torques and hand "
+            "forces as .sto (OpenSim's plain-text Storage format; OpenSim is not needed). DIR is written "
+            "whole or not at all; an earlier export's folder is replaced, any other existing folder refused."
+        ),
+    ),
 }
 
 
@@ -636,6 +691,25 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="draw the human with example-robot-data's human_description meshes, scaled to its Table I "
         "segment lengths, instead of capsules",
+    )
+    p.add_argument(
+        "--no-curves",
+        action="store_true",
+        help="with --html: leave out the curves panel below the scene (the figure of pinsts plot)",
+    )
+    p = _command(sub, "plot", cmd_plot)
+    p.add_argument("file", help="solution file (.npz) from pinsts solve")
+    p.add_argument("--output", required=True, help="image to write: .png, .svg or .pdf (written atomically)")
+    p.add_argument("--dpi", type=_workers, default=100, help="pixels per inch of a .png")
+
+    p = _command(sub, "export", cmd_export)
+    p.add_argument("file", help="solution file (.npz) from pinsts solve")
+    p.add_argument("--format", choices=["csv", "opensim"], required=True, help="which files")
+    p.add_argument(
+        "--output",
+        required=True,
+        metavar="DIR",
+        help="folder to write (created, or an earlier export's folder replaced)",
     )
     for command in sub.choices.values():  # last in every command's help
         command.add_argument("--json", action="store_true", help="print a JSON summary on stdout")

@@ -21,6 +21,7 @@ from ..atomic import write_text
 from ..checks import check_writable
 from ..errors import PinstsError
 from ..solution import Solution
+from .curves import html_panel
 from .replay import Replay
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "chrome")
@@ -44,15 +45,27 @@ def write_html(
     path: str | os.PathLike,
     loop: bool = True,
     human_meshes: bool = False,
+    curves: bool = True,
 ) -> str:
     """Write the animated scene of ``solution`` to ``path`` as a self-contained HTML page, atomically
     (temporary file in the same folder, then rename); ``human_meshes``: the human with
-    ``human_description``'s meshes (``Replay``). Returns the path."""
+    ``human_description``'s meshes (``Replay``); ``curves``: below the scene (one screen high), the
+    solution's curves as an inlined PNG (``curves.html_panel``). Returns the path."""
     path = check_writable(path)
     with Replay(solution, port=0, human_meshes=human_meshes) as replay:
         text = replay.html(loop)
+        if curves:
+            text = with_panel(text, html_panel(replay.solution))
     write_text(path, text)
     return path
+
+
+def with_panel(page: str, panel: str) -> str:
+    """``page`` (meshcat's static page) with ``panel`` after the viewer, before the body's end."""
+    end = page.rfind("</body>")
+    if end < 0:
+        raise PinstsError("the replay page has no </body> to put the curves before")
+    return page[:end] + panel + "\n" + page[end:]
 
 
 def find_chromium() -> str | None:
