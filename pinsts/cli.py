@@ -75,6 +75,10 @@ def _port(text: str) -> int:
     return _whole_number(text, 0, 65535)
 
 
+def _dpi(text: str) -> int:
+    return _whole_number(text, 20, 600)
+
+
 def _seeds(text: str) -> list[int]:
     """'0,1,2,3' -> [0, 1, 2, 3]: distinct non-negative whole numbers."""
     seeds = [_seed(part) for part in text.split(",")]
@@ -542,7 +546,8 @@ _ABOUT = {
         (
             "Replay both agents of a solution file: human blue, robot orange, CoM spheres, the "
             "ground, a chair and the hand force as an arrow (1 m per 500 N). Without --html, serves a live "
-            "meshcat viewer on 127.0.0.1 only, prints its URL and loops the motion in real time until Ctrl-C."
+            "meshcat viewer on 127.0.0.1 only, prints its URL and loops the motion in real time until Ctrl-C. "
+            "The --html page has the curves of pinsts plot below the scene."
         ),
     ),
     "plot": (
@@ -700,11 +705,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = _command(sub, "plot", cmd_plot)
     p.add_argument("file", help="solution file (.npz) from pinsts solve")
     p.add_argument("--output", required=True, help="image to write: .png, .svg or .pdf (written atomically)")
-    p.add_argument("--dpi", type=_workers, default=100, help="pixels per inch of a .png")
+    p.add_argument("--dpi", type=_dpi, default=100, help="pixels per inch of a .png, 20 to 600")
 
     p = _command(sub, "export", cmd_export)
     p.add_argument("file", help="solution file (.npz) from pinsts solve")
-    p.add_argument("--format", choices=["csv", "opensim"], required=True, help="which files")
+    p.add_argument(
+        "--format",
+        choices=["csv", "opensim"],
+        required=True,
+        help="csv: knots.csv, steps.csv, constants.csv, meta.json; opensim: .mot (joint angles), "
+        ".sto (joint torques, hand forces)",
+    )
     p.add_argument(
         "--output",
         required=True,

@@ -72,6 +72,7 @@ def _bad_cases(root, solution_file) -> dict:
         "plot foreign npz": (["plot", str(foreign), "--output", str(root / "c.png")], root / "c.png"),
         "plot unknown extension": (["plot", sol, "--output", str(root / "d.jpg")], root / "d.jpg"),
         "plot missing folder": (["plot", sol, "--output", str(root / "no" / "e.png")], root / "no"),
+        "plot dpi 0": (["plot", sol, "--output", str(root / "k.png"), "--dpi", "0"], root / "k.png"),
         "export missing file": (
             ["export", str(root / "nope.npz"), "--format", "csv", "--output", str(root / "f")],
             root / "f",

@@ -12,7 +12,10 @@ meshcat, tornado nor zmq (the command line imports ``pinsts.viz`` only when it r
   real time from Python, ``animate()`` hands the browser a looping animation, ``html()`` the page;
 - ``export``: ``write_html(solution, path)`` (one self-contained, offline, animated page, written
   atomically), ``screenshot(html, png)`` (headless Chromium), ``find_chromium()``, ``serve(solution)``
-  (the live viewer until Ctrl-C; ``pinsts replay`` in ``pinsts.cli``).
+  (the live viewer until Ctrl-C; ``pinsts replay`` in ``pinsts.cli``);
+- ``curves``: ``figure(solution)``, ``plot_solution(solution, path)`` (``pinsts plot``): joint angles,
+  torques per kg of body mass with the URDF limits and the hand force in % of body weight over time;
+  ``html_panel``, the same figure inlined below the replay page's scene.
 
 Scene (world frame, z up; meshcat converts to three.js' y-up itself): human blue, robot orange (paper
 Fig. 1), a dark sphere at each segment's CoM (a registry robot such as Talos: its URDF's own meshes and

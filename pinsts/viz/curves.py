@@ -64,6 +64,11 @@ def _held(t: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t, np.append(u, u[-1])
 
 
+def _shown(x: float) -> str:
+    """A limit to a tenth, without a negative zero."""
+    return f"{round(x, 1) + 0.0:g}"
+
+
 def _shade_beyond(ax, lower: float, upper: float) -> None:
     """Grey beyond [lower, upper] (only what falls inside the axis' view shows)."""
     ax.axhspan(upper, upper + 1e6, color=LIMIT_COLOR, zorder=0, lw=0)
@@ -93,7 +98,7 @@ def _angles(ax, t, series, joints: Joints, j: int) -> None:
         curves.append(q)
     _shade_beyond(ax, lower, upper)
     _fit(ax, curves, lower, upper, floor=2.0)
-    ax.set_title(f"{joints.names[j]}  [{lower:g}, {upper:g}] deg", fontsize=9)
+    ax.set_title(f"{joints.names[j]}  range [{_shown(lower)}, {_shown(upper)}] deg", fontsize=9)
 
 
 def _torques(ax, t, series, joints: Joints, j: int, mass: float, peak_of_limit: bool) -> None:
@@ -106,7 +111,7 @@ def _torques(ax, t, series, joints: Joints, j: int, mass: float, peak_of_limit: 
         curves.append(y)
     _shade_beyond(ax, -limit, limit)
     _fit(ax, curves, -limit, limit, floor=0.1)
-    title = f"{joints.names[j]}  limit ±{limit:.3g} N m/kg"
+    title = f"{joints.names[j]}  limit ±{limit:.3g}"
     if peak_of_limit:
         peak = max(float(np.max(np.abs(c))) for c in curves)
         title += f"  (peak {100 * peak / limit:.0f}%)"
