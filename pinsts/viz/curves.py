@@ -32,7 +32,7 @@ from ..atomic import write_atomic
 from ..checks import check_writable
 from ..errors import PinstsError
 from ..joints import Joints, human_joints, robot_joints
-from ..solution import Solution
+from ..solution import Solution, load
 
 G = 9.81  # m/s^2, the gravity of the plants (Pinocchio's default model.gravity)
 FORMATS = ("png", "svg", "pdf")  # by the output file's extension
@@ -40,6 +40,7 @@ DPI = 100
 PANEL_DPI = 80  # the replay page's panel
 HUMAN_COLOR = "#3366d9"  # the URDFs' colours (urdf.COLORS)
 ROBOT_COLOR = "#f28c1a"
+EXECUTED_COLOR = "#1b2f66"  # the person the robot controller simulates: a darker blue
 LIMIT_COLOR = "0.85"
 FORCE_COLORS = {"x": "#2a9d8f", "z": "#c0392b"}
 # the prediction wide and pale, what was executed thin and dashed on top: both show where they agree
@@ -52,11 +53,7 @@ _LINES = {
 
 
 def _solution(solution: Solution | str | os.PathLike) -> Solution:
-    if isinstance(solution, Solution):
-        return solution
-    from ..solution import load
-
-    return load(solution)
+    return solution if isinstance(solution, Solution) else load(solution)
 
 
 def _held(t: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -102,7 +99,8 @@ def _angles(ax, t, series, joints: Joints, j: int) -> None:
 
 
 def _torques(ax, t, series, joints: Joints, j: int, mass: float, peak_of_limit: bool) -> None:
-    """Joint j's torque per kg curves [N m/kg] (``series``: (label, tau (T, n) [N m], colour, style))."""
+    """Joint j's torque per kg curves [N m/kg] (``series``: (label, tau (T, n) [N m], colour, style)),
+    divided by the person's ``mass`` [kg]; ``peak_of_limit``: the peak as a % of the limit in the title."""
     limit = joints.effort[j] / mass
     curves = []
     for label, tau, color, style in series:
@@ -136,6 +134,28 @@ def _forces(ax, s: Solution) -> None:
     ax.legend(fontsize=8, ncol=4 if s.has_robot else 2, loc="best")
 
 
+def _joint_rows(s: Solution, human: Joints, robot: Joints | None) -> list[tuple[str, Joints, object]]:
+    """The rows of joint panels, top to bottom: (y label, the joints, ``draw(ax, j)`` for joint j)."""
+    t, m = s.time, s.mass
+    person = [("predicted", s.human_q, HUMAN_COLOR, "-" if robot else "alone")]
+    person_tau = [("predicted", s.human_tau, HUMAN_COLOR, "-" if robot else "alone")]
+    if robot is None:
+        return [
+            ("person: angle [deg]", human, lambda ax, j: _angles(ax, t, person, human, j)),
+            ("person: torque [N m/kg]", human, lambda ax, j: _torques(ax, t, person_tau, human, j, m, False)),
+        ]
+    person.append(("executed", s.executed_human_q, EXECUTED_COLOR, "--"))
+    person_tau.append(("executed", s.executed_human_tau, EXECUTED_COLOR, "--"))
+    robot_q = [("robot", s.robot_q, ROBOT_COLOR, "alone")]
+    robot_tau = [("robot", s.robot_tau, ROBOT_COLOR, "alone")]
+    return [
+        ("person: angle [deg]", human, lambda ax, j: _angles(ax, t, person, human, j)),
+        ("robot: angle [deg]", robot, lambda ax, j: _angles(ax, t, robot_q, robot, j)),
+        ("person: torque [N m/kg]", human, lambda ax, j: _torques(ax, t, person_tau, human, j, m, False)),
+        ("robot: torque / m [N m/kg]", robot, lambda ax, j: _torques(ax, t, robot_tau, robot, j, m, True)),
+    ]
+
+
 def figure(solution: Solution | str | os.PathLike, dpi: int = DPI):
     """The curves of ``solution`` (a ``Solution`` or a solution file's path) as a matplotlib ``Figure``
     (module docstring for the panels)."""
@@ -144,76 +164,32 @@ def figure(solution: Solution | str | os.PathLike, dpi: int = DPI):
     s = _solution(solution)
     human = human_joints(s)
     robot = robot_joints(s) if s.has_robot else None
-    ncols = max(len(human.names), len(robot.names) if robot else 0)
-    rows = (
-        ["human_q", "robot_q", "human_tau", "robot_tau", "force"]
-        if robot
-        else ["human_q", "human_tau", "force"]
-    )
-    height = 2.3 * len(rows) + 0.6  # [in]
+    rows = _joint_rows(s, human, robot)
+    ncols = max(len(joints.names) for _, joints, _ in rows)
+    height = 2.3 * (len(rows) + 1) + 0.6  # [in], the force's row last
     fig = Figure(figsize=(3.0 * ncols, height), dpi=dpi)  # placed by hand: a layout engine triples the time
     grid = fig.add_gridspec(
-        len(rows),
-        ncols,
-        left=0.055,
-        right=0.99,
-        bottom=0.45 / height,
-        top=1 - 0.75 / height,
-        hspace=0.5,
-        wspace=0.28,
-    )
-    t = s.time
-    alone = "-" if robot else "alone"
-    person = [("predicted", s.human_q, HUMAN_COLOR, alone)]
-    person_tau = [("predicted", s.human_tau, HUMAN_COLOR, alone)]
-    if robot:
-        person.append(("executed", s.executed_human_q, "#1b2f66", "--"))
-        person_tau.append(("executed", s.executed_human_tau, "#1b2f66", "--"))
-    for r, row in enumerate(rows):
-        if row == "force":
-            ax = fig.add_subplot(grid[r, :])
-            _forces(ax, s)
-            ax.set_xlabel("time [s]")
-            continue
-        joints = robot if row.startswith("robot") else human
+        len(rows) + 1, ncols, left=0.055, right=0.99, bottom=0.45 / height, top=1 - 0.75 / height,
+        hspace=0.5, wspace=0.28,
+    )  # fmt: skip
+    for r, (label, joints, draw) in enumerate(rows):
         for j in range(len(joints.names)):
             ax = fig.add_subplot(grid[r, j])
-            if row == "human_q":
-                _angles(ax, t, person, human, j)
-            elif row == "robot_q":
-                _angles(ax, t, [("robot", s.robot_q, ROBOT_COLOR, "alone")], robot, j)
-            elif row == "human_tau":
-                _torques(ax, t, person_tau, human, j, s.mass, peak_of_limit=False)
-            else:
-                _torques(
-                    ax,
-                    t,
-                    [("robot", s.robot_tau, ROBOT_COLOR, "alone")],
-                    robot,
-                    j,
-                    s.mass,
-                    peak_of_limit=True,
-                )
+            draw(ax, j)
             ax.tick_params(labelsize=8)
             ax.grid(True, alpha=0.3)
             if j == 0:
-                ax.set_ylabel(_ROW_LABELS[row], fontsize=9)
-                if row in ("human_q", "human_tau") and robot:
+                ax.set_ylabel(label, fontsize=9)
+                if len(ax.lines) > 1:  # the person predicted and executed
                     ax.legend(fontsize=7, loc="best")
+    ax = fig.add_subplot(grid[len(rows), :])
+    _forces(ax, s)
+    ax.set_xlabel("time [s]")
     R = ", ".join(f"{w:g}" for w in s.weights)
-    method = s.meta.get("method", "?") if isinstance(s.meta, dict) else "?"
-    fig.suptitle(
-        f"{s.mass:g} kg, {s.height:g} m, R = ({R}), method {method}", fontsize=11, y=1 - 0.12 / height
-    )
+    method = s.meta.get("method", "?")
+    title = f"{s.mass:g} kg, {s.height:g} m, R = ({R}), method {method}"
+    fig.suptitle(title, fontsize=11, y=1 - 0.12 / height)
     return fig
-
-
-_ROW_LABELS = {
-    "human_q": "person: angle [deg]",
-    "robot_q": "robot: angle [deg]",
-    "human_tau": "person: torque [N m/kg]",
-    "robot_tau": "robot: torque / m [N m/kg]",
-}
 
 
 def image_bytes(solution: Solution | str | os.PathLike, fmt: str = "png", dpi: int = DPI) -> bytes:
