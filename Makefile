@@ -19,10 +19,11 @@ $(STAMP): pyproject.toml setup.py pinsts/_core.cpp pinsts/_rollout.cpp pinsts/_p
 	touch $(STAMP)
 
 # a 75 kg, 1.75 m person with a weak knee (R = 10, 300, 30), planned with warm start + imitation (the shipped
-# Experiment 2 demonstrations), then the replay page
+# Experiment 2 demonstrations), then its curves and the replay page
 demo: $(STAMP)
 	mkdir -p out
 	$(BIN)/pinsts solve --mass 75 --height 1.75 --weights 10,300,30 --method combined --output out/solution.npz
+	$(BIN)/pinsts plot out/solution.npz --output out/curves.png
 	$(BIN)/pinsts replay out/solution.npz --html out/replay.html
 	@echo "open out/replay.html in a browser, or run: $(BIN)/pinsts replay out/solution.npz"
 
