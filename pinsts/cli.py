@@ -388,9 +388,9 @@ def cmd_replay(args) -> dict:
 def cmd_plot(args) -> dict:
     """``pinsts plot``: the solution's curves over time into one image."""
     from .solution import load
-    from .viz.curves import plot_solution
+    from .viz.curves import check_image_path, plot_solution
 
-    check_writable(args.output)  # before any work
+    check_image_path(args.output)  # before any work
     solution = load(args.file)
     plot_solution(solution, args.output, dpi=args.dpi)
     summary = {"file": args.file, "output": args.output, "robot": solution.has_robot, "steps": solution.T}

@@ -199,15 +199,22 @@ def image_bytes(solution: Solution | str | os.PathLike, fmt: str = "png", dpi: i
     return buffer.getvalue()
 
 
-def plot_solution(solution: Solution | str | os.PathLike, path: str | os.PathLike, dpi: int = DPI) -> str:
-    """Draw the curves of ``solution`` into ``path`` (its extension: .png, .svg or .pdf), atomically.
-    Returns the path."""
+def check_image_path(path: str | os.PathLike) -> tuple[str, str]:
+    """The output image's path and format (its extension: png, svg or pdf), refused in one line if it
+    cannot be written or has another extension. Called before any work."""
     path = check_writable(path)
-    fmt = os.path.splitext(os.fspath(path))[1].lstrip(".").lower()
+    fmt = os.path.splitext(path)[1].lstrip(".").lower()
     if fmt not in FORMATS:
         raise PinstsError(
             f"cannot draw {path}: the extension must be one of {', '.join('.' + f for f in FORMATS)}"
         )
+    return path, fmt
+
+
+def plot_solution(solution: Solution | str | os.PathLike, path: str | os.PathLike, dpi: int = DPI) -> str:
+    """Draw the curves of ``solution`` into ``path`` (its extension: .png, .svg or .pdf), atomically.
+    Returns the path."""
+    path, fmt = check_image_path(path)
     data = image_bytes(solution, fmt, dpi)
 
     def write(tmp: str) -> None:
