@@ -8,7 +8,7 @@
 // Twins (contact.py): Chain::dynamics (dynamics), euler (_euler), project_q (_project_q), project (project),
 // project_derivatives (project_derivatives), euler_derivatives (_euler_derivatives), the sub-steps
 // (_substeps, _substep_derivatives), step (step), step_derivatives (step_derivatives), and along a
-// trajectory: rollout (control.rollout with contact.ChainLaw), derivatives (ChainPlant.derivatives and
+// trajectory: rollout (control.rollout with contact.ChainLaw: gravity and the state feedback K), derivatives (ChainPlant.derivatives and
 // force_derivatives in one pass), law_jacobians (ChainLaw.jacobians), sensitivities
 // (PythonProblem.sensitivities: the dense recursion, the projection breaking the integrator's q rows).
 // No rigid-body algorithm is written here: constraintDynamics, its derivatives, the joint and frame
@@ -356,8 +356,9 @@ class Chain : public ChainForces {
   // --- along a trajectory ----------------------------------------------------------------------------
 
   // control.rollout with contact.ChainLaw: X (T+1, nx), U (T, nu) and F (T, 2), u_t = U0_t + gravity g(q_t)[:nu]
-  // (gravity: a mask (nu,), or empty for no bias). A state that is not finite ends it: the rest NaN.
-  void rollout_into(const RefVec &x0, const RefMat &U0, const Vec &gravity, Mat &X, Mat &U, Mat &F) {
+  // - K x_t (gravity: a mask (nu,), or empty for none; K (nu, nx), or empty for none). A state that is not
+  // finite ends it: the rest NaN.
+  void rollout_into(const RefVec &x0, const RefMat &U0, const Vec &gravity, const Mat &K, Mat &X, Mat &U, Mat &F) {
     const int T = (int)U0.rows();
     X.resize(T + 1, nx_);
     U = U0;
@@ -374,6 +375,7 @@ class Chain : public ChainForces {
       }
       u = U.row(t).transpose();
       if (gravity.size()) u += gravity.cwiseProduct(pinocchio::computeGeneralizedGravity(model_, data_, x.head(nv_)).head(nu_));
+      if (K.size()) u.noalias() -= K * x;
       U.row(t) = u.transpose();
       step(x, u, x_next, Ft);
       F.row(t) = Ft.transpose();
@@ -383,13 +385,15 @@ class Chain : public ChainForces {
     remember(X, U, F);
   }
 
-  bp::tuple rollout(const RefVec &x0, const RefMat &U0, const bp::object &gravity) {
+  // (K: the law's state feedback (nu, nx) or None)
+  bp::tuple rollout(const RefVec &x0, const RefMat &U0, const bp::object &gravity, const bp::object &K_obj) {
     check(x0.size() == nx_ && U0.cols() == nu_, "rollout: x0 (nx,) and U0 (T, nu)");
     const Vec g = gravity.is_none() ? Vec() : Vec(bp::extract<Vec>(gravity)());
+    const Mat K = feedback(K_obj);
     Mat X, U, F;
     {
       WithoutGIL unlocked;
-      rollout_into(x0, U0, g, X, U, F);
+      rollout_into(x0, U0, g, K, X, U, F);
     }
     return bp::make_tuple(X, U, F);
   }
@@ -438,17 +442,18 @@ class Chain : public ChainForces {
     return forces(X, U);
   }
 
-  // ChainLaw.jacobians: Kx (T nu, nx), the gravity's q columns masked by ``gravity`` (nu,)
-  Mat law_jacobians(const RefMat &X, const RefMat &U, const RefVec &gravity) {
+  // ChainLaw.jacobians: Kx (T nu, nx), the gravity's q columns masked by ``gravity`` (nu,), less K (or None)
+  Mat law_jacobians(const RefMat &X, const RefMat &U, const RefVec &gravity, const bp::object &K_obj) {
+    const Mat K = feedback(K_obj);
     Mat Kx;
     {
       WithoutGIL unlocked;
-      law_into(X, U, gravity, Kx);
+      law_into(X, U, gravity, K, Kx);
     }
     return Kx;
   }
 
-  void law_into(const RefMat &X, const RefMat &U, const Eigen::Ref<const Vec> &gravity, Mat &Kx) {
+  void law_into(const RefMat &X, const RefMat &U, const Eigen::Ref<const Vec> &gravity, const Mat &K, Mat &Kx) {
     const int T = (int)U.rows();
     Kx.setZero(T * nu_, nx_);
     Eigen::MatrixXd dg(nv_, nv_);
@@ -456,14 +461,24 @@ class Chain : public ChainForces {
       dg.setZero();
       pinocchio::computeGeneralizedGravityDerivatives(model_, data_, X.row(t).head(nv_).transpose(), dg);
       Kx.block(t * nu_, 0, nu_, nv_) = gravity.asDiagonal() * dg.topRows(nu_);
+      if (K.size()) Kx.block(t * nu_, 0, nu_, nx_) -= K;
     }
+  }
+
+  // the law's state feedback K (nu, nx) from Python, or empty for None
+  Mat feedback(const bp::object &K_obj) const {
+    if (K_obj.is_none()) return Mat();
+    Mat K = bp::extract<Mat>(K_obj);
+    check(K.rows() == nu_ && K.cols() == nx_, "the law's K must be (nu, nx)");
+    return K;
   }
 
   // PythonProblem.sensitivities, dense (the projection's q rows are not the integrator's q + dt v+):
   // Uw_t = EPhi_t + Kx_t Su_t, Su_{t+1} = A_t Su_t + B_t Uw_t. Kx (T nu, nx) or None (no bias).
   // (the law's Kx has q columns only, the gravity's: their product alone; _dense_recursion.hpp, on the AVX2/FMA
   // kernels of pinsts._kernels where they are in use)
-  static void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, int nv, Mat &Su,
+  // (nq: Kx's columns read: nv where the law has only its gravity, nx with a state feedback)
+  static void sensitivities_into(const RefMat &A, const RefMat &B, const RefMat &EPhi, const Mat *Kx, int nq, Mat &Su,
                                  Mat &Uw) {
     const int nx = (int)A.cols(), nu = (int)B.cols(), nw = (int)EPhi.cols(), T = (int)(A.rows() / nx);
     Mat A_copy, B_copy, EPhi_copy;  // the recursion reads packed row-major arrays
@@ -471,7 +486,7 @@ class Chain : public ChainForces {
     Su.resize((T + 1) * nx, nw);
     Uw.resize(T * nu, nw);
     const auto recursion = dense_kernel ? dense_kernel : &dense_sensitivity_recursion;
-    recursion(a, b, e, Kx ? Kx->data() : nullptr, T, nx, nu, nw, nv, Su.data(), Uw.data());
+    recursion(a, b, e, Kx ? Kx->data() : nullptr, T, nx, nu, nw, nq, Su.data(), Uw.data());
   }
 
   bp::tuple sensitivities(const RefMat &A, const RefMat &B, const RefMat &EPhi, const bp::object &Kx_obj) {
@@ -480,7 +495,7 @@ class Chain : public ChainForces {
     Mat Su, Uw;
     {
       WithoutGIL unlocked;
-      sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, nv_, Su, Uw);
+      sensitivities_into(A, B, EPhi, biased ? &Kx : nullptr, biased && (Kx.rightCols(nv_).array() != 0.0).any() ? nx_ : nv_, Su, Uw);
     }
     return bp::make_tuple(Su, Uw);
   }
@@ -488,18 +503,20 @@ class Chain : public ChainForces {
   // The derivatives, the law's Jacobians and the sensitivities in one call (CompiledChainProblem.linearise):
   // (Su ((T+1) nx, nw), Uw (T nu, nw)) at the trajectory X (T+1, nx), U (T, nu); gravity (nu,) or None. The
   // force's Jacobians stay here for the cost program's chain_force term.
-  bp::tuple linearise(const RefMat &X, const RefMat &U, const RefMat &EPhi, const bp::object &gravity) {
+  bp::tuple linearise(const RefMat &X, const RefMat &U, const RefMat &EPhi, const bp::object &gravity,
+                      const bp::object &K_obj) {
     check(X.cols() == nx_ && U.cols() == nu_ && X.rows() == U.rows() + 1 && EPhi.rows() == U.rows() * nu_,
           "linearise: X (T+1, nx), U (T, nu), EPhi (T nu, nw)");
     const bool biased = !gravity.is_none();
     const Vec g = biased ? Vec(bp::extract<Vec>(gravity)()) : Vec();
+    const Mat K = feedback(K_obj);
     Mat Su, Uw;
     {
       WithoutGIL unlocked;
       Mat &A = lin_A_, &B = lin_B_, F, Fx, Fu;
       derivatives_into(X, U, A, B, F, Fx, Fu);
-      if (biased) law_into(X, U, g, lin_Kx_);
-      sensitivities_into(A, B, EPhi, biased ? &lin_Kx_ : nullptr, nv_, Su, Uw);
+      if (biased) law_into(X, U, g, K, lin_Kx_);
+      sensitivities_into(A, B, EPhi, biased ? &lin_Kx_ : nullptr, K.size() ? nx_ : nv_, Su, Uw);
     }
     return bp::make_tuple(Su, Uw);
   }
@@ -644,10 +661,10 @@ void export_chain() {
       .def("project", &Chain::py_project, "project(x) -> x on the loop: contact.project")
       .def("project_derivatives", &Chain::py_project_derivatives, "project_derivatives(x) -> (x, P)")
       .def("step_derivatives", &Chain::py_step_derivatives, "step_derivatives(x, u) -> (x+, F, A, B, F_x, F_u)")
-      .def("rollout", &Chain::rollout, "rollout(x0, U0, gravity or None) -> (X, U, F)")
+      .def("rollout", &Chain::rollout, "rollout(x0, U0, gravity or None, K or None) -> (X, U, F)")
       .def("derivatives", &Chain::derivatives, "derivatives(X, U) -> (A, B, F, F_x, F_u), stacked")
       .def("force", &Chain::force, "force(X, U) -> F (T, 2)")
-      .def("law_jacobians", &Chain::law_jacobians, "law_jacobians(X, U, gravity) -> Kx (T nu, nx)")
+      .def("law_jacobians", &Chain::law_jacobians, "law_jacobians(X, U, gravity, K or None) -> Kx (T nu, nx)")
       .def("sensitivities", &Chain::sensitivities, "sensitivities(A, B, EPhi, Kx or None) -> (Su, Uw), stacked")
-      .def("linearise", &Chain::linearise, "linearise(X, U, EPhi, gravity or None) -> (Su, Uw), stacked");
+      .def("linearise", &Chain::linearise, "linearise(X, U, EPhi, gravity or None, K or None) -> (Su, Uw), stacked");
 }

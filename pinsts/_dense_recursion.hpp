@@ -11,7 +11,7 @@ namespace {
 using DenseRecursionMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // With A (T nx, nx), B (T nx, nu), EPhi (T nu, nw) and the law's Kx (T nu, nx) (null: no bias) of which only
-// the first nq columns are read (the gravity's q columns; the others zero), into Su ((T+1) nx, nw) and
+// the first nq columns are read (nv: the gravity's q columns, the others zero; nx with a state feedback), into Su ((T+1) nx, nw) and
 // Uw (T nu, nw):  Uw_t = EPhi_t + Kx_t Su_t,  Su_{t+1} = A_t Su_t + B_t Uw_t.
 inline void dense_sensitivity_recursion(const double *A_, const double *B_, const double *EPhi_, const double *Kx_,
                                         int T, int nx, int nu, int nw, int nq, double *Su_, double *Uw_) {

@@ -233,6 +233,23 @@ class Plan:
         return names, self.robot.U[:, joints], model.effortLimit[joints]
 
     @property
+    def lambda_robot(self) -> float | None:
+        """The robot's imitation weight used [1/(rad^2 s)]: None without imitation, or with the contact
+        coupling (its robot does not imitate, ``plan_robot``)."""
+        used = self.method.imitation and self.robot_task.coupling != "contact"
+        return self.method.lambda_robot if used else None
+
+    def interaction_force(self) -> np.ndarray:
+        """The force on the human's hand in the robot problem (T, 2) [N], world frame (x, z): the penalty
+        coupling's decision F', or the closed chain's constraint force (``RobotTask(coupling="contact")``)."""
+        plant, X, U = self.robot_ocp.plant, self.robot.X, self.robot.U
+        if plant.layout.force.stop > plant.layout.force.start:
+            return U[:, plant.layout.force]
+        if not finite(self.robot):  # a diverged chain has no force to tell
+            return np.full((U.shape[0], 2), np.nan)
+        return plant.force(plant.create_data(), X, U)
+
+    @property
     def effort_violations(self) -> list[EffortViolation]:
         """The robot joints whose torques went beyond their effort limits (none without a robot)."""
         if self.robot is None or not finite(self.robot):  # no robot, or no finite motion to judge
@@ -276,18 +293,19 @@ class Plan:
             "effort_violations": [asdict(v) for v in self.effort_violations],
             "range_violations": [asdict(v) for v in self.range_violations],
             "imitation": None if not method.imitation else {
-                "kappa_human": method.kappa_human, "lambda_human": self.lambda_human, "lambda_robot": method.lambda_robot,
+                "kappa_human": method.kappa_human, "lambda_human": self.lambda_human, "lambda_robot": self.lambda_robot,
             },
             "final": None,
             "robot_effort": None,
             "refined_from": None if self.primitives is None else self.primitives.summary(),
         }
         if self.robot is not None:
-            U, plant, end = self.robot.U, self.robot_ocp.plant, outcome.summary()
+            end = outcome.summary()
+            F = self.interaction_force()
             summary["final"] = {
                 "human_segments_from_vertical_deg": end["human_segments_from_vertical_deg"],
                 "max_joint_speed": end["max_joint_speed"],
-                "force_rms_N": float(np.sqrt(np.mean(np.sum(U[:, plant.layout.force] ** 2, axis=1)))),
+                "force_rms_N": float(np.sqrt(np.mean(np.sum(F ** 2, axis=1)))) if np.all(np.isfinite(F)) else None,
             }
             _, tau, limit = self.robot_torques()
             peak = np.abs(tau).max(axis=0)
@@ -317,7 +335,8 @@ class Plan:
             "scene": asdict(self.scene),
             "human_task": asdict(self.human_task),
             "robot_task": asdict(self.robot_task),
-            "lambda": [self.lambda_human, self.method.lambda_robot if self.method.imitation else None],
+            "coupling": self.robot_task.coupling,
+            "lambda": [self.lambda_human, self.lambda_robot],
             "kappa_human": self.method.kappa_human,
             "demo": None
             if self.demo is None
@@ -351,7 +370,7 @@ class Plan:
                 robot_q=X[:, rp.layout.robot_q],
                 robot_v=X[:, rp.layout.robot_v],
                 robot_tau=U[:, rp.layout.robot_tau],
-                robot_force=U[:, rp.layout.force],
+                robot_force=self.interaction_force(),
                 robot_base=base.homogeneous,
                 executed_human_q=X[:, rp.layout.human_q],
                 executed_human_v=X[:, rp.layout.human_v],
@@ -702,7 +721,12 @@ def plan_robot(
 ) -> tuple[OCP, ILQRResult]:
     """The robot controller (eq. 8) that follows the human solution ``hres`` of ``hocp`` (body ``h``),
     solved with ``method`` and the ``neighbour`` of the human problem (None for ``std``);
-    ``callback(iteration, state)``."""
+    ``callback(iteration, state)``. With the contact coupling the robot learns nothing from the
+    neighbour: its cold start already executes the prediction (``tasks.robot.contact_problem``), and the
+    demonstrations' robot weights and motions, solved with the paper's coupling, only slowed it (13-25
+    iterations from the cold start, 53-65 with their imitation term: docs/design.md)."""
+    if robot_task.coupling == "contact":
+        neighbour = None
     r = scene.robot()
     Q_plan = robot_task_module.robot_motion_along(r, h, hres.X[:, hocp.plant.layout.human_q])
     rocp = robot_problem(h, hocp, hres, robot_task, scene, r=r, robot_motion=Q_plan)

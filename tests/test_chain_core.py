@@ -144,7 +144,7 @@ def test_the_compiled_trajectory_functions_are_the_python_references(contact_ocp
     Su, Uw = py.sensitivities(A, B, Kx, KF)
     Suc, Uwc = cp.sensitivities(A, B, Kx, KF)
     assert relative_error(Suc, Su) < TWIN_RTOL and relative_error(Uwc, Uw) < TWIN_RTOL
-    Su1, Uw1 = cp.chain.linearise(X, U, cp.EPhi.reshape(-1, ocp.nw), cp.gravity)  # all in one call
+    Su1, Uw1 = cp.chain.linearise(X, U, cp.EPhi.reshape(-1, ocp.nw), cp.gravity, cp.K)  # all in one call
     assert relative_error(Su1.reshape(Su.shape), Su) < TWIN_RTOL and relative_error(Uw1.reshape(Uw.shape), Uw) < TWIN_RTOL
 
 
@@ -195,7 +195,7 @@ def test_the_compiled_rollout_marks_a_wild_trial_diverged(contact_ocp):
     cp = CompiledChainProblem(contact_ocp)
     x0 = contact_ocp.x0.copy()
     x0[0] = np.nan
-    X, U, F = cp.chain.rollout(x0, contact_ocp.u0, cp.gravity)
+    X, U, F = cp.chain.rollout(x0, contact_ocp.u0, cp.gravity, cp.K)
     assert np.isnan(X[1:]).all() and np.isnan(U).all() and np.isnan(F).all()
     ev = cp.evaluate_rollout(np.zeros(contact_ocp.nw), X, U)
     assert ev.total == np.inf and ev.r is None

@@ -212,6 +212,8 @@ class CompiledChainProblem(PythonProblem):
         plant = ocp.plant
         self.chain = core_chain(plant)
         self.gravity = np.asarray(ocp.law.gravity, dtype=float)
+        K = getattr(ocp.law, "K", None)  # the law's state feedback (nu, nx), or None
+        self.K = None if K is None else np.ascontiguousarray(K, dtype=float)
         self.program = cost_program(self.costs, ocp.T, plant.nx, plant.nu, chain=(plant, self.chain))
         self._EPhi = np.ascontiguousarray(self.EPhi.reshape(-1, ocp.nw))
         if self.program is not None:
@@ -220,7 +222,7 @@ class CompiledChainProblem(PythonProblem):
     # --- rollout and cost ----------------------------------------------------------------------
     def _rollout(self, U0: np.ndarray):
         with timed(self.timer, "rollouts"):
-            X, U, _ = self.chain.rollout(self.ocp.x0, U0, self.gravity)
+            X, U, _ = self.chain.rollout(self.ocp.x0, U0, self.gravity, self.K)
         return X, U
 
     def evaluate(self, w: np.ndarray) -> Evaluation:
@@ -243,7 +245,7 @@ class CompiledChainProblem(PythonProblem):
         program's rows of nonzero Jacobian (``Stacked.rows``; Su and Uw None), as ``CompiledProblem``'s."""
         if sensitivities or self.program is None:
             return super().linearise(X, U, sensitivities, out)
-        Su, Uw = self.chain.linearise(X, U, self._EPhi, self.gravity)
+        Su, Uw = self.chain.linearise(X, U, self._EPhi, self.gravity, self.K)
         Jw = np.empty((self.program.rows, self.ocp.nw)) if out is None else out
         k, r, rows = self.program.nonzero_jacobian(self.ocp.plant.model, self.data, X, U, Su, Uw, Jw)
         return None, None, Stacked(Jw[:k], r, rows)
@@ -258,7 +260,7 @@ class CompiledChainProblem(PythonProblem):
 
     def law_jacobians(self, X, U, kin):
         T, nx, nu = U.shape[0], self.ocp.plant.nx, self.ocp.plant.nu
-        Kx = self.chain.law_jacobians(X[:T], U, self.gravity)
+        Kx = self.chain.law_jacobians(X[:T], U, self.gravity, self.K)
         return Kx.reshape(T, nu, nx), np.zeros((T, nu, 0))
 
     def sensitivities(self, A, B, Kx, KF):
