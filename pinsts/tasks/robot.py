@@ -65,7 +65,9 @@ TABLE_I_GUESS_DEG = (0, 0, 0, 150.0, -40.0)  # its first guess
 HELD_HUMAN_WEIGHT = 1e10  # the contact coupling's projection: the person's joints weigh 1e10 times their inertia,
 # so the robot and the grip close the loop and the person moves as its torques and the force make it
 FOLLOW_GAINS = (100.0, 20.0)  # [1/s^2, 1/s]: the reference robot motion's pull to the planned one (contact.follow)
-HOLD_BANDWIDTH = 20.0  # [rad/s]: the contact coupling's robot joint impedance about its reference
+HOLD_BANDWIDTH = 20.0  # [rad/s]: the contact coupling's stiffest robot joint impedance about its reference
+HOLD_BANDWIDTHS = (5.0, 10.0, HOLD_BANDWIDTH)  # the impedances tried, the softest that executes the prediction kept
+HOLD_TOL = 0.01  # ... i.e. whose cold start costs at most 1% more than the stiffest's
 EFFORT_SMOOTHING = 0.02  # softplus width of the effort-limit penalty, a fraction of each limit
 
 
@@ -361,11 +363,8 @@ def contact_problem(
     # the chain's motion that realises the prediction, the robot along Q_R: its reference and feed-forward
     X_ref, U_ref = follow(chain, X_H, U_H[:, :nh], F_star, Q_R, *FOLLOW_GAINS)
     x0 = X_ref[0]
-    K = joint_impedance(chain, x0, HOLD_BANDWIDTH)
-    law = ChainLaw(gravity=np.ones(nu), K=K)
-    u0 = U_ref + X_ref[:T] @ K.T  # the law adds g(q) - K x: at the reference, the applied torques are U_ref
     data = chain.create_data().data
-    u0 -= np.array([pin.computeGeneralizedGravity(chain.model, data, x[:nv])[:nu] for x in X_ref[:T]])
+    U_open = U_ref - np.array([pin.computeGeneralizedGravity(chain.model, data, x[:nv])[:nu] for x in X_ref[:T]])
 
     W = task.weights
     r_robot, w_force = W.effort
@@ -392,15 +391,24 @@ def contact_problem(
     if r.source is not None:
         limits = EffortLimits(np.arange(nh, nu), r.model.effortLimit.copy(), EFFORT_SMOOTHING)
         items += (("torque_limits", limits, W.torque_limits),)
-    return OCP(
-        plant=plant,
-        x0=x0,
-        Phi=basis(task.basis, T, task.n_basis),
-        channels=tuple(range(nh, nu)),
-        cost=Cost(items, dt),
-        u0=u0,
-        law=law,
-    )
+
+    def held(bandwidth: float) -> OCP:  # the law adds g(q) - K x: at the reference, the applied torques are U_ref
+        K = joint_impedance(chain, x0, bandwidth)
+        return OCP(plant=plant, x0=x0, Phi=basis(task.basis, T, task.n_basis), channels=tuple(range(nh, nu)),
+                   cost=Cost(items, dt), u0=U_open + X_ref[:T] @ K.T, law=ChainLaw(gravity=np.ones(nu), K=K))
+
+    return softest_holding(held, HOLD_BANDWIDTHS)
+
+
+def softest_holding(held, bandwidths) -> OCP:
+    """Of the problems ``held(w)`` for the joint-impedance bandwidths ``bandwidths`` (ascending), the
+    softest whose cold start costs at most ``HOLD_TOL`` more than the stiffest's: the robot as stiff as
+    the prediction needs to be executed (a person hanging on the robot), no stiffer (a stiff impedance
+    makes the robot problem crawl where a soft one converges: docs/design.md)."""
+    problems = [held(w) for w in bandwidths]
+    costs = [choose().problem(o).evaluate(cold_start(o)).cost for o in problems]
+    best = costs[-1]
+    return next(o for o, c in zip(problems, costs) if np.isfinite(c) and c <= best * (1.0 + HOLD_TOL))
 
 
 def joint_impedance(chain, x0: np.ndarray, bandwidth: float) -> np.ndarray:
