@@ -289,3 +289,20 @@ def test_the_robots_joint_impedance_is_the_laws_feedback_and_holds_the_reference
     diagonal[5:, 5:10] = HOLD_BANDWIDTH**2 * np.diag(np.diag(M_R))
     diagonal[5:, nv + 5 : nv + 10] = 2 * HOLD_BANDWIDTH * np.diag(np.diag(M_R))
     assert not np.isfinite(kicked(diagonal)) or kicked(diagonal) > 1.0
+
+
+def test_the_robot_is_held_as_softly_as_the_prediction_allows(setting):
+    """``softest_holding``: for a person who rises by itself (R = 1) every impedance executes the
+    prediction alike and the softest is kept; for a person hanging on the robot (R = 1e4) the soft ones
+    let the chain drift from it (cold costs 4e6 and 3e4 against 887) and the stiffest is kept."""
+    from pinsts.tasks.robot import HOLD_BANDWIDTHS, joint_impedance
+
+    contact = setting[3]
+    chain = contact.plant.chain
+    np.testing.assert_allclose(contact.law.K, joint_impedance(chain, contact.x0, HOLD_BANDWIDTHS[0]))
+    scene = Scene()
+    s = Situation(80.0, 1.8, (1e4, 1e4, 1e4))
+    h = scene.human(s.mass, s.height)
+    hocp = human_problem(s, scene=scene, agent=h)
+    hanging = robot_problem(h, hocp, solve(hocp, human_cold_start(hocp)), RobotTask(coupling="contact"), scene)
+    np.testing.assert_allclose(hanging.law.K, joint_impedance(hanging.plant.chain, hanging.x0, HOLD_BANDWIDTHS[-1]))
