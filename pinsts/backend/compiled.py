@@ -84,7 +84,39 @@ class CoreFactor(NumpyFactor):
         self._solve = factor.solve if factor.ok else None
 
 
-class CompiledProblem(PythonProblem):
+class _CompiledCosts(PythonProblem):
+    """What both compiled problems share: the costs' compiled twin (``self.program``, None where a term
+    has none: the Python path's terms then run) on a known rollout, its Jacobian in w, and the core's
+    factor. Subclasses set ``program`` (and ``_stack``) after ``PythonProblem.__init__``."""
+
+    program = None
+
+    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> Evaluation:
+        if self.program is None or not np.all(np.isfinite(X)):
+            return super().evaluate_rollout(w, X, U)
+        r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
+        return scored(w, X, U, cost, total, r)
+
+    def linearisation_kinematics(self, X: np.ndarray):
+        # each compiled step makes its own pass; only the Python path's cost terms read this one
+        return None if self.program is not None else super().linearisation_kinematics(X)
+
+    def residual_jacobians(self, kin, X, U, Su, Uw):
+        if self.program is None:
+            return super().residual_jacobians(kin, X, U, Su, Uw)
+        return self.program_jacobian(X, U, Su, Uw)
+
+    def program_jacobian(self, X: np.ndarray, U: np.ndarray, Su: np.ndarray, Uw: np.ndarray) -> Stacked:
+        """The residuals at (X, U) and their Jacobian in w from Su, Uw, by the costs' compiled twin."""
+        nw = self.ocp.nw
+        Jw, r = self.program.jacobian(self.ocp.plant.model, self.data, X, U, Su.reshape(-1, nw), Uw.reshape(-1, nw))
+        return Stacked(Jw, r)
+
+    def factor(self, H: np.ndarray) -> CoreFactor:
+        return CoreFactor(H)
+
+
+class CompiledProblem(_CompiledCosts):
     """An ``OCP`` (and an optional ``extra`` cost) on the compiled core (module docstring)."""
 
     def __init__(self, ocp, extra: Cost | None = None, timer: Timer | None = None):
@@ -123,12 +155,6 @@ class CompiledProblem(PythonProblem):
         X, U, r, cost, total = self.bound.evaluate(np.asarray(w, dtype=float))
         return scored(w, X, U, cost, total, r)  # (inf where a state is not finite: the core checks X)
 
-    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> Evaluation:
-        if self.program is None or not np.all(np.isfinite(X)):
-            return super().evaluate_rollout(w, X, U)
-        r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
-        return scored(w, X, U, cost, total, r)
-
     # --- linearisation ---------------------------------------------------------------------------
     def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True, out: np.ndarray | None = None):
         """As the Python path's; with every term compiled and ``sensitivities=False`` (the solver's own
@@ -140,10 +166,6 @@ class CompiledProblem(PythonProblem):
         Jw = np.empty((self.program.rows, self.ocp.nw)) if out is None else out
         k, r, rows = self.bound.linearise(X, U, Jw)
         return None, None, Stacked(Jw[:k], r, rows)
-
-    def linearisation_kinematics(self, X: np.ndarray):
-        # each compiled step makes its own pass; only the Python path's cost terms read this one
-        return None if self.program is not None else super().linearisation_kinematics(X)
 
     def derivatives(self, X, U, kin):
         plant, T, nv = self.ocp.plant, U.shape[0], self.ocp.plant.nv
@@ -165,21 +187,7 @@ class CompiledProblem(PythonProblem):
         )
         return Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw)
 
-    def residual_jacobians(self, kin, X, U, Su, Uw):
-        if self.program is None:
-            return super().residual_jacobians(kin, X, U, Su, Uw)
-        return self.program_jacobian(X, U, Su, Uw)
-
-    def program_jacobian(self, X: np.ndarray, U: np.ndarray, Su: np.ndarray, Uw: np.ndarray) -> Stacked:
-        """The residuals at (X, U) and their Jacobian in w from Su, Uw, by the costs' compiled twin."""
-        nw = self.ocp.nw
-        Jw, r = self.program.jacobian(self.ocp.plant.model, self.data, X, U, Su.reshape(-1, nw), Uw.reshape(-1, nw))
-        return Stacked(Jw, r)
-
     # --- the damped step ---------------------------------------------------------------------------
-    def factor(self, H: np.ndarray) -> CoreFactor:
-        return CoreFactor(H)
-
     def damped_step(self, d, cur: Evaluation, mu: float, settings) -> Step:
         """The Python path's steps, in the core where the problem is bound there (its line search, geodesic
         probe and damping raises; the trials' rollouts counted in ``evaluations``)."""
@@ -199,7 +207,7 @@ class CompiledProblem(PythonProblem):
         return Step(Evaluation(w, X, U, cost, total, r) if accepted else None, alpha, mu)
 
 
-class CompiledChainProblem(PythonProblem):
+class CompiledChainProblem(_CompiledCosts):
     """An ``OCP`` on the closed chain (``contact.ChainPlant`` with a ``contact.ChainLaw``; and an optional
     ``extra`` cost) on the compiled core: the reference problem with the rollout, the derivatives, the
     law's Jacobians and the sensitivity recursion replaced by the core's ``Chain``, and the costs by their
@@ -232,12 +240,6 @@ class CompiledChainProblem(PythonProblem):
         X, U = self.rollout(w)
         return self.evaluate_rollout(w, X, U)
 
-    def evaluate_rollout(self, w: np.ndarray, X: np.ndarray, U: np.ndarray) -> Evaluation:
-        if self.program is None or not np.all(np.isfinite(X)):
-            return super().evaluate_rollout(w, X, U)
-        r, cost, total = self.program.evaluate(self.ocp.plant.model, self.data, X, U)
-        return scored(w, X, U, cost, total, r)
-
     # --- linearisation ---------------------------------------------------------------------------
     def linearise(self, X: np.ndarray, U: np.ndarray, sensitivities: bool = True, out: np.ndarray | None = None):
         """As the Python path's; with every term compiled and ``sensitivities=False`` (the solver's own use),
@@ -249,9 +251,6 @@ class CompiledChainProblem(PythonProblem):
         Jw = np.empty((self.program.rows, self.ocp.nw)) if out is None else out
         k, r, rows = self.program.nonzero_jacobian(self.ocp.plant.model, self.data, X, U, Su, Uw, Jw)
         return None, None, Stacked(Jw[:k], r, rows)
-
-    def linearisation_kinematics(self, X: np.ndarray):
-        return None if self.program is not None else super().linearisation_kinematics(X)
 
     def derivatives(self, X, U, kin):
         T, nx, nu = U.shape[0], self.ocp.plant.nx, self.ocp.plant.nu
@@ -271,15 +270,6 @@ class CompiledChainProblem(PythonProblem):
         )
         return Su.reshape(T + 1, nx, nw), Uw.reshape(T, nu, nw)
 
-    def residual_jacobians(self, kin, X, U, Su, Uw):
-        if self.program is None:
-            return super().residual_jacobians(kin, X, U, Su, Uw)
-        nw = self.ocp.nw
-        Jw, r = self.program.jacobian(self.ocp.plant.model, self.data, X, U, Su.reshape(-1, nw), Uw.reshape(-1, nw))
-        return Stacked(Jw, r)
-
-    def factor(self, H: np.ndarray) -> CoreFactor:
-        return CoreFactor(H)
 
 
 class CompiledBackend:
