@@ -49,6 +49,19 @@ def write_text(path: str | os.PathLike, text: str) -> str:
     return write_atomic(path, write)
 
 
+def check_replaceable(folder: str, replaceable: frozenset[str], foreign_is: str) -> None:
+    """Refuse in one line a ``folder`` that is a file, or an existing folder holding a name not in
+    ``replaceable``, the message saying of that name ``which {foreign_is}``."""
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise PinstsError(f"cannot write into {folder}: it is a file")
+    if os.path.isdir(folder):
+        foreign = sorted(set(os.listdir(folder)) - replaceable)
+        if foreign:
+            raise PinstsError(
+                f"cannot write into {folder}: it holds {foreign[0]!r}, which {foreign_is}; name a new or empty folder"
+            )
+
+
 def write_folder(folder: str | os.PathLike, files: dict[str, str], replaceable: frozenset[str]) -> list[str]:
     """Write the text ``files`` (name -> content, UTF-8) as the folder ``folder``, all or nothing.
 
@@ -59,15 +72,7 @@ def write_folder(folder: str | os.PathLike, files: dict[str, str], replaceable: 
     PinstsError. Returns the paths written, in the order of ``files``.
     """
     folder = os.path.abspath(os.fspath(folder))
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise PinstsError(f"cannot write into {folder}: it is a file")
-    if os.path.isdir(folder):
-        foreign = sorted(set(os.listdir(folder)) - replaceable)
-        if foreign:
-            raise PinstsError(
-                f"cannot write into {folder}: it holds {foreign[0]!r}, which pinsts did not write; "
-                "name a new or empty folder"
-            )
+    check_replaceable(folder, replaceable, "pinsts did not write")
     parent = os.path.dirname(folder)
     try:
         tmp = tempfile.mkdtemp(prefix=".pinsts-", dir=parent)

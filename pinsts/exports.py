@@ -41,7 +41,7 @@ import os
 
 import numpy as np
 
-from .atomic import write_folder
+from .atomic import check_replaceable, write_folder
 from .errors import PinstsError
 from .joints import human_joints, robot_joint_names
 from .solution import Solution
@@ -170,15 +170,7 @@ def check_folder(folder: str | os.PathLike) -> str:
         raise PinstsError(f"cannot write {folder}: folder {parent} does not exist")
     if not os.access(parent, os.W_OK):
         raise PinstsError(f"cannot write {folder}: folder {parent} is not writable")
-    if os.path.exists(folder) and not os.path.isdir(folder):
-        raise PinstsError(f"cannot write into {folder}: it is a file")
-    if os.path.isdir(folder):
-        foreign = sorted(set(os.listdir(folder)) - REPLACEABLE)
-        if foreign:
-            raise PinstsError(
-                f"cannot write into {folder}: it holds {foreign[0]!r}, which an export does not write; "
-                "name a new or empty folder"
-            )
+    check_replaceable(folder, REPLACEABLE, "an export does not write")
     return folder
 
 
