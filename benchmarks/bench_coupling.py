@@ -26,6 +26,7 @@ import pinocchio as pin
 from pinsts.experiments import test_situations
 from pinsts.ilqr import Solver, solve
 from pinsts.outcome import assess
+from pinsts.plan import interaction_force
 from pinsts.scene import Scene
 from pinsts.situation import Situation
 from pinsts.tasks.human import cold_start as human_cold_start
@@ -56,14 +57,6 @@ def loop_error(ocp, X):
         dv = pin.getFrameVelocity(model, data, hand, WORLD).linear - pin.getFrameVelocity(model, data, ee, WORLD).linear
         slip = max(slip, np.linalg.norm(dv))
     return gap, slip
-
-
-def interaction_force(ocp, res):
-    """The force on the hand (T, 2) [N]: the penalty problem's F' (its controls), the chain's."""
-    plant = ocp.plant
-    if hasattr(plant, "chain"):
-        return plant.force(plant.create_data(), res.X[:-1], res.U)
-    return res.U[:, plant.layout.force]
 
 
 COMBINED = [Situation(80.0, 1.8, (1.0, 1.0, 1.0)), Situation(80.0, 1.8, (10.0, 300.0, 30.0)),

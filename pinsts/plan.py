@@ -23,6 +23,7 @@ Each method runs the whole pipeline: its own human solution feeds its own robot 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from functools import cached_property
 
 import numpy as np
 import pinocchio
@@ -240,14 +241,12 @@ class Plan:
         return self.method.lambda_robot if used else None
 
     def interaction_force(self) -> np.ndarray:
-        """The force on the human's hand in the robot problem (T, 2) [N], world frame (x, z): the penalty
-        coupling's decision F', or the closed chain's constraint force (``RobotTask(coupling="contact")``)."""
-        plant, X, U = self.robot_ocp.plant, self.robot.X, self.robot.U
-        if plant.layout.force.stop > plant.layout.force.start:
-            return U[:, plant.layout.force]
-        if not finite(self.robot):  # a diverged chain has no force to tell
-            return np.full((U.shape[0], 2), np.nan)
-        return plant.force(plant.create_data(), X, U)
+        """The force on the human's hand in the robot problem (T, 2) [N] (``interaction_force``)."""
+        return self._interaction_force
+
+    @cached_property
+    def _interaction_force(self) -> np.ndarray:  # once: the chain's force is T constrained-dynamics calls
+        return interaction_force(self.robot_ocp, self.robot)
 
     @property
     def effort_violations(self) -> list[EffortViolation]:
@@ -377,6 +376,18 @@ class Plan:
                 executed_human_tau=U[:, rp.layout.human_tau],
             )
         return Solution(**fields)
+
+
+def interaction_force(ocp: OCP, result: ILQRResult) -> np.ndarray:
+    """The force on the human's hand (T, 2) [N], world frame (x, z), of a robot problem's solution: the
+    penalty coupling's decision F', or the closed chain's constraint force (``RobotTask(coupling=
+    "contact")``; NaN where the chain diverged: no force to tell)."""
+    plant, X, U = ocp.plant, result.X, result.U
+    if plant.layout.force.stop > plant.layout.force.start:
+        return U[:, plant.layout.force]
+    if not finite(result):
+        return np.full((U.shape[0], 2), np.nan)
+    return plant.force(plant.create_data(), X[:-1], U)
 
 
 def _agent_ranges(plant, X: np.ndarray, q: str, agent: str) -> list[RangeViolation]:
