@@ -16,12 +16,8 @@ from pinsts.backend import COMPILED, PYTHON, PythonProblem
 from pinsts.backend.compiled import CompiledChainProblem, core_chain
 from pinsts.contact import ChainPlant, closed_chain
 from pinsts.core import available
-from pinsts.ilqr import Solver, solve
-from pinsts.scene import Scene
-from pinsts.situation import Situation
-from pinsts.tasks.human import cold_start as human_cold_start
-from pinsts.tasks.human import human_problem
-from pinsts.tasks.robot import RobotTask, cold_start, robot_motion_along, robot_problem
+from pinsts.ilqr import Solver
+from pinsts.tasks.robot import cold_start
 
 pytestmark = pytest.mark.skipif(not available(), reason="the compiled core is not built")
 
@@ -30,15 +26,9 @@ FD_RTOL = 1e-6  # the exact Jacobians against central differences (1e-9..1e-10 o
 
 
 @pytest.fixture(scope="module")
-def contact_ocp():
-    """The contact robot problem of 80 kg, 1.8 m, R = (1, 1, 1) (the human's std solution first)."""
-    scene = Scene()
-    s = Situation(80.0, 1.8, (1.0, 1.0, 1.0))
-    h, r = scene.human(s.mass, s.height), scene.robot()
-    hocp = human_problem(s, scene=scene, agent=h)
-    hres = solve(hocp, human_cold_start(hocp))
-    Q = robot_motion_along(r, h, hres.X[:, :5])
-    return robot_problem(h, hocp, hres, RobotTask(coupling="contact"), scene, r=r, robot_motion=Q)
+def contact_ocp(contact_setting):
+    """The contact robot problem of 80 kg, 1.8 m, R = (1, 1, 1) (conftest's ``contact_setting``)."""
+    return contact_setting[3]
 
 
 def weights(ocp, scale, seed=0):

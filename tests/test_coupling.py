@@ -37,18 +37,10 @@ DERIVATIVE_RTOL = 1e-6  # the step's Jacobians agree with central differences to
 
 
 @pytest.fixture(scope="module")
-def setting():
+def setting(contact_setting):
     """(human agent, human OCP, its std solution, the contact OCP, the penalty OCP) for 80 kg, 1.8 m,
-    R = (1, 1, 1)."""
-    scene = Scene()
-    s = Situation(80.0, 1.8, (1.0, 1.0, 1.0))
-    h, r = scene.human(s.mass, s.height), scene.robot()
-    hocp = human_problem(s, scene=scene, agent=h)
-    hres = solve(hocp, human_cold_start(hocp))
-    Q = robot_motion_along(r, h, hres.X[:, :5])
-    contact = robot_problem(h, hocp, hres, RobotTask(coupling="contact"), scene, r=r, robot_motion=Q)
-    penalty = robot_problem(h, hocp, hres, RobotTask(), scene, r=r, robot_motion=Q)
-    return h, hocp, hres, contact, penalty
+    R = (1, 1, 1) (conftest's ``contact_setting``)."""
+    return contact_setting
 
 
 def loop_error(plant, X):
