@@ -426,27 +426,6 @@ def joint_impedance(chain, x0: np.ndarray, bandwidth: float) -> np.ndarray:
     return K
 
 
-def close_loop_posture(chain, q: np.ndarray) -> np.ndarray:
-    """The posture (nv,) [rad] on the closed chain nearest to q (nv,), the human's joints kept
-    (``contact.close_loop``: the initial posture's own miss of the hand, below 1e-6 m, closed)."""
-    from ..contact import close_loop
-
-    return close_loop(chain, chain.create_data(), q)[0]
-
-
-def planned_force_torques(coupled, Q_H: np.ndarray, Q_R: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """The robot torques (T, nr) [N m] that push the planned force F (T, 2) [N] on the hand from the
-    planned postures (Q_H (T, nh), Q_R (T, nr)): ``J_ee(q)^T F``, the (x, z) rows of the end-effector's
-    world-aligned Jacobian on the robot's joints (the robot feels -F, its torques balance it)."""
-    model, data = coupled.model, coupled.create_data()
-    ee, nh = coupled.force_points[1][0], Q_H.shape[1]
-    out = np.empty(Q_R.shape)
-    for t in range(len(F)):
-        J = pin.computeFrameJacobian(model, data, np.r_[Q_H[t], Q_R[t]], ee, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        out[t] = J[PLANAR][:, nh:].T @ F[t]
-    return out
-
-
 def cold_start(ocp: OCP) -> np.ndarray:
     """The robot's cold start, the same for every method: zero weights. The robot compensates its
     gravity, holds the hand with its spring-damper and gives exactly the planned force ``F*``."""
